@@ -6,7 +6,7 @@ info:
   description: |
     Upload a recorded walk; a job queue runs the navigation on it; the session then serves
     its metrics (the same as `pednav process --json`), its trajectory and its GeoJSON.
-    Every error is RFC 9457 `application/problem+json`.
+    Every error is RFC 9457 `application/problem+json`, 404 and 405 included.
   license:
     name: MIT
     identifier: MIT
@@ -30,16 +30,45 @@ paths:
                 properties:
                   status: { const: ok }
         "503": { $ref: "#/components/responses/Problem" }
+  /metrics:
+    get:
+      summary: Metrics in the OpenMetrics text format, for Prometheus to scrape.
+      description: |
+        `pednav_http_requests_total` by method, route and status;
+        `pednav_http_request_duration_seconds` by method and route;
+        `pednav_job_duration_seconds` by outcome (`done`, `failed`, `retried`);
+        `pednav_queue_jobs` by state, read from the database at each scrape. Counts and
+        durations only, nothing of any session, so no key is needed.
+      security: []
+      responses:
+        "200":
+          description: The exposition, ending in `# EOF`.
+          content:
+            application/openmetrics-text:
+              schema: { type: string }
+        "500": { $ref: "#/components/responses/Problem" }
   /v1/sessions:
     post:
       summary: Upload a walk.
       description: |
-        The body is the walk file itself, in any format `pednav process` reads. The
-        settings are query parameters named like the CLI flags (`-` written `_`); a switch
-        takes `true` or `false`. The header is checked at once (422); a bad line further on
-        fails the session, and its `error` names the line. The upload is stored before the
-        answer.
+        Two forms. Either the body is the walk file itself, in any format `pednav process`
+        reads, and the settings are query parameters named like the CLI flags (`-` written
+        `_`; a switch takes `true` or `false`). Or the body is `multipart/form-data` with
+        the parts `metadata` (a JSON object of the same settings; optional), `imu` (the walk
+        file) and `reference` (optional: a CSV track `t,north,east[,down]` that the metrics
+        compare against, as `pednav process --reference` does); the query is then empty.
+        The header of the walk and the whole reference are checked at once (422); a bad line
+        further into the walk fails the session, and its `error` names the line. The upload
+        is stored before the answer. With an `Idempotency-Key`, a retry of the same upload
+        answers with the session the first one made.
       parameters:
+        - name: Idempotency-Key
+          in: header
+          description: |
+            1 to 255 visible ASCII characters, unique per upload (a UUID, say). The same key
+            with the same upload returns the first upload's session (`Idempotent-Replayed:
+            true`), whatever its status now; with a different upload, 422.
+          schema: { type: string, minLength: 1, maxLength: 255, pattern: "^[!-~]+$" }
         - { $ref: "#/components/parameters/format" }
         - { name: accel_unit, in: query, schema: { enum: [mps2, g] } }
         - { name: gyro_unit, in: query, schema: { enum: [rad, deg] } }
@@ -71,6 +100,11 @@ paths:
           in: query
           schema: { enum: [standstill, zero], default: standstill }
         - { name: gyro_bias_sigma_deg_s, in: query, schema: { type: number } }
+        - name: fit_heading
+          in: query
+          description: Fit the initial heading before comparing with the reference track
+            (multipart uploads only, as only they carry one).
+          schema: { type: boolean, default: false }
         - { name: name, in: query, schema: { type: string, maxLength: 200 } }
         - { name: device, in: query, schema: { type: string, maxLength: 200 } }
       requestBody:
@@ -82,13 +116,28 @@ paths:
             schema: { type: string }
           text/plain:
             schema: { type: string }
+          multipart/form-data:
+            schema:
+              type: object
+              required: [imu]
+              properties:
+                metadata: { $ref: "#/components/schemas/Settings" }
+                imu: { type: string, contentMediaType: application/octet-stream }
+                reference: { type: string, contentMediaType: text/csv }
+            encoding:
+              metadata: { contentType: application/json }
+              imu: { contentType: "application/octet-stream, text/csv, text/plain" }
+              reference: { contentType: "text/csv, text/plain" }
       responses:
         "202":
-          description: Stored and queued.
+          description: Stored and queued (or, for a replayed Idempotency-Key, stored before).
           headers:
             Location:
               description: The session's URL.
               schema: { type: string }
+            Idempotent-Replayed:
+              description: "`true` when the answer is an earlier upload's session."
+              schema: { const: "true" }
           content:
             application/json:
               schema: { $ref: "#/components/schemas/Session" }
@@ -111,6 +160,14 @@ paths:
           in: query
           description: Only sessions uploaded with exactly this `name`.
           schema: { type: string }
+        - name: created_after
+          in: query
+          description: Only sessions created at or after this instant (RFC 3339).
+          schema: { type: string, format: date-time }
+        - name: created_before
+          in: query
+          description: Only sessions created before this instant (RFC 3339).
+          schema: { type: string, format: date-time }
         - name: cursor
           in: query
           description: The previous page's `next_cursor`.
@@ -173,6 +230,38 @@ paths:
               schema: { type: string, format: binary }
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/reprocess:
+    post:
+      summary: Run the stored upload again, with new settings.
+      description: |
+        The body, if any, is a JSON object of settings laid over the session's own (the
+        upload's query or metadata): a field given replaces it, `null` takes it back to its
+        default, the rest stay. `name` and `device` are labels and stay. The session's
+        results and metrics go, it is `queued` again and `runs` counts one more. A session
+        being processed answers 409.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+      requestBody:
+        required: false
+        content:
+          application/json:
+            schema: { $ref: "#/components/schemas/Settings" }
+      responses:
+        "202":
+          description: Queued again.
+          headers:
+            Location:
+              description: The session's URL.
+              schema: { type: string }
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/Session" }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "409": { $ref: "#/components/responses/Problem" }
+        "413": { $ref: "#/components/responses/Problem" }
+        "415": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}/trajectory:
     get:
       summary: The track of a done session, as JSON points (GeoJSON for that Accept).
@@ -255,13 +344,16 @@ components:
         detail: { type: string }
     Session:
       type: object
-      required: [id, status, settings, start, created_at, metrics]
+      required: [id, status, runs, settings, start, created_at, metrics]
       properties:
         id: { type: string }
         name: { type: [string, "null"] }
         device: { type: [string, "null"] }
         status: { enum: [queued, running, done, failed] }
         error: { type: [string, "null"] }
+        runs:
+          type: integer
+          description: Times queued, 1 for the upload and one more per reprocess.
         settings:
           type: object
           description: Every walk setting the job runs with, named like the parameters.
@@ -278,6 +370,13 @@ components:
         metrics:
           type: [object, "null"]
           description: What `pednav process --json` prints for the same file and settings.
+    Settings:
+      type: object
+      description: |
+        The upload's settings as JSON, named like its query parameters. A value is a string,
+        number or boolean as the query would spell it; `null` is "not given".
+      additionalProperties:
+        type: [string, number, boolean, "null"]
     Point:
       type: object
       required: [t, north, east, down, lat, lon, height]

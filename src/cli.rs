@@ -48,6 +48,10 @@ pub struct ServeArgs {
     /// Largest upload accepted [MiB]; a larger body is answered 413.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4096))]
     pub max_upload_mib: u32,
+    /// How long a running job is its worker's between heartbeats [s]: a job whose server
+    /// died runs again this long after its last heartbeat.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub job_lease_s: u64,
 }
 
 #[derive(Debug, Args)]

@@ -18,6 +18,7 @@ pub mod process;
 pub mod server;
 pub mod simulate;
 pub mod store;
+pub mod telemetry;
 
 pub use nav;
 pub use server::{Config, serve};

@@ -335,6 +335,7 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
     let config = pednav::Config {
         workers: args.workers,
         body_limit: (args.max_upload_mib as usize) << 20,
+        lease: std::time::Duration::from_secs(args.job_lease_s),
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {

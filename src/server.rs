@@ -4,11 +4,13 @@
 use crate::api::{self, AppState};
 use crate::jobs::Queue;
 use crate::store::{RetryPolicy, Store, StoreError};
+use crate::telemetry::Telemetry;
 use std::future::Future;
 use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tower::ServiceBuilder;
 
 /// Everything the service is started with.
 #[derive(Debug, Clone)]
@@ -20,6 +22,9 @@ pub struct Config {
     /// Largest request body [bytes]; above it, 413.
     pub body_limit: usize,
     pub retry: RetryPolicy,
+    /// How long a running job is its worker's without a heartbeat; after a crash, the job
+    /// runs again this long after the last one.
+    pub lease: Duration,
 }
 
 impl Config {
@@ -30,6 +35,7 @@ impl Config {
             workers: 2,
             body_limit: 256 << 20,
             retry: RetryPolicy::default(),
+            lease: crate::jobs::LEASE,
         }
     }
 }
@@ -59,18 +65,17 @@ pub async fn serve(
             path: config.db.clone(),
             source,
         })?;
-    let queue = Queue::new(store.clone(), config.retry);
+    let telemetry = Arc::new(Telemetry::new());
+    let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone());
     let (stop_tx, stop_rx) = watch::channel(false);
     let workers = queue.spawn_workers(config.workers, stop_rx);
     let app = api::router(AppState {
         store: store.clone(),
         queue,
         body_limit: config.body_limit,
+        telemetry,
     });
-    let app = ServiceBuilder::new()
-        .layer(axum::middleware::from_fn(log_request))
-        .service(app);
-    let result = axum::serve(listener, tower::make::Shared::new(app))
+    let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)
         .await;
     let _ = stop_tx.send(true);
@@ -79,22 +84,4 @@ pub async fn serve(
     }
     store.close().await;
     Ok(result?)
-}
-
-/// One log line per request: method, path, status, time taken.
-async fn log_request(
-    req: axum::extract::Request,
-    next: axum::middleware::Next,
-) -> axum::response::Response {
-    let (method, path) = (req.method().clone(), req.uri().path().to_string());
-    let started = std::time::Instant::now();
-    let resp = next.run(req).await;
-    tracing::info!(
-        %method,
-        path,
-        status = resp.status().as_u16(),
-        ms = started.elapsed().as_secs_f64() * 1e3,
-        "request"
-    );
-    resp
 }

@@ -5,7 +5,7 @@
 mod common;
 
 use common::{Server, short_walk};
-use pednav::store::{ApiKey, NewSession, RetryPolicy, SessionRow, Store};
+use pednav::store::{ApiKey, Created, NewSession, RetryPolicy, SessionRow, Store};
 use std::time::Duration;
 
 fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
@@ -14,14 +14,25 @@ fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
         name: None,
         device: None,
         // The defaults, as an upload without parameters stores them.
-        settings: serde_json::to_string(
-            &pednav::cli::WalkSettings::from_params([]).expect("defaults"),
-        )
+        settings: serde_json::to_string(&pednav::jobs::run::JobSettings {
+            walk: pednav::cli::WalkSettings::from_params([]).expect("defaults"),
+            fit_heading: false,
+        })
         .expect("JSON"),
+        params: "{}".into(),
         latitude_deg: 45.0,
         longitude_deg: 0.0,
         height_m: 0.0,
         body,
+        reference: None,
+        idempotency: None,
+    }
+}
+
+async fn create(store: &Store, new: NewSession) -> SessionRow {
+    match store.create_session(new).await.expect("session") {
+        Created::New(row) => row,
+        other => panic!("not a new session: {other:?}"),
     }
 }
 
@@ -32,10 +43,7 @@ async fn store_with_session() -> (tempfile::TempDir, Store, ApiKey, String, Sess
         .await
         .expect("open");
     let (key, secret) = store.create_key("alice").await.expect("key");
-    let session = store
-        .create_session(new_session(key.id, short_walk()))
-        .await
-        .expect("session");
+    let session = create(&store, new_session(key.id, short_walk())).await;
     (dir, store, key, secret, session)
 }
 
@@ -111,10 +119,11 @@ async fn failures_back_off_then_give_up_and_a_handed_back_job_keeps_its_attempt(
         .await
         .expect("open");
     let (key, _) = store.create_key("alice").await.expect("key");
-    let session = store
-        .create_session(new_session(key.id, b"t,ax,ay,az,gx,gy,gz\n".to_vec()))
-        .await
-        .expect("session");
+    let session = create(
+        &store,
+        new_session(key.id, b"t,ax,ay,az,gx,gy,gz\n".to_vec()),
+    )
+    .await;
     let status = |store: Store, id: String| async move {
         store.session(key.id, &id).await.expect("row").status
     };
@@ -149,10 +158,11 @@ async fn failures_back_off_then_give_up_and_a_handed_back_job_keeps_its_attempt(
         max_attempts: 2,
         base_backoff: Duration::ZERO,
     };
-    let other = store
-        .create_session(new_session(key.id, b"t,ax,ay,az,gx,gy,gz\n".to_vec()))
-        .await
-        .expect("session");
+    let other = create(
+        &store,
+        new_session(key.id, b"t,ax,ay,az,gx,gy,gz\n".to_vec()),
+    )
+    .await;
     let first = store.claim_job(HELD).await.expect("claim").expect("job");
     assert_eq!(first.session_id, other.id);
     assert!(

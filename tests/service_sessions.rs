@@ -110,7 +110,22 @@ async fn upload_gives_the_clis_metrics_trajectory_and_geojson() {
         .expect("request");
     assert_eq!(resp.status(), StatusCode::OK);
     assert_eq!(resp.headers()["content-type"], "application/geo+json");
-    let geo: Value = resp.json().await.expect("GeoJSON");
+    let text = resp.text().await.expect("GeoJSON");
+    // georust's parser, a GeoJSON validator: it refuses a document RFC 7946 does not allow
+    // (wrong member types, a position of fewer than two numbers, a bad geometry type).
+    let parsed: geojson::GeoJson = text.parse().expect("georust accepts the GeoJSON");
+    let geojson::GeoJson::FeatureCollection(fc) = parsed else {
+        panic!("not a FeatureCollection");
+    };
+    assert!(
+        fc.foreign_members.is_none(),
+        "no crs or other foreign members"
+    );
+    assert!(matches!(
+        fc.features[0].geometry.as_ref().map(|g| &g.value),
+        Some(geojson::GeometryValue::LineString { .. })
+    ));
+    let geo: Value = serde_json::from_str(&text).expect("JSON");
     check_geojson(
         &geo,
         samples,

@@ -22,6 +22,8 @@ pub struct Session {
     pub status: String,
     /// Why a failed session failed.
     pub error: Option<String>,
+    /// Times queued: 1 for the upload, one more per reprocess.
+    pub runs: i64,
     /// Every walk setting the job runs with, named like the query parameters.
     pub settings: Value,
     pub start: Start,
@@ -47,6 +49,7 @@ impl TryFrom<SessionRow> for Session {
             device: r.device,
             status: r.status,
             error: r.error,
+            runs: r.runs,
             start: Start {
                 latitude_deg: r.latitude_deg,
                 longitude_deg: r.longitude_deg,

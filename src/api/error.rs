@@ -14,6 +14,9 @@ pub struct ApiError {
     pub detail: String,
     /// Set for 401: the `WWW-Authenticate` challenge.
     challenge: bool,
+    /// Answered before the request body was read: the connection cannot carry another
+    /// request, so say `Connection: close` rather than let a client reuse it.
+    close: bool,
 }
 
 /// RFC 9457 §3.1. With `type` left as `about:blank`, `title` is the status phrase (§4.2.1).
@@ -32,6 +35,14 @@ impl ApiError {
             status,
             detail: detail.into(),
             challenge: false,
+            close: false,
+        }
+    }
+    /// The same error, with `Connection: close` (see `close`).
+    pub fn closing(self) -> Self {
+        Self {
+            close: true,
+            ..self
         }
     }
     pub fn bad_request(detail: impl Into<String>) -> Self {
@@ -85,6 +96,9 @@ impl IntoResponse for ApiError {
         h.insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
         if self.challenge {
             h.insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+        }
+        if self.close {
+            h.insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
         resp
     }

@@ -8,16 +8,22 @@ pub mod dto;
 pub mod error;
 pub mod sessions;
 pub mod trajectory;
+pub mod upload;
 
 use crate::jobs::Queue;
 use crate::store::Store;
-use axum::extract::State;
+use crate::telemetry::{self, Telemetry};
+use axum::extract::{MatchedPath, Request, State};
 use axum::handler::Handler;
 use axum::http::{Method, StatusCode, Uri};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
 use axum::routing::{self, MethodRouter};
 use axum::{Json, Router};
 use error::{ApiError, ApiResult};
 use serde_json::{Value, json};
+use std::sync::Arc;
+use std::time::Instant;
 
 /// What every handler shares.
 #[derive(Debug, Clone)]
@@ -26,6 +32,7 @@ pub struct AppState {
     pub queue: Queue,
     /// Largest request body [bytes].
     pub body_limit: usize,
+    pub telemetry: Arc<Telemetry>,
 }
 
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to
@@ -63,11 +70,13 @@ fn delete<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Rout
 fn routes() -> Vec<Route> {
     vec![
         get("/healthz", healthz),
+        get("/metrics", metrics),
         post("/v1/sessions", sessions::create),
         get("/v1/sessions", sessions::list),
         get("/v1/sessions/{id}", sessions::get),
         delete("/v1/sessions/{id}", sessions::delete),
         get("/v1/sessions/{id}/raw", sessions::raw),
+        post("/v1/sessions/{id}/reprocess", sessions::reprocess),
         get("/v1/sessions/{id}/trajectory", trajectory::points),
         get("/v1/sessions/{id}/trajectory.geojson", trajectory::geojson),
     ]
@@ -85,7 +94,38 @@ pub fn router(state: AppState) -> Router {
         .fold(Router::new(), |r, route| r.route(route.path, route.handler))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
+        // The multipart reader keeps to this limit (axum's default is 2 MB); the raw body is
+        // read with the same limit by hand, to answer 413 before reading.
+        .layer(axum::extract::DefaultBodyLimit::max(state.body_limit))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
+}
+
+/// Count and log each request. A `Router::layer` middleware runs after routing, so it sees
+/// the matched route pattern, which is what the counters are labelled with.
+async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    let method = req.method().clone();
+    let path = req.uri().path().to_string();
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("unmatched", |m| m.as_str())
+        .to_string();
+    let started = Instant::now();
+    let resp = next.run(req).await;
+    let took = started.elapsed();
+    let status = resp.status().as_u16();
+    state
+        .telemetry
+        .request(method.as_str(), &route, status, took);
+    tracing::info!(
+        %method,
+        path,
+        status,
+        ms = took.as_secs_f64() * 1e3,
+        "request"
+    );
+    resp
 }
 
 async fn not_found(uri: Uri) -> ApiError {
@@ -130,6 +170,17 @@ async fn healthz(State(state): State<AppState>) -> ApiResult<Json<Value>> {
         )
     })?;
     Ok(Json(json!({"status": "ok"})))
+}
+
+/// `GET /metrics`: the OpenMetrics text Prometheus scrapes. Unauthenticated, as scrapers
+/// expect; it shows counts and durations only, nothing of any owner's sessions.
+async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
+    let body = state.telemetry.render(&state.store).await?;
+    Ok((
+        [(axum::http::header::CONTENT_TYPE, telemetry::CONTENT_TYPE)],
+        body,
+    )
+        .into_response())
 }
 
 #[cfg(test)]

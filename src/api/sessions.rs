@@ -1,29 +1,23 @@
-//! `/v1/sessions`: upload a walk, read a session, list them.
+//! `/v1/sessions`: upload a walk, read, list, reprocess and delete sessions.
 
 use super::AppState;
 use super::auth::Owner;
 use super::dto::{Session, SessionList};
 use super::error::{ApiError, ApiResult};
-use crate::cli::WalkSettings;
-use crate::ingest::SampleReader;
-use crate::store::{NewSession, SessionFilter, Status};
+use super::upload::{self, Upload};
+use crate::store::{
+    Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status, StoreError,
+    parse_rfc3339,
+};
 use axum::Json;
-use axum::body::Body;
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, StatusCode, header};
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
-/// Query parameters of an upload that are not walk settings.
-const UPLOAD_ONLY: [&str; 3] = ["longitude_deg", "name", "device"];
-/// Longest `name` or `device` accepted.
-const MAX_LABEL_CHARS: usize = 200;
 /// Page size of the list: the default and the most one page can be.
 const DEFAULT_LIMIT: u32 = 50;
 const MAX_LIMIT: u32 = 200;
-
-/// Bodies taken as a walk file. Anything else (multipart included, for now) is 415.
-const ACCEPTED_TYPES: [&str; 4] = ["application/octet-stream", "text/csv", "text/plain", ""];
 
 type Params = Vec<(String, String)>;
 
@@ -34,161 +28,171 @@ fn query_error(e: QueryRejection) -> ApiError {
     ))
 }
 
-fn check_media_type(headers: &HeaderMap) -> ApiResult<()> {
-    let given = headers
-        .get(header::CONTENT_TYPE)
-        .map(|v| v.to_str().unwrap_or("?"))
-        .unwrap_or("");
-    let essence = given
-        .split(';')
-        .next()
-        .unwrap_or("")
-        .trim()
-        .to_ascii_lowercase();
-    if ACCEPTED_TYPES.contains(&essence.as_str()) {
-        return Ok(());
-    }
-    Err(ApiError::new(
-        StatusCode::UNSUPPORTED_MEDIA_TYPE,
-        format!(
-            "Content-Type {given:?} is not accepted: send the walk file itself as the body, \
-             as application/octet-stream, text/csv or text/plain, with the settings as query \
-             parameters"
-        ),
-    ))
-}
-
-fn label(params: &Params, name: &str) -> ApiResult<Option<String>> {
-    match params.iter().find(|(k, _)| k == name) {
-        None => Ok(None),
-        Some((_, v)) if v.chars().count() > MAX_LABEL_CHARS => Err(ApiError::bad_request(format!(
-            "query parameter {name}: longer than {MAX_LABEL_CHARS} characters"
-        ))),
-        Some((_, v)) => Ok(Some(v.clone())),
+fn not_found(id: &str) -> impl Fn(StoreError) -> ApiError + '_ {
+    move |e| match e {
+        StoreError::NotFound => ApiError::no_session(id),
+        e => e.into(),
     }
 }
 
-fn too_large(limit: usize) -> ApiError {
-    ApiError::new(
-        StatusCode::PAYLOAD_TOO_LARGE,
-        format!(
-            "the upload is larger than this server's limit of {limit} bytes (serve \
-             --max-upload-mib)"
-        ),
-    )
-}
-
-/// Read the body, refusing one over the limit. A declared `Content-Length` over it is
-/// refused before a byte is read, so a client that sent `Expect: 100-continue` (curl does
-/// for large files) hears 413 without sending the file.
-async fn read_body(headers: &HeaderMap, body: Body, limit: usize) -> ApiResult<Vec<u8>> {
-    let declared = headers
-        .get(header::CONTENT_LENGTH)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok());
-    if declared.is_some_and(|n| n > limit as u64) {
-        return Err(too_large(limit));
-    }
-    match axum::body::to_bytes(body, limit).await {
-        Ok(b) => Ok(b.to_vec()),
-        Err(e) => {
-            // `to_bytes` reports the limit as a `LengthLimitError` in the source chain.
-            let mut source: Option<&(dyn std::error::Error + 'static)> = Some(&e);
-            while let Some(err) = source {
-                if err.is::<http_body_util::LengthLimitError>() {
-                    return Err(too_large(limit));
-                }
-                source = err.source();
-            }
-            Err(ApiError::bad_request(format!(
-                "the body could not be read: {e}"
-            )))
-        }
-    }
-}
-
-/// `POST /v1/sessions`: the body is the walk file, the query its settings.
-pub async fn create(
-    State(state): State<AppState>,
-    Owner(owner): Owner,
-    headers: HeaderMap,
-    query: Result<Query<Params>, QueryRejection>,
-    body: Body,
-) -> ApiResult<Response> {
-    let Query(params) = query.map_err(query_error)?;
-    check_media_type(&headers)?;
-    let known = WalkSettings::param_names();
-    let mut seen: Vec<&str> = Vec::new();
-    for (k, _) in &params {
-        if !known.contains(k) && !UPLOAD_ONLY.contains(&k.as_str()) {
-            return Err(ApiError::bad_request(format!(
-                "query parameter {k}: unknown; accepted: {}, {}",
-                known.join(", "),
-                UPLOAD_ONLY.join(", ")
-            )));
-        }
-        if seen.contains(&k.as_str()) {
-            return Err(ApiError::bad_request(format!(
-                "query parameter {k}: given twice"
-            )));
-        }
-        seen.push(k);
-    }
-    let walk = WalkSettings::from_params(
-        params
-            .iter()
-            .filter(|(k, _)| !UPLOAD_ONLY.contains(&k.as_str()))
-            .map(|(k, v)| (k.as_str(), v.as_str())),
-    )
-    .map_err(|e| ApiError::bad_request(e.to_string()))?;
-    let longitude_deg = match params.iter().find(|(k, _)| k == "longitude_deg") {
-        None => 0.0,
-        Some((_, v)) => v
-            .parse::<f64>()
-            .ok()
-            .filter(|x| (-180.0..=180.0).contains(x))
-            .ok_or_else(|| {
-                ApiError::bad_request(format!(
-                    "query parameter longitude_deg: expected degrees in [-180, 180], got {v:?}"
-                ))
-            })?,
-    };
-    let settings = walk.to_settings(false);
-    settings
-        .nav
-        .validate()
-        .map_err(|e| ApiError::bad_request(format!("settings: {e}")))?;
-    let body = read_body(&headers, body, state.body_limit).await?;
-    // The header (or first binary record) is read now, so a file of no known layout is
-    // refused at once; a bad line further on fails the job, naming the line.
-    if let Err(e) = SampleReader::new(&body[..], &settings.ingest) {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            format!("the walk file cannot be read: {e}"),
-        ));
-    }
-    let row = state
-        .store
-        .create_session(NewSession {
-            owner_key_id: owner,
-            name: label(&params, "name")?,
-            device: label(&params, "device")?,
-            settings: serde_json::to_string(&walk).map_err(ApiError::internal)?,
-            latitude_deg: walk.latitude_deg,
-            longitude_deg,
-            height_m: walk.height_m,
-            body,
-        })
-        .await?;
-    state.queue.notify();
+/// `202 Accepted` with `Location` and the session.
+fn accepted(row: SessionRow, replayed: bool) -> ApiResult<Response> {
     let location = format!("/v1/sessions/{}", row.id);
     let session = Session::try_from(row)?;
-    Ok((
+    let mut resp = (
         StatusCode::ACCEPTED,
         [(header::LOCATION, location)],
         Json(session),
     )
-        .into_response())
+        .into_response();
+    if replayed {
+        resp.headers_mut()
+            .insert("idempotent-replayed", HeaderValue::from_static("true"));
+    }
+    Ok(resp)
+}
+
+/// `POST /v1/sessions`: the body is the walk file and the query its settings, or a
+/// `multipart/form-data` body carries both (and perhaps a reference track). The upload is
+/// committed before the answer.
+pub async fn create(
+    State(state): State<AppState>,
+    Owner(owner): Owner,
+    query: Result<Query<Params>, QueryRejection>,
+    req: Request,
+) -> ApiResult<Response> {
+    // The body is read first, whatever else is wrong: an answer sent while the client is
+    // still sending breaks its connection, and it would never see why. Only a declared
+    // length over the limit is refused before (a client sending `Expect: 100-continue`
+    // hears it without sending the file).
+    let (parts, body) = req.into_parts();
+    let body = upload::read_body(&parts.headers, body, state.body_limit).await?;
+    let Query(pairs) = query.map_err(query_error)?;
+    let idempotency_key = upload::idempotency_key(&parts.headers)?;
+    let upload = if upload::is_multipart(&parts.headers)? {
+        if let Some((k, _)) = pairs.first() {
+            return Err(ApiError::bad_request(format!(
+                "query parameter {k}: with a multipart body the settings go in its metadata \
+                 part, not the query"
+            )));
+        }
+        let req = Request::from_parts(parts, axum::body::Body::from(body));
+        let form = Multipart::from_request(req, &state)
+            .await
+            .map_err(|e| ApiError::bad_request(format!("multipart body: {}", e.body_text())))?;
+        upload::read_multipart(form, state.body_limit).await?
+    } else {
+        let settings =
+            upload::parse_settings(&upload::query_params(pairs)?, upload::Source::Query)?;
+        Upload {
+            settings,
+            body,
+            reference: None,
+        }
+    };
+    upload::check_files(&upload)?;
+    let idempotency = idempotency_key.map(|key| Idempotency {
+        key,
+        request_hash: upload.request_hash(),
+    });
+    let s = upload.settings;
+    let created = state
+        .store
+        .create_session(NewSession {
+            owner_key_id: owner,
+            settings: serde_json::to_string(&s.job).map_err(ApiError::internal)?,
+            params: serde_json::to_string(&s.params).map_err(ApiError::internal)?,
+            latitude_deg: s.job.walk.latitude_deg,
+            longitude_deg: s.longitude_deg,
+            height_m: s.job.walk.height_m,
+            name: s.name,
+            device: s.device,
+            body: upload.body,
+            reference: upload.reference,
+            idempotency: idempotency.clone(),
+        })
+        .await?;
+    match created {
+        Created::New(row) => {
+            state.queue.notify();
+            accepted(row, false)
+        }
+        Created::Replayed(row) => accepted(row, true),
+        Created::KeyReused { id } => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!(
+                "Idempotency-Key {:?} was used for session {id} with a different upload; send                  a new key with a new upload",
+                idempotency.map(|i| i.key).unwrap_or_default()
+            ),
+        )),
+    }
+}
+
+/// `POST /v1/sessions/{id}/reprocess`: run the stored upload again. The body (optional) is a
+/// JSON object of settings laid over the session's (`null` takes a setting back to its
+/// default); `202` with the session, queued again.
+pub async fn reprocess(
+    State(state): State<AppState>,
+    Owner(owner): Owner,
+    Path(id): Path<String>,
+    req: Request,
+) -> ApiResult<Response> {
+    let headers = req.headers().clone();
+    let (given, essence) = {
+        let g = headers
+            .get(header::CONTENT_TYPE)
+            .map(|v| v.to_str().unwrap_or("?"))
+            .unwrap_or("")
+            .to_string();
+        let e = g
+            .split(';')
+            .next()
+            .unwrap_or("")
+            .trim()
+            .to_ascii_lowercase();
+        (g, e)
+    };
+    let body = upload::read_body(&headers, req.into_body(), state.body_limit).await?;
+    let changes = if body.iter().all(u8::is_ascii_whitespace) {
+        serde_json::Map::new()
+    } else if essence == "application/json" || essence.is_empty() {
+        upload::settings_object(upload::Source::Reprocess, &body)?
+    } else {
+        return Err(ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            format!(
+                "Content-Type {given:?} is not accepted: send the new settings as                  application/json, or no body to run with the same settings"
+            ),
+        ));
+    };
+    let row = state
+        .store
+        .session(owner, &id)
+        .await
+        .map_err(not_found(&id))?;
+    let parsed = upload::reprocess_settings(&row.params, &changes)?;
+    if parsed.job.fit_heading && !state.store.has_reference(&id).await? {
+        return Err(ApiError::bad_request(format!(
+            "reprocess field fit_heading: session {id} has no reference track to fit against"
+        )));
+    }
+    let row = state
+        .store
+        .reprocess(
+            owner,
+            &id,
+            Reprocess {
+                settings: serde_json::to_string(&parsed.job).map_err(ApiError::internal)?,
+                params: serde_json::to_string(&parsed.params).map_err(ApiError::internal)?,
+                latitude_deg: parsed.job.walk.latitude_deg,
+                longitude_deg: parsed.longitude_deg,
+                height_m: parsed.job.walk.height_m,
+            },
+        )
+        .await
+        .map_err(not_found(&id))?;
+    state.queue.notify();
+    accepted(row, false)
 }
 
 /// `GET /v1/sessions/{id}`.
@@ -247,8 +251,23 @@ pub struct ListQuery {
     status: Option<String>,
     device: Option<String>,
     name: Option<String>,
+    /// RFC 3339: sessions created at or after this instant, and before this one.
+    created_after: Option<String>,
+    created_before: Option<String>,
     cursor: Option<String>,
     limit: Option<u32>,
+}
+
+fn instant(name: &str, v: Option<&str>) -> ApiResult<Option<i64>> {
+    v.map(|s| {
+        parse_rfc3339(s).ok_or_else(|| {
+            ApiError::bad_request(format!(
+                "query parameter {name}: {s:?} is not an RFC 3339 date-time such as \
+                 2026-12-12T09:30:00Z"
+            ))
+        })
+    })
+    .transpose()
 }
 
 /// `GET /v1/sessions`: the caller's sessions, newest first, a page at a time.
@@ -281,6 +300,8 @@ pub async fn list(
                 device: q.device,
                 name: q.name,
                 before: q.cursor,
+                created_after_ms: instant("created_after", q.created_after.as_deref())?,
+                created_before_ms: instant("created_before", q.created_before.as_deref())?,
                 limit,
             },
         )

@@ -14,17 +14,16 @@
 pub mod run;
 
 use crate::store::{ClaimedJob, RetryPolicy, Store};
+use crate::telemetry::Telemetry;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::sync::{Notify, watch};
 use tokio::task::JoinHandle;
 use tracing::{error, info, warn};
 
-/// How long a claimed job is a worker's without a heartbeat. A job whose process died is
-/// claimed again this long after its last heartbeat.
+/// How long a claimed job is a worker's without a heartbeat, by default. A job whose process
+/// died is claimed again this long after its last heartbeat (`serve --job-lease-s`).
 pub const LEASE: Duration = Duration::from_secs(30);
-/// Heartbeats come three times per lease, so one late beat does not lose the job.
-const HEARTBEAT: Duration = Duration::from_secs(10);
 /// An idle worker looks at the queue this often even unprompted (backoffs, expired leases).
 const POLL: Duration = Duration::from_secs(1);
 
@@ -34,14 +33,25 @@ pub struct Queue {
     store: Store,
     wake: Arc<Notify>,
     policy: RetryPolicy,
+    lease: Duration,
+    telemetry: Arc<Telemetry>,
 }
 
 impl Queue {
-    pub fn new(store: Store, policy: RetryPolicy) -> Self {
+    /// Jobs in `store`, retried by `policy`, held for `lease` between heartbeats (which come
+    /// three times per lease, so one late beat does not lose the job).
+    pub fn new(
+        store: Store,
+        policy: RetryPolicy,
+        lease: Duration,
+        telemetry: Arc<Telemetry>,
+    ) -> Self {
         Self {
             store,
             wake: Arc::new(Notify::new()),
             policy,
+            lease,
+            telemetry,
         }
     }
 
@@ -63,7 +73,7 @@ impl Queue {
 
     async fn work(self, worker: u32, mut shutdown: watch::Receiver<bool>) {
         while !*shutdown.borrow() {
-            match self.store.claim_job(LEASE).await {
+            match self.store.claim_job(self.lease).await {
                 Ok(Some(job)) => self.run_one(worker, job, &mut shutdown).await,
                 Ok(None) => {
                     tokio::select! {
@@ -89,31 +99,33 @@ impl Queue {
                  running it); not trying again",
                 job.attempts - 1
             );
-            self.fail(&job, &msg, true).await;
+            self.fail(&job, &msg, true, Instant::now()).await;
             return;
         }
         info!(worker, session = %job.session_id, attempt = job.attempts, "job started");
+        let started = Instant::now();
         let inputs = async {
-            let body = self.store.upload(&job.session_id).await?;
+            let upload = self.store.upload(&job.session_id).await?;
             let settings = self.store.session_settings(&job.session_id).await?;
-            Ok::<_, crate::store::StoreError>((body, settings))
+            Ok::<_, crate::store::StoreError>((upload, settings))
         };
-        let (body, settings) = match inputs.await {
+        let ((body, reference), settings) = match inputs.await {
             Ok(v) => v,
             Err(e) => {
                 return self
-                    .fail(&job, &format!("reading the upload: {e}"), false)
+                    .fail(&job, &format!("reading the upload: {e}"), false, started)
                     .await;
             }
         };
-        let mut task = tokio::task::spawn_blocking(move || run::run(&body, &settings));
-        let mut beat = tokio::time::interval(HEARTBEAT);
+        let mut task =
+            tokio::task::spawn_blocking(move || run::run(&body, reference.as_deref(), &settings));
+        let mut beat = tokio::time::interval(self.lease / 3);
         beat.tick().await;
         let result = loop {
             tokio::select! {
                 r = &mut task => break r,
                 _ = beat.tick() => {
-                    if let Err(e) = self.store.heartbeat_job(&job, LEASE).await {
+                    if let Err(e) = self.store.heartbeat_job(&job, self.lease).await {
                         warn!(worker, "heartbeat failed: {e}");
                     }
                 }
@@ -135,15 +147,18 @@ impl Queue {
                     .complete_job(&job, &out.metrics, out.points, &out.footfalls)
                     .await;
                 match stored {
-                    Ok(()) => info!(worker, session = %job.session_id, "job done"),
+                    Ok(()) => {
+                        self.telemetry.job("done", started.elapsed());
+                        info!(worker, session = %job.session_id, "job done");
+                    }
                     Err(e) => {
-                        self.fail(&job, &format!("storing the results: {e}"), false)
+                        self.fail(&job, &format!("storing the results: {e}"), false, started)
                             .await
                     }
                 }
             }
-            Ok(Err(run::RunError::Bad(msg))) => self.fail(&job, &msg, true).await,
-            Ok(Err(run::RunError::Internal(msg))) => self.fail(&job, &msg, false).await,
+            Ok(Err(run::RunError::Bad(msg))) => self.fail(&job, &msg, true, started).await,
+            Ok(Err(run::RunError::Internal(msg))) => self.fail(&job, &msg, false, started).await,
             Err(join) => {
                 let msg = if join.is_panic() {
                     "internal error while processing"
@@ -151,15 +166,19 @@ impl Queue {
                     "processing was cancelled"
                 };
                 error!(worker, session = %job.session_id, "{msg}: {join}");
-                self.fail(&job, msg, false).await;
+                self.fail(&job, msg, false, started).await;
             }
         }
     }
 
-    async fn fail(&self, job: &ClaimedJob, msg: &str, permanent: bool) {
+    async fn fail(&self, job: &ClaimedJob, msg: &str, permanent: bool, started: Instant) {
         match self.store.fail_job(job, msg, permanent, &self.policy).await {
-            Ok(true) => info!(session = %job.session_id, "job failed: {msg}"),
+            Ok(true) => {
+                self.telemetry.job("failed", started.elapsed());
+                info!(session = %job.session_id, "job failed: {msg}")
+            }
             Ok(false) => {
+                self.telemetry.job("retried", started.elapsed());
                 warn!(session = %job.session_id, attempt = job.attempts, "job will be retried: {msg}")
             }
             Err(e) => error!(session = %job.session_id, "recording a failure: {e}"),

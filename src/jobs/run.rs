@@ -2,7 +2,7 @@
 //! Blocking and CPU-bound: the worker calls it on tokio's blocking pool.
 
 use crate::cli::WalkSettings;
-use crate::ingest::SampleReader;
+use crate::ingest::{SampleReader, read_reference};
 use crate::process::{self, ProcessError};
 use nav::pipeline::{Estimate, Footfall, Sink};
 
@@ -62,15 +62,34 @@ impl Sink for Collect {
     }
 }
 
-/// Process `upload` with `settings` (the session's stored settings JSON).
-pub fn run(upload: &[u8], settings: &str) -> Result<Output, RunError> {
-    let walk: WalkSettings = serde_json::from_str(settings)
+/// What a job runs with: the walk settings, and what `pednav process` takes beside them.
+/// Stored as the session's `settings` JSON (one flat object, named like the parameters).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct JobSettings {
+    #[serde(flatten)]
+    pub walk: WalkSettings,
+    /// `--fit-heading`: fit the initial heading before comparing with the reference track.
+    #[serde(default)]
+    pub fit_heading: bool,
+}
+
+/// Process `upload` with `settings` (the session's stored settings JSON), against the
+/// `reference` track if one was uploaded: what `pednav process --json [--reference R]
+/// [--fit-heading]` does with the same files.
+pub fn run(upload: &[u8], reference: Option<&[u8]>, settings: &str) -> Result<Output, RunError> {
+    let job: JobSettings = serde_json::from_str(settings)
         .map_err(|e| RunError::Internal(format!("stored settings unreadable: {e}")))?;
-    let settings = walk.to_settings(false);
+    let settings = job.walk.to_settings(job.fit_heading);
     let bad = |e: ProcessError| RunError::Bad(e.to_string());
+    let reference = match reference {
+        None => None,
+        Some(r) => Some(
+            read_reference(r).map_err(|e| RunError::Bad(format!("the reference track: {e}")))?,
+        ),
+    };
     let reader = SampleReader::new(upload, &settings.ingest).map_err(|e| bad(e.into()))?;
     let mut sink = Collect::default();
-    let summary = process::run(reader, &settings, None, &mut sink).map_err(bad)?;
+    let summary = process::run(reader, &settings, reference.as_deref(), &mut sink).map_err(bad)?;
     let json = |e: serde_json::Error| RunError::Internal(e.to_string());
     Ok(Output {
         metrics: serde_json::to_string(&summary).map_err(json)?,

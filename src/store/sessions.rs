@@ -41,10 +41,44 @@ pub struct NewSession {
     pub device: Option<String>,
     /// The processing settings as given, a JSON object.
     pub settings: String,
+    /// The settings as given (JSON object of strings), for a reprocess to start from.
+    pub params: String,
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
     pub body: Vec<u8>,
+    /// A reference track uploaded with the walk.
+    pub reference: Option<Vec<u8>>,
+    /// The `Idempotency-Key` and the hash of the request it came with.
+    pub idempotency: Option<Idempotency>,
+}
+
+/// An upload's `Idempotency-Key` (unique per owner) and a hash of everything it carried.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Idempotency {
+    pub key: String,
+    pub request_hash: String,
+}
+
+/// What [`Store::create_session`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Created {
+    /// A new session, with its upload and its job.
+    New(SessionRow),
+    /// The same `Idempotency-Key` and the same request came before: that session, as it is now.
+    Replayed(SessionRow),
+    /// The key came before with a different request (session `id`); nothing was stored.
+    KeyReused { id: String },
+}
+
+/// New settings for a session being processed again.
+#[derive(Debug, Clone)]
+pub struct Reprocess {
+    pub settings: String,
+    pub params: String,
+    pub latitude_deg: f64,
+    pub longitude_deg: f64,
+    pub height_m: f64,
 }
 
 /// A stored session, without its upload and results.
@@ -64,6 +98,10 @@ pub struct SessionRow {
     pub finished_at: Option<String>,
     /// JSON, once done.
     pub metrics: Option<String>,
+    /// Times queued: 1 for the upload, one more per reprocess.
+    pub runs: i64,
+    /// The upload's settings as given (JSON object of strings).
+    pub params: String,
 }
 
 /// Which of an owner's sessions to list.
@@ -75,45 +113,82 @@ pub struct SessionFilter {
     pub name: Option<String>,
     /// Only sessions older than this id (the previous page's last).
     pub before: Option<String>,
+    /// Only sessions created at or after this time, and before this one [Unix ms].
+    pub created_after_ms: Option<i64>,
+    pub created_before_ms: Option<i64>,
     pub limit: u32,
 }
 
 /// Time-ordered unique id: 12 hex digits of Unix milliseconds (sorts as text until the year
 /// 10889), then 64 random bits so two uploads in the same millisecond do not collide.
 fn new_id() -> Result<String> {
-    let ms = now_ms();
-    Ok(format!("{ms:012x}{}", hex(&random_bytes::<8>()?)))
+    Ok(format!(
+        "{}{}",
+        id_prefix(now_ms()),
+        hex(&random_bytes::<8>()?)
+    ))
+}
+
+/// The id prefix of time `ms`: every session created at `ms` or later has an id `>=` it, every
+/// one created before has an id `<` it. So a time range is an id range, on the primary key.
+fn id_prefix(ms: i64) -> String {
+    format!("{:012x}", ms.clamp(0, 0xffff_ffff_ffff))
 }
 
 const COLUMNS: &str = "id, name, device, settings, latitude_deg, longitude_deg, height_m, status, \
-                       error, created_at, started_at, finished_at, metrics";
+                       error, created_at, started_at, finished_at, metrics, runs, params";
 
 impl Store {
     /// Store the session, its raw upload and its job in one transaction: once this returns,
-    /// the upload survives a crash and will be processed.
-    pub async fn create_session(&self, new: NewSession) -> Result<SessionRow> {
+    /// the upload survives a crash and will be processed. With an `Idempotency-Key` seen
+    /// before, nothing is stored: the earlier session is returned, or refused if the request
+    /// differs. Two uploads racing with one key meet at the unique index; the loser replays.
+    pub async fn create_session(&self, new: NewSession) -> Result<Created> {
+        if let Some(i) = &new.idempotency
+            && let Some(earlier) = self.idempotent(new.owner_key_id, i).await?
+        {
+            return Ok(earlier);
+        }
         let id = new_id()?;
         let now = now_ms();
         let mut tx = self.pool.begin().await?;
-        sqlx::query(
-            "INSERT INTO sessions (id, owner_key_id, name, device, settings, latitude_deg, \
-             longitude_deg, height_m, status, created_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
+        let (key, hash) = match &new.idempotency {
+            Some(i) => (Some(i.key.clone()), Some(i.request_hash.clone())),
+            None => (None, None),
+        };
+        let inserted = sqlx::query(
+            "INSERT INTO sessions (id, owner_key_id, name, device, settings, params, \
+             latitude_deg, longitude_deg, height_m, status, created_at, idempotency_key, \
+             request_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?)",
         )
         .bind(id.clone())
         .bind(new.owner_key_id)
         .bind(new.name)
         .bind(new.device)
         .bind(new.settings)
+        .bind(new.params)
         .bind(new.latitude_deg)
         .bind(new.longitude_deg)
         .bind(new.height_m)
         .bind(rfc3339(now))
+        .bind(key)
+        .bind(hash)
         .execute(&mut *tx)
-        .await?;
-        sqlx::query("INSERT INTO uploads (session_id, body) VALUES (?, ?)")
+        .await;
+        if let Err(e) = inserted {
+            drop(tx);
+            return match (StoreError::from(e), &new.idempotency) {
+                (StoreError::Conflict(_), Some(i)) => self
+                    .idempotent(new.owner_key_id, i)
+                    .await?
+                    .ok_or_else(|| StoreError::Other("idempotency key conflict vanished".into())),
+                (e, _) => Err(e),
+            };
+        }
+        sqlx::query("INSERT INTO uploads (session_id, body, reference) VALUES (?, ?, ?)")
             .bind(id.clone())
             .bind(new.body)
+            .bind(new.reference)
             .execute(&mut *tx)
             .await?;
         sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?)")
@@ -122,7 +197,87 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
-        self.session_by_id(&id).await
+        Ok(Created::New(self.session_by_id(&id).await?))
+    }
+
+    /// The session an earlier upload with this idempotency key made, if any.
+    async fn idempotent(&self, owner: i64, i: &Idempotency) -> Result<Option<Created>> {
+        let earlier: Option<(String, Option<String>)> = sqlx::query_as(
+            "SELECT id, request_hash FROM sessions WHERE owner_key_id = ? AND idempotency_key = ?",
+        )
+        .bind(owner)
+        .bind(i.key.clone())
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(match earlier {
+            None => None,
+            Some((id, hash)) if hash.as_deref() == Some(i.request_hash.as_str()) => {
+                Some(Created::Replayed(self.session_by_id(&id).await?))
+            }
+            Some((id, _)) => Some(Created::KeyReused { id }),
+        })
+    }
+
+    /// Queue `owner`'s session `id` again with new settings: its results go, its job starts
+    /// over with no attempts used. A session being processed is refused with `Conflict`, as
+    /// delete is; one that is still queued just takes the new settings.
+    pub async fn reprocess(&self, owner: i64, id: &str, new: Reprocess) -> Result<SessionRow> {
+        let now = now_ms();
+        let mut tx = self.pool.begin().await?;
+        let updated = sqlx::query(
+            "UPDATE sessions SET settings = ?, params = ?, latitude_deg = ?, longitude_deg = ?, \
+             height_m = ?, status = 'queued', error = NULL, metrics = NULL, started_at = NULL, \
+             finished_at = NULL, runs = runs + 1 \
+             WHERE id = ? AND owner_key_id = ? AND status <> 'running'",
+        )
+        .bind(new.settings)
+        .bind(new.params)
+        .bind(new.latitude_deg)
+        .bind(new.longitude_deg)
+        .bind(new.height_m)
+        .bind(id.to_string())
+        .bind(owner)
+        .execute(&mut *tx)
+        .await?;
+        if updated.rows_affected() == 0 {
+            drop(tx);
+            self.session(owner, id).await?;
+            return Err(StoreError::Conflict(format!(
+                "session {id} is being processed; reprocess it once its status is done or failed"
+            )));
+        }
+        sqlx::query("DELETE FROM results WHERE session_id = ?")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query(
+            "UPDATE jobs SET state = 'queued', attempts = 0, run_after = ?, lease_until = NULL, \
+             last_error = NULL WHERE session_id = ?",
+        )
+        .bind(now)
+        .bind(id.to_string())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        self.session_by_id(id).await
+    }
+
+    /// Jobs by state, for `/metrics`: every state, zero included.
+    pub async fn job_counts(&self) -> Result<Vec<(Status, i64)>> {
+        let rows: Vec<(String, i64)> =
+            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+                .fetch_all(&self.pool)
+                .await?;
+        Ok(Status::ALL
+            .into_iter()
+            .map(|st| {
+                let n = rows
+                    .iter()
+                    .find(|(s, _)| s == st.as_str())
+                    .map_or(0, |(_, n)| *n);
+                (st, n)
+            })
+            .collect())
     }
 
     async fn session_by_id(&self, id: &str) -> Result<SessionRow> {
@@ -151,6 +306,7 @@ impl Store {
             "SELECT {COLUMNS} FROM sessions WHERE owner_key_id = ? \
              AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR id < ?3) \
              AND (?5 IS NULL OR device = ?5) AND (?6 IS NULL OR name = ?6) \
+             AND (?7 IS NULL OR id >= ?7) AND (?8 IS NULL OR id < ?8) \
              ORDER BY id DESC LIMIT ?4"
         )))
         .bind(owner)
@@ -159,6 +315,8 @@ impl Store {
         .bind(i64::from(filter.limit))
         .bind(filter.device.clone())
         .bind(filter.name.clone())
+        .bind(filter.created_after_ms.map(id_prefix))
+        .bind(filter.created_before_ms.map(id_prefix))
         .fetch_all(&self.pool)
         .await?)
     }
@@ -173,14 +331,26 @@ impl Store {
         )
     }
 
-    /// The raw upload of session `id` (for the worker: no owner check).
-    pub async fn upload(&self, id: &str) -> Result<Vec<u8>> {
+    /// The raw upload of session `id` and its reference track (for the worker: no owner
+    /// check).
+    pub async fn upload(&self, id: &str) -> Result<(Vec<u8>, Option<Vec<u8>>)> {
         Ok(
-            sqlx::query_scalar("SELECT body FROM uploads WHERE session_id = ?")
+            sqlx::query_as("SELECT body, reference FROM uploads WHERE session_id = ?")
                 .bind(id.to_string())
                 .fetch_one(&self.pool)
                 .await?,
         )
+    }
+
+    /// Was a reference track uploaded with session `id`?
+    pub async fn has_reference(&self, id: &str) -> Result<bool> {
+        let n: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM uploads WHERE session_id = ? AND reference IS NOT NULL",
+        )
+        .bind(id.to_string())
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(n > 0)
     }
 
     /// The raw upload of `owner`'s session `id`, byte for byte.

@@ -191,3 +191,35 @@ pub async fn problem(resp: Response, status: StatusCode) -> Value {
 pub fn short_walk() -> Vec<u8> {
     std::fs::read(SHORT_WALK).expect("read the x-io walk")
 }
+
+/// `pednav process FILE ARGS --json`, parsed.
+pub fn cli_json(file: &str, args: &[&str]) -> Value {
+    let out = Command::new(BIN)
+        .arg("process")
+        .arg(file)
+        .args(args)
+        .arg("--json")
+        .output()
+        .expect("run pednav process");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("CLI JSON")
+}
+
+/// The `Location` of a 202 and its session id.
+pub async fn accepted(resp: Response) -> (String, Value) {
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    let location = resp
+        .headers()
+        .get("location")
+        .and_then(|v| v.to_str().ok())
+        .expect("Location header")
+        .to_string();
+    let body: Value = resp.json().await.expect("session JSON");
+    let id = body["id"].as_str().expect("id").to_string();
+    assert_eq!(location, format!("/v1/sessions/{id}"));
+    (id, body)
+}

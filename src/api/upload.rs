@@ -1,0 +1,425 @@
+//! What an upload carries, read from either form `POST /v1/sessions` takes: the walk file as
+//! the body with the settings as query parameters, or `multipart/form-data` with a `metadata`
+//! part (JSON of the same fields), the `imu` part and an optional `reference` track. Both end
+//! in one [`Upload`], checked the same way.
+
+use super::error::{ApiError, ApiResult};
+use crate::cli::WalkSettings;
+use crate::ingest::{IngestOptions, SampleReader, read_reference};
+use crate::jobs::run::JobSettings;
+use crate::store::hex;
+use axum::body::Body;
+use axum::extract::Multipart;
+use axum::extract::multipart::MultipartError;
+use axum::http::{HeaderMap, StatusCode, header};
+use serde_json::Value;
+use sha2::{Digest, Sha256};
+use std::collections::BTreeMap;
+
+/// Fields of an upload beside the walk settings: where the walk starts in longitude (the
+/// settings hold latitude and height), the reference comparison, and the labels.
+const EXTRA: [&str; 4] = ["longitude_deg", "fit_heading", "name", "device"];
+/// Labels, not processing settings: a reprocess keeps them.
+const LABELS: [&str; 2] = ["name", "device"];
+/// Longest `name` or `device` accepted.
+const MAX_LABEL_CHARS: usize = 200;
+/// Longest `Idempotency-Key` accepted.
+const MAX_IDEMPOTENCY_KEY: usize = 255;
+
+/// The body forms of a raw upload; `multipart/form-data` is the other form.
+const RAW_TYPES: [&str; 4] = ["application/octet-stream", "text/csv", "text/plain", ""];
+const MULTIPART: &str = "multipart/form-data";
+
+/// Where a setting came from, for error messages.
+#[derive(Debug, Clone, Copy)]
+pub enum Source {
+    Query,
+    Metadata,
+    Reprocess,
+}
+
+impl Source {
+    fn name(self) -> &'static str {
+        match self {
+            Source::Query => "query parameter",
+            Source::Metadata => "metadata field",
+            Source::Reprocess => "reprocess field",
+        }
+    }
+}
+
+/// Settings parsed and checked.
+#[derive(Debug, Clone)]
+pub struct Parsed {
+    pub job: JobSettings,
+    pub longitude_deg: f64,
+    pub name: Option<String>,
+    pub device: Option<String>,
+    /// Everything given, as given (labels included), for a reprocess to start from.
+    pub params: BTreeMap<String, String>,
+}
+
+/// Parse the settings `params` (name, value as the query spells it).
+pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiResult<Parsed> {
+    let what = from.name();
+    let known = WalkSettings::param_names();
+    if let Some(k) = params
+        .keys()
+        .find(|k| !known.contains(k) && !EXTRA.contains(&k.as_str()))
+    {
+        return Err(ApiError::bad_request(format!(
+            "{what} {k}: unknown; accepted: {}, {}",
+            known.join(", "),
+            EXTRA.join(", ")
+        )));
+    }
+    let walk = WalkSettings::from_params(
+        params
+            .iter()
+            .filter(|(k, _)| !EXTRA.contains(&k.as_str()))
+            .map(|(k, v)| (k.as_str(), v.as_str())),
+    )
+    .map_err(|e| ApiError::bad_request(format!("{what} {}: {}", e.name, e.message)))?;
+    let longitude_deg = match params.get("longitude_deg") {
+        None => 0.0,
+        Some(v) => v
+            .parse::<f64>()
+            .ok()
+            .filter(|x| (-180.0..=180.0).contains(x))
+            .ok_or_else(|| {
+                ApiError::bad_request(format!(
+                    "{what} longitude_deg: expected degrees in [-180, 180], got {v:?}"
+                ))
+            })?,
+    };
+    let fit_heading = match params.get("fit_heading").map(String::as_str) {
+        None | Some("false" | "0") => false,
+        Some("true" | "1") => true,
+        Some(v) => {
+            return Err(ApiError::bad_request(format!(
+                "{what} fit_heading: expected true or false, got {v:?}"
+            )));
+        }
+    };
+    let label = |name: &str| -> ApiResult<Option<String>> {
+        match params.get(name) {
+            Some(v) if v.chars().count() > MAX_LABEL_CHARS => Err(ApiError::bad_request(format!(
+                "{what} {name}: longer than {MAX_LABEL_CHARS} characters"
+            ))),
+            v => Ok(v.cloned()),
+        }
+    };
+    let job = JobSettings { walk, fit_heading };
+    job.walk
+        .to_settings(fit_heading)
+        .nav
+        .validate()
+        .map_err(|e| ApiError::bad_request(format!("settings: {e}")))?;
+    Ok(Parsed {
+        job,
+        longitude_deg,
+        name: label("name")?,
+        device: label("device")?,
+        params: params.clone(),
+    })
+}
+
+/// The settings of a reprocess: the stored `params` with `changes` laid over them (a `null`
+/// removes a setting, so it takes its default). Labels cannot change here.
+pub fn reprocess_settings(
+    stored: &str,
+    changes: &serde_json::Map<String, Value>,
+) -> ApiResult<Parsed> {
+    let mut params: BTreeMap<String, String> =
+        serde_json::from_str(stored).map_err(ApiError::internal)?;
+    for (k, v) in changes {
+        if LABELS.contains(&k.as_str()) {
+            return Err(ApiError::bad_request(format!(
+                "reprocess field {k}: a label, not a setting; reprocessing keeps it"
+            )));
+        }
+        match json_param(Source::Reprocess, k, v)? {
+            Some(v) => params.insert(k.clone(), v),
+            None => params.remove(k),
+        };
+    }
+    parse_settings(&params, Source::Reprocess)
+}
+
+/// A JSON value as the query would spell it: strings as they are, numbers and booleans
+/// written out, `null` for "not given".
+fn json_param(from: Source, name: &str, v: &Value) -> ApiResult<Option<String>> {
+    match v {
+        Value::Null => Ok(None),
+        Value::String(s) => Ok(Some(s.clone())),
+        Value::Bool(b) => Ok(Some(b.to_string())),
+        Value::Number(n) => Ok(Some(n.to_string())),
+        _ => Err(ApiError::bad_request(format!(
+            "{} {name}: expected a string, number or boolean",
+            from.name()
+        ))),
+    }
+}
+
+/// A JSON object of settings, as the `metadata` part and the reprocess body hold.
+pub fn settings_object(from: Source, bytes: &[u8]) -> ApiResult<serde_json::Map<String, Value>> {
+    let what = match from {
+        Source::Metadata => "the metadata part",
+        _ => "the body",
+    };
+    match serde_json::from_slice::<Value>(bytes) {
+        Ok(Value::Object(m)) => Ok(m),
+        Ok(_) => Err(ApiError::bad_request(format!(
+            "{what} must be a JSON object of settings, e.g. {{\"rotation\": \"auto\"}}"
+        ))),
+        Err(e) => Err(ApiError::bad_request(format!(
+            "{what} is not JSON: {e} (line {}, column {})",
+            e.line(),
+            e.column()
+        ))),
+    }
+}
+
+/// A whole upload, read and checked, ready to store.
+#[derive(Debug)]
+pub struct Upload {
+    pub settings: Parsed,
+    pub body: Vec<u8>,
+    pub reference: Option<Vec<u8>>,
+}
+
+impl Upload {
+    /// SHA-256 of everything that decides the session: the settings as given, the walk and
+    /// the reference. Two requests with one `Idempotency-Key` must agree on it.
+    pub fn request_hash(&self) -> String {
+        let mut h = Sha256::new();
+        let params = serde_json::to_vec(&self.settings.params).unwrap_or_default();
+        for part in [&params[..], &self.body[..]] {
+            h.update((part.len() as u64).to_le_bytes());
+            h.update(part);
+        }
+        match &self.reference {
+            None => h.update([0]),
+            Some(r) => {
+                h.update([1]);
+                h.update((r.len() as u64).to_le_bytes());
+                h.update(r);
+            }
+        }
+        hex(&h.finalize())
+    }
+}
+
+/// The `Idempotency-Key` header, if sent: 1 to 255 visible ASCII characters.
+pub fn idempotency_key(headers: &HeaderMap) -> ApiResult<Option<String>> {
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::bad_request(format!(
+            "the Idempotency-Key header must be 1 to {MAX_IDEMPOTENCY_KEY} visible ASCII \
+             characters (a UUID, say)"
+        ))
+    };
+    let s = v.to_str().map_err(|_| bad())?.trim();
+    if s.is_empty() || s.len() > MAX_IDEMPOTENCY_KEY || !s.bytes().all(|b| b.is_ascii_graphic()) {
+        return Err(bad());
+    }
+    Ok(Some(s.to_string()))
+}
+
+/// The media type's essence, lower case: `multipart/form-data` of
+/// `multipart/form-data; boundary=x`.
+fn essence(headers: &HeaderMap) -> (String, String) {
+    let given = headers
+        .get(header::CONTENT_TYPE)
+        .map(|v| v.to_str().unwrap_or("?"))
+        .unwrap_or("")
+        .to_string();
+    let e = given
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    (given, e)
+}
+
+/// Is the body `multipart/form-data`? Refuses any media type neither form takes (415).
+pub fn is_multipart(headers: &HeaderMap) -> ApiResult<bool> {
+    let (given, e) = essence(headers);
+    if e == MULTIPART {
+        return Ok(true);
+    }
+    if RAW_TYPES.contains(&e.as_str()) {
+        return Ok(false);
+    }
+    Err(ApiError::new(
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        format!(
+            "Content-Type {given:?} is not accepted: send the walk file itself as the body \
+             (application/octet-stream, text/csv or text/plain) with the settings as query \
+             parameters, or multipart/form-data with parts metadata, imu and reference"
+        ),
+    ))
+}
+
+pub fn too_large(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        format!(
+            "the upload is larger than this server's limit of {limit} bytes (serve \
+             --max-upload-mib)"
+        ),
+    )
+}
+
+/// Read the body, refusing one over the limit. A declared `Content-Length` over it is
+/// refused before a byte is read, so a client that sent `Expect: 100-continue` (curl does
+/// for large files) hears 413 without sending the file.
+pub async fn read_body(headers: &HeaderMap, body: Body, limit: usize) -> ApiResult<Vec<u8>> {
+    check_declared_length(headers, limit)?;
+    match axum::body::to_bytes(body, limit).await {
+        Ok(b) => Ok(b.to_vec()),
+        Err(e) => {
+            // `to_bytes` reports the limit as a `LengthLimitError` in the source chain.
+            let mut source: Option<&(dyn std::error::Error + 'static)> = Some(&e);
+            while let Some(err) = source {
+                if err.is::<http_body_util::LengthLimitError>() {
+                    return Err(too_large(limit).closing());
+                }
+                source = err.source();
+            }
+            Err(ApiError::bad_request(format!(
+                "the body could not be read: {e}"
+            )))
+        }
+    }
+}
+
+fn check_declared_length(headers: &HeaderMap, limit: usize) -> ApiResult<()> {
+    let declared = headers
+        .get(header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > limit as u64) {
+        return Err(too_large(limit).closing());
+    }
+    Ok(())
+}
+
+fn multipart_error(e: MultipartError, limit: usize) -> ApiError {
+    if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        return too_large(limit);
+    }
+    ApiError::bad_request(format!(
+        "the multipart body cannot be read: {}",
+        e.body_text()
+    ))
+}
+
+/// Read a `multipart/form-data` upload: parts `metadata` (optional JSON object of settings),
+/// `imu` (the walk file) and `reference` (optional track), each at most once, in any order.
+pub async fn read_multipart(mut form: Multipart, limit: usize) -> ApiResult<Upload> {
+    let (mut metadata, mut imu, mut reference) = (None, None, None);
+    while let Some(field) = form
+        .next_field()
+        .await
+        .map_err(|e| multipart_error(e, limit))?
+    {
+        let name = field.name().unwrap_or("").to_string();
+        let slot = match name.as_str() {
+            "metadata" => &mut metadata,
+            "imu" => &mut imu,
+            "reference" => &mut reference,
+            "" => {
+                return Err(ApiError::bad_request(
+                    "a multipart part has no name; the parts are metadata, imu and reference",
+                ));
+            }
+            other => {
+                return Err(ApiError::bad_request(format!(
+                    "multipart part {other:?}: unknown; the parts are metadata, imu and \
+                     reference"
+                )));
+            }
+        };
+        if slot.is_some() {
+            return Err(ApiError::bad_request(format!(
+                "multipart part {name:?}: given twice"
+            )));
+        }
+        let bytes = field.bytes().await.map_err(|e| multipart_error(e, limit))?;
+        *slot = Some(bytes.to_vec());
+    }
+    let Some(body) = imu else {
+        return Err(ApiError::bad_request(
+            "the multipart body has no imu part: it carries the walk file",
+        ));
+    };
+    let mut params = BTreeMap::new();
+    if let Some(m) = metadata {
+        for (k, v) in settings_object(Source::Metadata, &m)? {
+            if let Some(v) = json_param(Source::Metadata, &k, &v)? {
+                params.insert(k, v);
+            }
+        }
+    }
+    let settings = parse_settings(&params, Source::Metadata)?;
+    Ok(Upload {
+        settings,
+        body,
+        reference,
+    })
+}
+
+/// Query parameters as settings, each name at most once.
+pub fn query_params(pairs: Vec<(String, String)>) -> ApiResult<BTreeMap<String, String>> {
+    let mut params = BTreeMap::new();
+    for (k, v) in pairs {
+        if params.contains_key(&k) {
+            return Err(ApiError::bad_request(format!(
+                "query parameter {k}: given twice"
+            )));
+        }
+        params.insert(k, v);
+    }
+    Ok(params)
+}
+
+/// Refuse now what the job would refuse at its first line: a walk of no known layout, or a
+/// reference track that cannot be read. A bad line further into the walk fails the job,
+/// naming the line; the reference is small and read whole.
+pub fn check_files(upload: &Upload) -> ApiResult<()> {
+    let opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
+    if let Err(e) = SampleReader::new(&upload.body[..], &opts) {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            format!("the walk file cannot be read: {e}"),
+        ));
+    }
+    if let Some(r) = &upload.reference {
+        match read_reference(&r[..]) {
+            Ok(points) if points.is_empty() => {
+                return Err(ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    "the reference track has no points",
+                ));
+            }
+            Ok(_) => {}
+            Err(e) => {
+                return Err(ApiError::new(
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                    format!("the reference track cannot be read: {e}"),
+                ));
+            }
+        }
+    }
+    if upload.settings.job.fit_heading && upload.reference.is_none() {
+        return Err(ApiError::bad_request(
+            "fit_heading needs a reference track to fit against: send it as the reference part \
+             of a multipart upload",
+        ));
+    }
+    Ok(())
+}

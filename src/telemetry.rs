@@ -1,0 +1,152 @@
+//! What `GET /metrics` shows, in the OpenMetrics text format that Prometheus scrapes: requests
+//! by route and status with their durations, job durations by outcome, and the queue's depth
+//! by state (read from the database at each scrape, so it is right across restarts and
+//! across several servers on one database).
+
+use crate::store::{Store, StoreError};
+use prometheus_client::encoding::EncodeLabelSet;
+use prometheus_client::encoding::text::encode;
+use prometheus_client::metrics::counter::Counter;
+use prometheus_client::metrics::family::Family;
+use prometheus_client::metrics::gauge::Gauge;
+use prometheus_client::metrics::histogram::{Histogram, exponential_buckets};
+use prometheus_client::registry::Registry;
+use std::time::Duration;
+
+/// The media type of the exposition (OpenMetrics 1.0, which Prometheus negotiates and reads).
+pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RequestLabels {
+    method: String,
+    /// The route pattern (`/v1/sessions/{id}`), not the path, so ids do not explode the
+    /// label set; `unmatched` for a path no route serves.
+    route: String,
+    status: u16,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct RouteLabels {
+    method: String,
+    route: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct OutcomeLabels {
+    /// `done`, `failed` (for good) or `retried`.
+    outcome: String,
+}
+
+#[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
+struct StateLabels {
+    state: String,
+}
+
+/// 0.5 ms to about 8 s: a trajectory GET to a large upload.
+fn request_histogram() -> Histogram {
+    Histogram::new(exponential_buckets(0.0005, 2.0, 15))
+}
+
+/// 10 ms to about 3 min: the x-io walk to an hour-long one.
+fn job_histogram() -> Histogram {
+    Histogram::new(exponential_buckets(0.01, 2.0, 15))
+}
+
+/// The service's metrics; one per server, shared by the API and the workers.
+#[derive(Debug)]
+pub struct Telemetry {
+    registry: Registry,
+    requests: Family<RequestLabels, Counter>,
+    request_seconds: Family<RouteLabels, Histogram, fn() -> Histogram>,
+    job_seconds: Family<OutcomeLabels, Histogram, fn() -> Histogram>,
+    queue: Family<StateLabels, Gauge>,
+}
+
+impl Default for Telemetry {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Telemetry {
+    pub fn new() -> Self {
+        let mut registry = Registry::with_prefix("pednav");
+        let requests = Family::<RequestLabels, Counter>::default();
+        registry.register(
+            "http_requests",
+            "HTTP requests answered, by method, route and status",
+            requests.clone(),
+        );
+        let request_seconds =
+            Family::<RouteLabels, Histogram, fn() -> Histogram>::new_with_constructor(
+                request_histogram,
+            );
+        registry.register(
+            "http_request_duration_seconds",
+            "Time to answer an HTTP request (headers sent), by method and route",
+            request_seconds.clone(),
+        );
+        let job_seconds =
+            Family::<OutcomeLabels, Histogram, fn() -> Histogram>::new_with_constructor(
+                job_histogram,
+            );
+        registry.register(
+            "job_duration_seconds",
+            "Time one job attempt took, from claim to stored result, by outcome",
+            job_seconds.clone(),
+        );
+        let queue = Family::<StateLabels, Gauge>::default();
+        registry.register(
+            "queue_jobs",
+            "Jobs in the queue by state (queued, running, done, failed)",
+            queue.clone(),
+        );
+        Self {
+            registry,
+            requests,
+            request_seconds,
+            job_seconds,
+            queue,
+        }
+    }
+
+    /// Count one answered request.
+    pub fn request(&self, method: &str, route: &str, status: u16, took: Duration) {
+        self.requests
+            .get_or_create(&RequestLabels {
+                method: method.to_string(),
+                route: route.to_string(),
+                status,
+            })
+            .inc();
+        self.request_seconds
+            .get_or_create(&RouteLabels {
+                method: method.to_string(),
+                route: route.to_string(),
+            })
+            .observe(took.as_secs_f64());
+    }
+
+    /// Record one job attempt: `done`, `failed` or `retried`.
+    pub fn job(&self, outcome: &str, took: Duration) {
+        self.job_seconds
+            .get_or_create(&OutcomeLabels {
+                outcome: outcome.to_string(),
+            })
+            .observe(took.as_secs_f64());
+    }
+
+    /// The exposition, with the queue depth read from `store` now.
+    pub async fn render(&self, store: &Store) -> Result<String, StoreError> {
+        for (state, n) in store.job_counts().await? {
+            self.queue
+                .get_or_create(&StateLabels {
+                    state: state.as_str().to_string(),
+                })
+                .set(n);
+        }
+        let mut out = String::new();
+        encode(&mut out, &self.registry).map_err(|e| StoreError::Other(e.to_string().into()))?;
+        Ok(out)
+    }
+}
