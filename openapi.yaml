@@ -17,6 +17,7 @@ security:
 paths:
   /healthz:
     get:
+      operationId: healthz
       summary: The server is up and its database answers.
       security: []
       responses:
@@ -32,6 +33,7 @@ paths:
         "503": { $ref: "#/components/responses/Problem" }
   /metrics:
     get:
+      operationId: metrics
       summary: Metrics in the OpenMetrics text format, for Prometheus to scrape.
       description: |
         `pednav_http_requests_total` by method, route and status;
@@ -49,6 +51,7 @@ paths:
         "500": { $ref: "#/components/responses/Problem" }
   /v1/sessions:
     post:
+      operationId: createSession
       summary: Upload a walk.
       description: |
         Two forms. Either the body is the walk file itself, in any format `pednav process`
@@ -56,7 +59,9 @@ paths:
         `_`; a switch takes `true` or `false`). Or the body is `multipart/form-data` with
         the parts `metadata` (a JSON object of the same settings; optional), `imu` (the walk
         file) and `reference` (optional: a CSV track `t,north,east[,down]` that the metrics
-        compare against, as `pednav process --reference` does); the query is then empty.
+        compare against, as `pednav process --reference` does); settings may then come in
+        the query too (where both give one, the metadata's wins), and `fit_heading` only in
+        the metadata.
         The header of the walk and the whole reference are checked at once (422); a bad line
         further into the walk fails the session, and its `error` names the line. The upload
         is stored before the answer. With an `Idempotency-Key`, a retry of the same upload
@@ -75,13 +80,19 @@ paths:
         - name: rotation
           in: query
           schema: { enum: [none, auto, continuous, back-and-forth], default: auto }
-        - { name: rotation_rate_deg_s, in: query, schema: { type: number, default: 6 } }
-        - { name: rotation_span_deg, in: query, schema: { type: number, default: 360 } }
+        - name: rotation_rate_deg_s
+          in: query
+          description: Used by `continuous` and `back-and-forth`; below 10 rad/s.
+          schema: { type: number, minimum: 0.001, exclusiveMaximum: 572.95, default: 6 }
+        - name: rotation_span_deg
+          in: query
+          description: Used by `back-and-forth`.
+          schema: { type: number, minimum: 0.001, maximum: 720, default: 360 }
         - { name: heading_deg, in: query, schema: { type: number, default: 0 } }
         - name: latitude_deg
           in: query
           description: Latitude of the start, for gravity, Earth rate and GeoJSON.
-          schema: { type: number, default: 45 }
+          schema: { type: number, minimum: -90, maximum: 90, default: 45 }
         - name: longitude_deg
           in: query
           description: Longitude of the start, for GeoJSON.
@@ -89,22 +100,23 @@ paths:
         - name: height_m
           in: query
           description: Ellipsoidal height of the start, for gravity and GeoJSON.
-          schema: { type: number, default: 0 }
+          schema: { type: number, exclusiveMinimum: -100000, exclusiveMaximum: 100000, default: 0 }
         - { name: no_earth_rate, in: query, schema: { type: boolean, default: false } }
         - { name: detector, in: query, schema: { enum: [shoe, ared, mv, mag], default: shoe } }
-        - { name: detector_threshold, in: query, schema: { type: number } }
-        - { name: detector_full_weight_below, in: query, schema: { type: number } }
-        - { name: detector_window_s, in: query, schema: { type: number } }
+        - { name: detector_threshold, in: query, schema: { type: number, exclusiveMinimum: 0 } }
+        - name: detector_full_weight_below
+          in: query
+          schema: { type: number, exclusiveMinimum: 0 }
+        - name: detector_window_s
+          in: query
+          schema: { type: number, exclusiveMinimum: 0, maximum: 1 }
         - { name: no_smoothing, in: query, schema: { type: boolean, default: false } }
         - name: gyro_bias_start
           in: query
           schema: { enum: [standstill, zero], default: standstill }
-        - { name: gyro_bias_sigma_deg_s, in: query, schema: { type: number } }
-        - name: fit_heading
+        - name: gyro_bias_sigma_deg_s
           in: query
-          description: Fit the initial heading before comparing with the reference track
-            (multipart uploads only, as only they carry one).
-          schema: { type: boolean, default: false }
+          schema: { type: number, minimum: 0 }
         - { name: name, in: query, schema: { type: string, maxLength: 200 } }
         - { name: device, in: query, schema: { type: string, maxLength: 200 } }
       requestBody:
@@ -114,12 +126,17 @@ paths:
             schema: { type: string, contentMediaType: application/octet-stream }
           text/csv:
             schema: { type: string }
+            example: |
+              t,ax,ay,az,gx,gy,gz
+              0.000,0.0,0.0,-9.81,0.0,0.0,0.0
+              0.005,0.0,0.0,-9.81,0.0,0.0,0.0
           text/plain:
             schema: { type: string }
           multipart/form-data:
             schema:
               type: object
               required: [imu]
+              additionalProperties: false
               properties:
                 metadata: { $ref: "#/components/schemas/Settings" }
                 imu: { type: string, contentMediaType: application/octet-stream }
@@ -147,6 +164,7 @@ paths:
         "415": { $ref: "#/components/responses/Problem" }
         "422": { $ref: "#/components/responses/Problem" }
     get:
+      operationId: listSessions
       summary: The caller's sessions, newest first.
       parameters:
         - name: status
@@ -192,6 +210,7 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}:
     get:
+      operationId: getSession
       summary: One session, its settings, status, timings and metrics.
       parameters:
         - { $ref: "#/components/parameters/id" }
@@ -204,6 +223,7 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
     delete:
+      operationId: deleteSession
       summary: Delete a session and everything stored for it (upload, results, job).
       parameters:
         - { $ref: "#/components/parameters/id" }
@@ -219,6 +239,7 @@ paths:
               schema: { $ref: "#/components/schemas/Problem" }
   /v1/sessions/{id}/raw:
     get:
+      operationId: getRaw
       summary: The upload, byte for byte.
       parameters:
         - { $ref: "#/components/parameters/id" }
@@ -232,11 +253,12 @@ paths:
         "404": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}/reprocess:
     post:
+      operationId: reprocessSession
       summary: Run the stored upload again, with new settings.
       description: |
         The body, if any, is a JSON object of settings laid over the session's own (the
         upload's query or metadata): a field given replaces it, `null` takes it back to its
-        default, the rest stay. `name` and `device` are labels and stay. The session's
+        default, the rest stay; `name` and `device` may change too. The session's
         results and metrics go, it is `queued` again and `runs` counts one more. A session
         being processed answers 409.
       parameters:
@@ -264,6 +286,7 @@ paths:
         "415": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}/trajectory:
     get:
+      operationId: getTrajectory
       summary: The track of a done session, as JSON points (GeoJSON for that Accept).
       parameters:
         - { $ref: "#/components/parameters/id" }
@@ -290,6 +313,7 @@ paths:
         "409": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}/trajectory.geojson:
     get:
+      operationId: getGeojson
       summary: The track of a done session as an RFC 7946 FeatureCollection.
       description: |
         The path as a LineString, then one Point per footfall; positions are
@@ -322,7 +346,7 @@ components:
     every:
       name: every
       in: query
-      schema: { type: integer, minimum: 1, default: 1 }
+      schema: { type: integer, minimum: 1, maximum: 1000000000, default: 1 }
     format:
       name: format
       in: query
@@ -373,10 +397,32 @@ components:
     Settings:
       type: object
       description: |
-        The upload's settings as JSON, named like its query parameters. A value is a string,
-        number or boolean as the query would spell it; `null` is "not given".
-      additionalProperties:
-        type: [string, number, boolean, "null"]
+        The upload's settings as JSON, named like its query parameters, and `fit_heading`
+        (fit the initial heading before comparing with the reference track, as `pednav
+        process --fit-heading`; it needs the `reference` part). `null` is "not given".
+      additionalProperties: false
+      properties:
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, null] }
+        accel_unit: { enum: [mps2, g, null] }
+        gyro_unit: { enum: [rad, deg, null] }
+        rotation: { enum: [none, auto, continuous, back-and-forth, null] }
+        rotation_rate_deg_s: { type: [number, "null"], minimum: 0.001, exclusiveMaximum: 572.95 }
+        rotation_span_deg: { type: [number, "null"], minimum: 0.001, maximum: 720 }
+        heading_deg: { type: [number, "null"] }
+        latitude_deg: { type: [number, "null"], minimum: -90, maximum: 90 }
+        longitude_deg: { type: [number, "null"], minimum: -180, maximum: 180 }
+        height_m: { type: [number, "null"], exclusiveMinimum: -100000, exclusiveMaximum: 100000 }
+        no_earth_rate: { type: [boolean, "null"] }
+        detector: { enum: [shoe, ared, mv, mag, null] }
+        detector_threshold: { type: [number, "null"], exclusiveMinimum: 0 }
+        detector_full_weight_below: { type: [number, "null"], exclusiveMinimum: 0 }
+        detector_window_s: { type: [number, "null"], exclusiveMinimum: 0, maximum: 1 }
+        no_smoothing: { type: [boolean, "null"] }
+        gyro_bias_start: { enum: [standstill, zero, null] }
+        gyro_bias_sigma_deg_s: { type: [number, "null"], minimum: 0 }
+        fit_heading: { type: [boolean, "null"] }
+        name: { type: [string, "null"], maxLength: 200 }
+        device: { type: [string, "null"], maxLength: 200 }
     Point:
       type: object
       required: [t, north, east, down, lat, lon, height]

@@ -53,13 +53,12 @@ async fn post_form(server: &Server, key: &str, query: &str, f: Form) -> reqwest:
 async fn multipart_with_a_reference_gives_the_clis_metrics_against_it() {
     let server = Server::start().await;
     let key = server.key("alice");
-    let metadata = json!({
-        "fit_heading": true, "latitude_deg": 40.0, "name": "vicon trial", "device": "vn100"
-    });
+    // Settings in the metadata part, and in the query beside it: the metadata's name wins.
+    let metadata = json!({"fit_heading": true, "name": "vicon trial", "device": "vn100"});
     let resp = post_form(
         &server,
         &key,
-        "",
+        "?latitude_deg=40&name=overridden",
         form(Some(metadata), Some(read(PYSHOE)), Some(read(PYSHOE_VICON))),
     )
     .await;
@@ -127,10 +126,10 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
             "\"imu\": given twice",
         ),
         (
-            "?rotation=none",
-            form(None, Some(short_walk()), None),
+            "?fit_heading=true",
+            form(None, Some(short_walk()), Some(read(PYSHOE_VICON))),
             StatusCode::BAD_REQUEST,
-            "metadata part, not the query",
+            "give it in the metadata part",
         ),
         (
             "",
@@ -154,7 +153,7 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
                 None,
             ),
             StatusCode::BAD_REQUEST,
-            "metadata field rotation",
+            "setting rotation",
         ),
         (
             "",
@@ -164,18 +163,18 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
                 None,
             ),
             StatusCode::BAD_REQUEST,
-            "metadata field rotation: expected a string, number or boolean",
+            "setting rotation: expected a string",
         ),
         (
             "",
             form(Some(json!({"colour": "red"})), Some(short_walk()), None),
             StatusCode::BAD_REQUEST,
-            "metadata field colour: unknown",
+            "setting colour: unknown",
         ),
         (
             "",
             form(Some(json!({"fit_heading": true})), Some(short_walk()), None),
-            StatusCode::BAD_REQUEST,
+            StatusCode::UNPROCESSABLE_ENTITY,
             "fit_heading needs a reference track",
         ),
         (
@@ -352,7 +351,7 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
             &server,
             &key,
             &id,
-            Some(json!({"no_smoothing": true, "heading_deg": null})),
+            Some(json!({"no_smoothing": true, "heading_deg": null, "device": "left foot"})),
         )
         .await,
     )
@@ -362,6 +361,7 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
     assert_eq!(queued["status"], "queued");
     assert_eq!(queued["metrics"], Value::Null);
     assert_eq!(queued["name"], "loop");
+    assert_eq!(queued["device"], "left foot");
     let second = server.wait(&key, &id).await;
     assert_eq!(second["status"], "done");
     // latitude kept, heading back to its default, smoothing off.
@@ -398,9 +398,11 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
     .await;
     for (body, says) in [
         (json!({"rotation": "sideways"}), "reprocess field rotation"),
-        (json!({"name": "new"}), "reprocess field name: a label"),
+        (
+            json!({"name": "x".repeat(201)}),
+            "reprocess field name: longer than",
+        ),
         (json!({"colour": 1}), "reprocess field colour: unknown"),
-        (json!({"fit_heading": true}), "has no reference track"),
         (json!([1]), "must be a JSON object"),
     ] {
         let p = problem(
@@ -410,6 +412,18 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
         .await;
         assert!(p["detail"].as_str().unwrap().contains(says), "{p}");
     }
+    let p = problem(
+        reprocess(&server, &key, &id, Some(json!({"fit_heading": true}))).await,
+        StatusCode::CONFLICT,
+    )
+    .await;
+    assert!(
+        p["detail"]
+            .as_str()
+            .unwrap()
+            .contains("has no reference track"),
+        "{p}"
+    );
     let resp = server
         .client
         .post(server.url(&format!("/v1/sessions/{id}/reprocess")))

@@ -69,21 +69,19 @@ pub async fn create(
     let body = upload::read_body(&parts.headers, body, state.body_limit).await?;
     let Query(pairs) = query.map_err(query_error)?;
     let idempotency_key = upload::idempotency_key(&parts.headers)?;
+    let query = upload::query_params(pairs)?;
     let upload = if upload::is_multipart(&parts.headers)? {
-        if let Some((k, _)) = pairs.first() {
-            return Err(ApiError::bad_request(format!(
-                "query parameter {k}: with a multipart body the settings go in its metadata \
-                 part, not the query"
-            )));
+        if query.contains_key("fit_heading") {
+            // Refused by name, as for a raw upload.
+            upload::parse_settings(&query, upload::Source::Query)?;
         }
         let req = Request::from_parts(parts, axum::body::Body::from(body));
         let form = Multipart::from_request(req, &state)
             .await
             .map_err(|e| ApiError::bad_request(format!("multipart body: {}", e.body_text())))?;
-        upload::read_multipart(form, state.body_limit).await?
+        upload::read_multipart(form, state.body_limit, query).await?
     } else {
-        let settings =
-            upload::parse_settings(&upload::query_params(pairs)?, upload::Source::Query)?;
+        let settings = upload::parse_settings(&query, upload::Source::Query)?;
         Upload {
             settings,
             body,
@@ -129,8 +127,8 @@ pub async fn create(
 }
 
 /// `POST /v1/sessions/{id}/reprocess`: run the stored upload again. The body (optional) is a
-/// JSON object of settings laid over the session's (`null` takes a setting back to its
-/// default); `202` with the session, queued again.
+/// JSON object of settings (and labels) laid over the session's (`null` takes a setting
+/// back to its default); `202` with the session, queued again.
 pub async fn reprocess(
     State(state): State<AppState>,
     Owner(owner): Owner,
@@ -172,9 +170,13 @@ pub async fn reprocess(
         .map_err(not_found(&id))?;
     let parsed = upload::reprocess_settings(&row.params, &changes)?;
     if parsed.job.fit_heading && !state.store.has_reference(&id).await? {
-        return Err(ApiError::bad_request(format!(
-            "reprocess field fit_heading: session {id} has no reference track to fit against"
-        )));
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            format!(
+                "reprocess field fit_heading: session {id} has no reference track to fit \
+                 against"
+            ),
+        ));
     }
     let row = state
         .store
@@ -182,6 +184,8 @@ pub async fn reprocess(
             owner,
             &id,
             Reprocess {
+                name: parsed.name,
+                device: parsed.device,
                 settings: serde_json::to_string(&parsed.job).map_err(ApiError::internal)?,
                 params: serde_json::to_string(&parsed.params).map_err(ApiError::internal)?,
                 latitude_deg: parsed.job.walk.latitude_deg,

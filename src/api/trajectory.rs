@@ -15,6 +15,8 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 pub const GEO_JSON: &str = "application/geo+json";
+/// The largest `every` (as `openapi.yaml` says): beyond it, only the first and last anyway.
+const MAX_EVERY: usize = 1_000_000_000;
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -43,10 +45,10 @@ async fn load(
         ))
     })?;
     let every = thin.every.unwrap_or(1);
-    if every == 0 {
-        return Err(ApiError::bad_request(
-            "query parameter every: must be 1 or more (1 gives every sample)",
-        ));
+    if !(1..=MAX_EVERY).contains(&every) {
+        return Err(ApiError::bad_request(format!(
+            "query parameter every: must be 1 to {MAX_EVERY} (1 gives every sample)"
+        )));
     }
     let not_found = |e: StoreError| match e {
         StoreError::NotFound => ApiError::no_session(id),

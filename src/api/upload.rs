@@ -19,8 +19,6 @@ use std::collections::BTreeMap;
 /// Fields of an upload beside the walk settings: where the walk starts in longitude (the
 /// settings hold latitude and height), the reference comparison, and the labels.
 const EXTRA: [&str; 4] = ["longitude_deg", "fit_heading", "name", "device"];
-/// Labels, not processing settings: a reprocess keeps them.
-const LABELS: [&str; 2] = ["name", "device"];
 /// Longest `name` or `device` accepted.
 const MAX_LABEL_CHARS: usize = 200;
 /// Longest `Idempotency-Key` accepted.
@@ -42,7 +40,7 @@ impl Source {
     fn name(self) -> &'static str {
         match self {
             Source::Query => "query parameter",
-            Source::Metadata => "metadata field",
+            Source::Metadata => "setting",
             Source::Reprocess => "reprocess field",
         }
     }
@@ -62,6 +60,12 @@ pub struct Parsed {
 /// Parse the settings `params` (name, value as the query spells it).
 pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiResult<Parsed> {
     let what = from.name();
+    if matches!(from, Source::Query) && params.contains_key("fit_heading") {
+        return Err(ApiError::bad_request(
+            "query parameter fit_heading: it needs a reference track, which only a multipart \
+             upload carries; give it in the metadata part beside the reference part",
+        ));
+    }
     let known = WalkSettings::param_names();
     if let Some(k) = params
         .keys()
@@ -109,6 +113,23 @@ pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiRes
             v => Ok(v.cloned()),
         }
     };
+    // The CLI ignores a rate or sweep that its rotation mode does not use; the API refuses
+    // one out of range whatever the mode, as its schema says.
+    // A floor of 0.001 (°/s, °) keeps a denormal from turning into zero radians.
+    let w = &walk;
+    if !(w.rotation_rate_deg_s >= 0.001 && w.rotation_rate_deg_s < 572.95) {
+        return Err(ApiError::bad_request(format!(
+            "{what} rotation_rate_deg_s: must be from 0.001 to below 572.95 °/s (10 rad/s), \
+             got {}",
+            w.rotation_rate_deg_s
+        )));
+    }
+    if !(w.rotation_span_deg >= 0.001 && w.rotation_span_deg <= 720.0) {
+        return Err(ApiError::bad_request(format!(
+            "{what} rotation_span_deg: must be from 0.001 to 720°, got {}",
+            w.rotation_span_deg
+        )));
+    }
     let job = JobSettings { walk, fit_heading };
     job.walk
         .to_settings(fit_heading)
@@ -125,7 +146,7 @@ pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiRes
 }
 
 /// The settings of a reprocess: the stored `params` with `changes` laid over them (a `null`
-/// removes a setting, so it takes its default). Labels cannot change here.
+/// removes a setting, so it takes its default; for a label, removes the label).
 pub fn reprocess_settings(
     stored: &str,
     changes: &serde_json::Map<String, Value>,
@@ -133,11 +154,6 @@ pub fn reprocess_settings(
     let mut params: BTreeMap<String, String> =
         serde_json::from_str(stored).map_err(ApiError::internal)?;
     for (k, v) in changes {
-        if LABELS.contains(&k.as_str()) {
-            return Err(ApiError::bad_request(format!(
-                "reprocess field {k}: a label, not a setting; reprocessing keeps it"
-            )));
-        }
         match json_param(Source::Reprocess, k, v)? {
             Some(v) => params.insert(k.clone(), v),
             None => params.remove(k),
@@ -146,18 +162,57 @@ pub fn reprocess_settings(
     parse_settings(&params, Source::Reprocess)
 }
 
-/// A JSON value as the query would spell it: strings as they are, numbers and booleans
-/// written out, `null` for "not given".
+/// The JSON type a setting takes in the metadata part and a reprocess body (`openapi.yaml`'s
+/// `Settings`): a switch is a boolean, a named choice or label a string, the rest numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Boolean,
+    Text,
+    Number,
+}
+
+const BOOLEANS: [&str; 3] = ["no_earth_rate", "no_smoothing", "fit_heading"];
+const TEXTS: [&str; 8] = [
+    "format",
+    "accel_unit",
+    "gyro_unit",
+    "rotation",
+    "detector",
+    "gyro_bias_start",
+    "name",
+    "device",
+];
+
+fn kind(name: &str) -> Kind {
+    if BOOLEANS.contains(&name) {
+        Kind::Boolean
+    } else if TEXTS.contains(&name) {
+        Kind::Text
+    } else {
+        Kind::Number
+    }
+}
+
+/// A JSON value as the query would spell it, if it has the setting's type; `null` for "not
+/// given". An unknown name passes through, for [`parse_settings`] to refuse by name.
 fn json_param(from: Source, name: &str, v: &Value) -> ApiResult<Option<String>> {
-    match v {
-        Value::Null => Ok(None),
-        Value::String(s) => Ok(Some(s.clone())),
-        Value::Bool(b) => Ok(Some(b.to_string())),
-        Value::Number(n) => Ok(Some(n.to_string())),
-        _ => Err(ApiError::bad_request(format!(
-            "{} {name}: expected a string, number or boolean",
+    let wrong = |expected: &str| {
+        Err(ApiError::bad_request(format!(
+            "{} {name}: expected {expected}, got {v}",
             from.name()
-        ))),
+        )))
+    };
+    if !EXTRA.contains(&name) && !WalkSettings::param_names().iter().any(|n| n == name) {
+        return Ok(Some(v.to_string()));
+    }
+    match (kind(name), v) {
+        (_, Value::Null) => Ok(None),
+        (Kind::Text, Value::String(s)) => Ok(Some(s.clone())),
+        (Kind::Boolean, Value::Bool(b)) => Ok(Some(b.to_string())),
+        (Kind::Number, Value::Number(n)) => Ok(Some(n.to_string())),
+        (Kind::Text, _) => wrong("a string"),
+        (Kind::Boolean, _) => wrong("true or false"),
+        (Kind::Number, _) => wrong("a number"),
     }
 }
 
@@ -320,7 +375,13 @@ fn multipart_error(e: MultipartError, limit: usize) -> ApiError {
 
 /// Read a `multipart/form-data` upload: parts `metadata` (optional JSON object of settings),
 /// `imu` (the walk file) and `reference` (optional track), each at most once, in any order.
-pub async fn read_multipart(mut form: Multipart, limit: usize) -> ApiResult<Upload> {
+/// Settings may also come as query parameters (`query`); where both give one, the metadata's
+/// wins.
+pub async fn read_multipart(
+    mut form: Multipart,
+    limit: usize,
+    query: BTreeMap<String, String>,
+) -> ApiResult<Upload> {
     let (mut metadata, mut imu, mut reference) = (None, None, None);
     while let Some(field) = form
         .next_field()
@@ -357,8 +418,9 @@ pub async fn read_multipart(mut form: Multipart, limit: usize) -> ApiResult<Uplo
             "the multipart body has no imu part: it carries the walk file",
         ));
     };
-    let mut params = BTreeMap::new();
+    let mut params = query;
     if let Some(m) = metadata {
+        // The metadata's value wins over the query's; its `null` is "not given here".
         for (k, v) in settings_object(Source::Metadata, &m)? {
             if let Some(v) = json_param(Source::Metadata, &k, &v)? {
                 params.insert(k, v);
@@ -416,10 +478,31 @@ pub fn check_files(upload: &Upload) -> ApiResult<()> {
         }
     }
     if upload.settings.job.fit_heading && upload.reference.is_none() {
-        return Err(ApiError::bad_request(
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
             "fit_heading needs a reference track to fit against: send it as the reference part \
              of a multipart upload",
         ));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every setting has its JSON type, checked against what the CLI's parser takes: a number
+    /// setting takes 0.5, a named choice refuses it, a switch takes `true` and refuses 0.5. A
+    /// new setting that is not a number fails here until it is listed.
+    #[test]
+    fn every_setting_has_the_json_type_its_parser_takes() {
+        for name in WalkSettings::param_names() {
+            let takes = |v: &str| WalkSettings::from_params([(name.as_str(), v)]).is_ok();
+            match kind(&name) {
+                Kind::Number => assert!(takes("0.5"), "{name} is not a number"),
+                Kind::Text => assert!(!takes("0.5"), "{name} takes a number"),
+                Kind::Boolean => assert!(takes("true") && !takes("0.5"), "{name}"),
+            }
+        }
+    }
 }

@@ -74,6 +74,8 @@ pub enum Created {
 /// New settings for a session being processed again.
 #[derive(Debug, Clone)]
 pub struct Reprocess {
+    pub name: Option<String>,
+    pub device: Option<String>,
     pub settings: String,
     pub params: String,
     pub latitude_deg: f64,
@@ -225,11 +227,14 @@ impl Store {
         let now = now_ms();
         let mut tx = self.pool.begin().await?;
         let updated = sqlx::query(
-            "UPDATE sessions SET settings = ?, params = ?, latitude_deg = ?, longitude_deg = ?, \
+            "UPDATE sessions SET name = ?, device = ?, settings = ?, params = ?, \
+             latitude_deg = ?, longitude_deg = ?, \
              height_m = ?, status = 'queued', error = NULL, metrics = NULL, started_at = NULL, \
              finished_at = NULL, runs = runs + 1 \
              WHERE id = ? AND owner_key_id = ? AND status <> 'running'",
         )
+        .bind(new.name)
+        .bind(new.device)
         .bind(new.settings)
         .bind(new.params)
         .bind(new.latitude_deg)
