@@ -25,6 +25,8 @@ pub struct Config {
     /// How long a running job is its worker's without a heartbeat; after a crash, the job
     /// runs again this long after the last one.
     pub lease: Duration,
+    /// Bytes of rendered trajectories kept in memory; 0 streams every one.
+    pub trajectory_cache_bytes: usize,
 }
 
 impl Config {
@@ -36,6 +38,7 @@ impl Config {
             body_limit: 256 << 20,
             retry: RetryPolicy::default(),
             lease: crate::jobs::LEASE,
+            trajectory_cache_bytes: api::trajectory::CACHE_BYTES,
         }
     }
 }
@@ -74,6 +77,9 @@ pub async fn serve(
         queue,
         body_limit: config.body_limit,
         telemetry,
+        trajectories: Arc::new(api::trajectory::BodyCache::new(
+            config.trajectory_cache_bytes,
+        )),
     });
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)

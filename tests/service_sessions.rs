@@ -146,6 +146,92 @@ async fn upload_gives_the_clis_metrics_trajectory_and_geojson() {
     server.stop().await;
 }
 
+async fn body(server: &Server, key: &str, path: &str) -> (String, Vec<u8>) {
+    let resp = server.get(path, Some(key)).await.expect("request");
+    assert_eq!(resp.status(), StatusCode::OK, "GET {path}");
+    let ct = resp.headers()["content-type"].to_str().unwrap().to_string();
+    (ct, resp.bytes().await.expect("body").to_vec())
+}
+
+/// A trajectory is rendered once and then served from memory, or, with no room for it,
+/// streamed in chunks as it is written: the bytes are the same each way, and a reprocess
+/// or a delete is never answered from the memory of the run before.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn trajectory_bodies_are_the_same_cached_or_streamed() {
+    let cached = Server::start().await;
+    let streamed = Server::start_with(|c| c.trajectory_cache_bytes = 0).await;
+    let (ka, kb) = (cached.key("alice"), streamed.key("alice"));
+    let (ia, sa) = upload_done(&cached, &ka).await;
+    let (ib, _) = upload_done(&streamed, &kb).await;
+    let samples = sa["metrics"]["samples"].as_u64().unwrap();
+    for path in [
+        "trajectory",
+        "trajectory?every=7",
+        "trajectory.geojson",
+        "trajectory.geojson?every=1000000000",
+    ] {
+        let first = body(&cached, &ka, &format!("/v1/sessions/{ia}/{path}")).await;
+        let again = body(&cached, &ka, &format!("/v1/sessions/{ia}/{path}")).await;
+        let other = body(&streamed, &kb, &format!("/v1/sessions/{ib}/{path}")).await;
+        assert_eq!(first, again, "{path}: cached copy differs");
+        // The two servers' sessions differ only in their ids.
+        let other = String::from_utf8(other.1).unwrap().replace(&ib, &ia);
+        assert_eq!(
+            String::from_utf8(first.1.clone()).unwrap(),
+            other,
+            "{path}: streamed copy differs"
+        );
+        let v: Value = serde_json::from_slice(&first.1).expect("JSON");
+        if path.contains("geojson") {
+            let _: geojson::GeoJson = String::from_utf8(first.1)
+                .unwrap()
+                .parse()
+                .expect("GeoJSON");
+            if path.ends_with("1000000000") {
+                // The first and the last sample: still a LineString.
+                assert_eq!(
+                    v["features"][0]["geometry"]["coordinates"]
+                        .as_array()
+                        .unwrap()
+                        .len(),
+                    2
+                );
+            }
+        } else if path == "trajectory" {
+            assert_eq!(v["points"].as_array().unwrap().len() as u64, samples);
+        }
+    }
+    // Reprocessed without smoothing: a new track, not the remembered one.
+    let before = body(&cached, &ka, &format!("/v1/sessions/{ia}/trajectory")).await;
+    let resp = cached
+        .client
+        .post(cached.url(&format!("/v1/sessions/{ia}/reprocess")))
+        .bearer_auth(&ka)
+        .json(&serde_json::json!({"no_smoothing": true}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    cached.wait(&ka, &ia).await;
+    let after = body(&cached, &ka, &format!("/v1/sessions/{ia}/trajectory")).await;
+    assert_ne!(before.1, after.1);
+    assert_eq!(
+        cached
+            .delete(&format!("/v1/sessions/{ia}"), &ka)
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::NO_CONTENT
+    );
+    let gone = cached
+        .get(&format!("/v1/sessions/{ia}/trajectory"), Some(&ka))
+        .await
+        .unwrap();
+    assert_eq!(gone.status(), StatusCode::NOT_FOUND);
+    cached.stop().await;
+    streamed.stop().await;
+}
+
 /// RFC 7946: a FeatureCollection; the path a LineString of [lon, lat, height] positions
 /// (§3.1.1: longitude first), one Point per footfall, no `crs` (§4).
 fn check_geojson(geo: &Value, samples: u64, steps: u64) {

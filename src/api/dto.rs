@@ -80,11 +80,3 @@ pub struct Point {
     pub lon: f64,
     pub height: f64,
 }
-
-#[derive(Debug, Serialize)]
-pub struct Trajectory {
-    pub session_id: String,
-    /// Every `every`-th sample is given (the first and the last always).
-    pub every: usize,
-    pub points: Vec<Point>,
-}

@@ -33,6 +33,8 @@ pub struct AppState {
     /// Largest request body [bytes].
     pub body_limit: usize,
     pub telemetry: Arc<Telemetry>,
+    /// Rendered trajectory bodies of done sessions.
+    pub trajectories: Arc<trajectory::BodyCache>,
 }
 
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to

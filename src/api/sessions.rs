@@ -246,6 +246,7 @@ pub async fn delete(
             crate::store::StoreError::NotFound => ApiError::no_session(&id),
             e => e.into(),
         })?;
+    state.trajectories.forget(&id);
     Ok(axum::http::StatusCode::NO_CONTENT)
 }
 

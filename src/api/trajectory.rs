@@ -1,22 +1,108 @@
 //! `/v1/sessions/{id}/trajectory` (JSON points) and `/trajectory.geojson` (RFC 7946).
+//!
+//! A done session's track does not change until it is reprocessed, so a rendered body is kept
+//! in a small byte-bounded cache keyed by the session, its run and the request's form; a
+//! repeated GET then costs the key and session lookups only. A track too large to keep (an
+//! hour-long walk is ~140 MB of JSON) is written out in chunks as it is sent, so memory per
+//! request stays at the stored blob (32 bytes a sample) plus a chunk.
 
 use super::AppState;
 use super::auth::Owner;
-use super::dto::{Point, Trajectory};
+use super::dto::Point;
 use super::error::{ApiError, ApiResult};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::jobs::run::{StoredFootfall, decode_points};
 use crate::store::{SessionRow, StoreError};
-use axum::Json;
+use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde_json::{Value, json};
+use lru::LruCache;
+use serde_json::json;
+use std::io::Write;
+use std::sync::{Arc, Mutex};
 
 pub const GEO_JSON: &str = "application/geo+json";
 /// The largest `every` (as `openapi.yaml` says): beyond it, only the first and last anyway.
 const MAX_EVERY: usize = 1_000_000_000;
+/// Points rendered per chunk of a streamed body.
+const CHUNK_POINTS: usize = 4096;
+/// Bodies larger than this are streamed, not cached.
+const MAX_CACHED_BODY: usize = 16 << 20;
+/// Bytes of rendered bodies kept, by default (`serve` keeps this much).
+pub const CACHE_BYTES: usize = 128 << 20;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Form {
+    Points,
+    GeoJson,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct Key {
+    session: String,
+    /// A reprocess makes a new run, so its old bodies are never served again.
+    runs: i64,
+    form: Form,
+    every: usize,
+}
+
+/// Rendered trajectory bodies, least recently used out first, bounded in bytes.
+#[derive(Debug)]
+pub struct BodyCache {
+    inner: Mutex<(LruCache<Key, Bytes>, usize)>,
+    capacity: usize,
+}
+
+impl BodyCache {
+    /// A cache of `capacity` bytes; 0 keeps nothing, and every body is then streamed.
+    pub fn new(capacity: usize) -> Self {
+        Self {
+            inner: Mutex::new((LruCache::unbounded(), 0)),
+            capacity,
+        }
+    }
+
+    fn get(&self, key: &Key) -> Option<Bytes> {
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        g.0.get(key).cloned()
+    }
+
+    fn put(&self, key: Key, body: Bytes) {
+        if body.len() > self.capacity {
+            return;
+        }
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        let (lru, used) = &mut *g;
+        *used += body.len();
+        if let Some(old) = lru.put(key, body) {
+            *used -= old.len();
+        }
+        while *used > self.capacity {
+            match lru.pop_lru() {
+                Some((_, b)) => *used -= b.len(),
+                None => break,
+            }
+        }
+    }
+
+    /// Forget every body of `session` (it was deleted).
+    pub fn forget(&self, session: &str) {
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        let (lru, used) = &mut *g;
+        let stale: Vec<Key> = lru
+            .iter()
+            .filter(|(k, _)| k.session == session)
+            .map(|(k, _)| k.clone())
+            .collect();
+        for k in stale {
+            if let Some(b) = lru.pop(&k) {
+                *used -= b.len();
+            }
+        }
+    }
+}
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -24,20 +110,49 @@ pub struct Thin {
     every: Option<usize>,
 }
 
-struct Loaded {
+/// What a body is rendered from.
+struct Track {
     row: SessionRow,
     every: usize,
-    /// (t, north, east, down), thinned.
-    points: Vec<[f64; 4]>,
+    /// The stored blob: (t, north, east, down) at every sample.
+    blob: Vec<u8>,
     footfalls: Vec<StoredFootfall>,
 }
 
-async fn load(
-    state: &AppState,
-    owner: i64,
-    id: &str,
-    query: Result<Query<Thin>, QueryRejection>,
-) -> ApiResult<Loaded> {
+impl Track {
+    fn samples(&self) -> usize {
+        self.blob.len() / crate::jobs::run::POINT_BYTES
+    }
+
+    /// The sample of the `k`-th point given: every `every`-th sample, then the last.
+    fn index(&self, k: usize) -> usize {
+        k.saturating_mul(self.every)
+            .min(self.samples().saturating_sub(1))
+    }
+
+    /// Points given: every `every`-th sample, and the last always.
+    fn count(&self) -> usize {
+        let n = self.samples();
+        n.div_ceil(self.every) + usize::from(n > 0 && !(n - 1).is_multiple_of(self.every))
+    }
+
+    fn point(&self, i: usize) -> [f64; 4] {
+        let at = i * crate::jobs::run::POINT_BYTES;
+        decode_points(&self.blob[at..at + crate::jobs::run::POINT_BYTES])
+            .next()
+            .unwrap_or([f64::NAN; 4])
+    }
+
+    fn frame(&self) -> LocalFrame {
+        LocalFrame::new(Geodetic {
+            lat_deg: self.row.latitude_deg,
+            lon_deg: self.row.longitude_deg,
+            height_m: self.row.height_m,
+        })
+    }
+}
+
+fn parse_every(query: Result<Query<Thin>, QueryRejection>) -> ApiResult<usize> {
     let Query(thin) = query.map_err(|e| {
         ApiError::bad_request(format!(
             "the query string cannot be read: {}",
@@ -50,11 +165,15 @@ async fn load(
             "query parameter every: must be 1 to {MAX_EVERY} (1 gives every sample)"
         )));
     }
-    let not_found = |e: StoreError| match e {
+    Ok(every)
+}
+
+/// The session, if it is the owner's and done (409 with the reason otherwise).
+async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<SessionRow> {
+    let row = state.store.session(owner, id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(id),
         e => e.into(),
-    };
-    let row = state.store.session(owner, id).await.map_err(not_found)?;
+    })?;
     if row.status != "done" {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
@@ -70,29 +189,7 @@ async fn load(
             },
         ));
     }
-    let (blob, footfalls) = state.store.results(owner, id).await.map_err(not_found)?;
-    let all: Vec<[f64; 4]> = decode_points(&blob).collect();
-    let mut points: Vec<[f64; 4]> = all.iter().step_by(every).copied().collect();
-    if let Some(last) = all.last()
-        && !(all.len() - 1).is_multiple_of(every)
-    {
-        points.push(*last);
-    }
-    let footfalls = serde_json::from_str(&footfalls).map_err(ApiError::internal)?;
-    Ok(Loaded {
-        row,
-        every,
-        points,
-        footfalls,
-    })
-}
-
-fn frame(row: &SessionRow) -> LocalFrame {
-    LocalFrame::new(Geodetic {
-        lat_deg: row.latitude_deg,
-        lon_deg: row.longitude_deg,
-        height_m: row.height_m,
-    })
+    Ok(row)
 }
 
 fn wants_geojson(headers: &HeaderMap) -> bool {
@@ -111,33 +208,12 @@ pub async fn points(
     headers: HeaderMap,
     query: Result<Query<Thin>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let l = load(&state, owner, &id, query).await?;
-    if wants_geojson(&headers) {
-        return Ok(geojson_response(&l));
-    }
-    let f = frame(&l.row);
-    let points = l
-        .points
-        .iter()
-        .map(|&[t, north, east, down]| {
-            let g = f.to_geodetic(north, east, down);
-            Point {
-                t,
-                north,
-                east,
-                down,
-                lat: g.lat_deg,
-                lon: g.lon_deg,
-                height: g.height_m,
-            }
-        })
-        .collect();
-    Ok(Json(Trajectory {
-        session_id: l.row.id,
-        every: l.every,
-        points,
-    })
-    .into_response())
+    let form = if wants_geojson(&headers) {
+        Form::GeoJson
+    } else {
+        Form::Points
+    };
+    respond(&state, owner, id, parse_every(query)?, form).await
 }
 
 /// `GET /v1/sessions/{id}/trajectory.geojson`.
@@ -147,55 +223,177 @@ pub async fn geojson(
     Path(id): Path<String>,
     query: Result<Query<Thin>, QueryRejection>,
 ) -> ApiResult<Response> {
-    let l = load(&state, owner, &id, query).await?;
-    Ok(geojson_response(&l))
+    respond(&state, owner, id, parse_every(query)?, Form::GeoJson).await
 }
 
-/// An RFC 7946 FeatureCollection: the path as a LineString, then a Point per footfall.
-/// Positions are `[longitude, latitude, height]` (§3.1.1), WGS84, no `crs` member (§4).
-fn geojson_response(l: &Loaded) -> Response {
-    let f = frame(&l.row);
-    let position = |n: f64, e: f64, d: f64| {
-        let g = f.to_geodetic(n, e, d);
-        json!([g.lon_deg, g.lat_deg, g.height_m])
+async fn respond(
+    state: &AppState,
+    owner: i64,
+    id: String,
+    every: usize,
+    form: Form,
+) -> ApiResult<Response> {
+    let row = done_session(state, owner, &id).await?;
+    let key = Key {
+        session: id.clone(),
+        runs: row.runs,
+        form,
+        every,
     };
-    let line: Vec<Value> = l
-        .points
-        .iter()
-        .map(|p| position(p[1], p[2], p[3]))
-        .collect();
-    let (t_start, t_end) = match (l.points.first(), l.points.last()) {
-        (Some(a), Some(b)) => (json!(a[0]), json!(b[0])),
-        _ => (Value::Null, Value::Null),
+    let content_type = match form {
+        Form::Points => "application/json",
+        Form::GeoJson => GEO_JSON,
     };
-    let mut features = vec![json!({
-        "type": "Feature",
-        // A LineString needs two or more positions (RFC 7946 §3.1.4).
-        "geometry": if line.len() >= 2 {
-            json!({"type": "LineString", "coordinates": line})
-        } else {
-            Value::Null
-        },
-        "properties": {
-            "kind": "path",
-            "session_id": l.row.id,
-            "t_start": t_start,
-            "t_end": t_end,
-            "every": l.every,
-            "points": l.points.len(),
-        },
-    })];
-    features.extend(l.footfalls.iter().map(|ff| {
-        let [n, e, d] = ff.position;
-        json!({
-            "type": "Feature",
-            "geometry": {"type": "Point", "coordinates": position(n, e, d)},
-            "properties": {"kind": "footfall", "index": ff.index, "t": ff.t},
-        })
-    }));
-    let body = json!({"type": "FeatureCollection", "features": features});
-    let mut resp = Json(body).into_response();
-    resp.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static(GEO_JSON));
-    resp
+    let with_type = |body: Body| {
+        let mut resp = body.into_response();
+        resp.headers_mut()
+            .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+        resp
+    };
+    if let Some(body) = state.trajectories.get(&key) {
+        return Ok(with_type(Body::from(body)));
+    }
+    let (blob, footfalls) = state.store.results(owner, &id).await.map_err(|e| match e {
+        StoreError::NotFound => ApiError::no_session(&id),
+        e => e.into(),
+    })?;
+    let track = Arc::new(Track {
+        row,
+        every,
+        blob,
+        footfalls: serde_json::from_str(&footfalls).map_err(ApiError::internal)?,
+    });
+    // About 190 bytes a point as JSON, 60 as GeoJSON.
+    let estimate = track.count() * if form == Form::Points { 190 } else { 60 };
+    if estimate <= MAX_CACHED_BODY.min(state.trajectories.capacity) {
+        let body: Bytes = chunks(track, form).flatten().collect::<Vec<u8>>().into();
+        state.trajectories.put(key, body.clone());
+        return Ok(with_type(Body::from(body)));
+    }
+    let stream = futures_util::stream::iter(
+        chunks(track, form).map(|c| Ok::<_, std::convert::Infallible>(Bytes::from(c))),
+    );
+    Ok(with_type(Body::from_stream(stream)))
+}
+
+/// The body in pieces: the head, the points `CHUNK_POINTS` at a time, the tail.
+fn chunks(track: Arc<Track>, form: Form) -> impl Iterator<Item = Vec<u8>> + Send {
+    let n = track.count();
+    // A path of fewer than two positions has no LineString, so its points are not written.
+    let written = if form == Form::GeoJson && n < 2 { 0 } else { n };
+    let head = std::iter::once(head(&track, form));
+    let t = track.clone();
+    let body = (0..written.div_ceil(CHUNK_POINTS)).map(move |c| {
+        let frame = t.frame();
+        let mut out = Vec::with_capacity(CHUNK_POINTS * 200);
+        for k in c * CHUNK_POINTS..((c + 1) * CHUNK_POINTS).min(written) {
+            if k > 0 {
+                out.push(b',');
+            }
+            write_point(&mut out, &frame, t.point(t.index(k)), form);
+        }
+        out
+    });
+    head.chain(body).chain(std::iter::once(tail(&track, form)))
+}
+
+fn write_point(
+    out: &mut Vec<u8>,
+    frame: &LocalFrame,
+    [t, north, east, down]: [f64; 4],
+    form: Form,
+) {
+    let g = frame.to_geodetic(north, east, down);
+    // Writing into a Vec cannot fail; serde_json writes finite floats (the filter refuses
+    // non-finite states), and a non-finite one becomes null rather than an error.
+    let _ = match form {
+        Form::Points => serde_json::to_writer(
+            &mut *out,
+            &Point {
+                t,
+                north,
+                east,
+                down,
+                lat: g.lat_deg,
+                lon: g.lon_deg,
+                height: g.height_m,
+            },
+        ),
+        // RFC 7946 §3.1.1: longitude, latitude, height.
+        Form::GeoJson => serde_json::to_writer(&mut *out, &[g.lon_deg, g.lat_deg, g.height_m]),
+    };
+}
+
+fn head(track: &Track, form: Form) -> Vec<u8> {
+    let mut out = Vec::new();
+    let id = serde_json::to_string(&track.row.id).unwrap_or_default();
+    match form {
+        Form::Points => {
+            let _ = write!(
+                out,
+                "{{\"session_id\":{id},\"every\":{},\"points\":[",
+                track.every
+            );
+        }
+        Form::GeoJson => {
+            let n = track.count();
+            let (first, last) = if n > 0 {
+                (
+                    json!(track.point(0)[0]),
+                    json!(track.point(track.index(n - 1))[0]),
+                )
+            } else {
+                (json!(null), json!(null))
+            };
+            let properties = json!({
+                "kind": "path",
+                "session_id": track.row.id,
+                "t_start": first,
+                "t_end": last,
+                "every": track.every,
+                "points": n,
+            });
+            // A LineString needs two or more positions (RFC 7946 §3.1.4); with fewer the
+            // path has no geometry.
+            let geometry = if n >= 2 {
+                "{\"type\":\"LineString\",\"coordinates\":["
+            } else {
+                "null"
+            };
+            let _ = write!(
+                out,
+                "{{\"type\":\"FeatureCollection\",\"features\":[{{\"type\":\"Feature\",\
+                 \"properties\":{properties},\"geometry\":{geometry}"
+            );
+        }
+    }
+    out
+}
+
+fn tail(track: &Track, form: Form) -> Vec<u8> {
+    match form {
+        Form::Points => b"]}".to_vec(),
+        Form::GeoJson => {
+            // Close the coordinates, the geometry and the path feature; or only the feature.
+            let mut out: Vec<u8> = if track.count() >= 2 {
+                b"]}}".to_vec()
+            } else {
+                b"}".to_vec()
+            };
+            let frame = track.frame();
+            for ff in &track.footfalls {
+                let [n, e, d] = ff.position;
+                let g = frame.to_geodetic(n, e, d);
+                let feature = json!({
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": [g.lon_deg, g.lat_deg, g.height_m]},
+                    "properties": {"kind": "footfall", "index": ff.index, "t": ff.t},
+                });
+                out.push(b',');
+                let _ = serde_json::to_writer(&mut out, &feature);
+            }
+            out.extend_from_slice(b"]}");
+            out
+        }
+    }
 }
