@@ -2,7 +2,8 @@
 # Issue 3's throughput figure: GET of a stored trajectory under load, with wrk on loopback
 # against the real server (release build). The session is the x-io walk (16,334 samples).
 # Prints wrk's figures for the whole trajectory as JSON, thinned to every 10th sample, and as
-# GeoJSON; asserts nothing (a shared machine's timings belong in a report, not a test).
+# GeoJSON, each plain and gzip-compressed (as a browser asks), then the session itself;
+# asserts nothing (a shared machine's timings belong in a report, not a test).
 # DURATION (s, default 10), CONNECTIONS (default 32), THREADS (wrk threads, default 1).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,10 +28,17 @@ for _ in $(seq 200); do
   sleep 0.05
 done
 echo "session $id: $s; $(nproc) cores; wrk -t${THREADS:-1} -c${CONNECTIONS:-32} -d${DURATION:-10}s"
-for path in "trajectory" "trajectory?every=10" "trajectory.geojson" ""; do
-  url="$base/v1/sessions/$id${path:+/$path}"
-  bytes=$(curl -sf -H "Authorization: Bearer $key" "$url" | wc -c)
-  echo "== GET /v1/sessions/{id}${path:+/$path} ($bytes bytes)"
+run() { # run ENCODING PATH
+  local url="$base/v1/sessions/$id${2:+/$2}"
+  local bytes
+  bytes=$(curl -sf -H "Authorization: Bearer $key" -H "Accept-Encoding: $1" "$url" | wc -c)
+  echo "== GET /v1/sessions/{id}${2:+/$2}, Accept-Encoding: ${1:-none} ($bytes bytes sent)"
   wrk -t"${THREADS:-1}" -c"${CONNECTIONS:-32}" -d"${DURATION:-10}s" --latency \
-    -H "Authorization: Bearer $key" "$url" | grep -E "Requests/sec|Transfer/sec|50%|99%|Non-2xx|Socket errors"
+    -H "Authorization: Bearer $key" -H "Accept-Encoding: $1" "$url" |
+    grep -E "Requests/sec|Transfer/sec|50%|99%|Non-2xx|Socket errors"
+}
+for path in "trajectory" "trajectory?every=10" "trajectory.geojson"; do
+  run "" "$path"
+  run gzip "$path"
 done
+run "" ""

@@ -201,6 +201,53 @@ async fn trajectory_bodies_are_the_same_cached_or_streamed() {
             assert_eq!(v["points"].as_array().unwrap().len() as u64, samples);
         }
     }
+    // With Accept-Encoding: gzip, the same bytes compressed (and `q=0` refuses it).
+    for path in ["trajectory", "trajectory.geojson"] {
+        let plain = body(&cached, &ka, &format!("/v1/sessions/{ia}/{path}"))
+            .await
+            .1;
+        for (accept, gzipped) in [
+            ("gzip", true),
+            ("br, gzip;q=0.5", true),
+            ("gzip;q=0", false),
+        ] {
+            let resp = cached
+                .client
+                .get(cached.url(&format!("/v1/sessions/{ia}/{path}")))
+                .bearer_auth(&ka)
+                .header("accept-encoding", accept)
+                .send()
+                .await
+                .unwrap();
+            assert!(
+                resp.headers()["vary"]
+                    .to_str()
+                    .unwrap()
+                    .contains("accept-encoding")
+            );
+            let encoding = resp
+                .headers()
+                .get("content-encoding")
+                .map(|v| v.to_str().unwrap().to_string());
+            let bytes = resp.bytes().await.unwrap().to_vec();
+            if gzipped {
+                assert_eq!(encoding.as_deref(), Some("gzip"), "{accept}");
+                let mut out = Vec::new();
+                std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&bytes[..]), &mut out)
+                    .unwrap();
+                assert_eq!(out, plain, "{path}: gzip of a different body");
+                assert!(
+                    bytes.len() * 2 < plain.len(),
+                    "{} of {}",
+                    bytes.len(),
+                    plain.len()
+                );
+            } else {
+                assert_eq!(encoding, None);
+                assert_eq!(bytes, plain);
+            }
+        }
+    }
     // Reprocessed without smoothing: a new track, not the remembered one.
     let before = body(&cached, &ka, &format!("/v1/sessions/{ia}/trajectory")).await;
     let resp = cached

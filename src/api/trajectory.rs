@@ -46,6 +46,8 @@ struct Key {
     runs: i64,
     form: Form,
     every: usize,
+    /// The gzip-compressed body (`Content-Encoding: gzip`), or the body itself.
+    gzip: bool,
 }
 
 /// Rendered trajectory bodies, least recently used out first, bounded in bytes.
@@ -192,6 +194,36 @@ async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<Sessi
     Ok(row)
 }
 
+/// Does the client take `gzip` (RFC 9110 §12.5.3: a coding, or `*`, without `q=0`)?
+fn accepts_gzip(headers: &HeaderMap) -> bool {
+    headers
+        .get_all(header::ACCEPT_ENCODING)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|item| {
+            let mut parts = item.split(';').map(str::trim);
+            let coding = parts.next().unwrap_or("");
+            let q_zero = parts.any(|p| {
+                p.strip_prefix("q=")
+                    .is_some_and(|q| q.trim().parse::<f64>().is_ok_and(|q| q <= 0.0))
+            });
+            (coding.eq_ignore_ascii_case("gzip") || coding == "*") && !q_zero
+        })
+}
+
+/// The body gzip-compressed, once per run and form: the compressed copy is what is kept.
+fn gzip(body: &[u8]) -> Bytes {
+    use flate2::write::GzEncoder;
+    let mut enc = GzEncoder::new(
+        Vec::with_capacity(body.len() / 3),
+        flate2::Compression::default(),
+    );
+    // Writing into a Vec cannot fail.
+    let _ = enc.write_all(body);
+    enc.finish().unwrap_or_default().into()
+}
+
 fn wants_geojson(headers: &HeaderMap) -> bool {
     headers
         .get(header::ACCEPT)
@@ -213,7 +245,21 @@ pub async fn points(
     } else {
         Form::Points
     };
-    respond(&state, owner, id, parse_every(query)?, form).await
+    let mut resp = respond(
+        &state,
+        owner,
+        id,
+        parse_every(query)?,
+        form,
+        accepts_gzip(&headers),
+    )
+    .await?;
+    // The answer depends on Accept here, as well as on Accept-Encoding.
+    resp.headers_mut().insert(
+        header::VARY,
+        HeaderValue::from_static("accept, accept-encoding"),
+    );
+    Ok(resp)
 }
 
 /// `GET /v1/sessions/{id}/trajectory.geojson`.
@@ -221,9 +267,21 @@ pub async fn geojson(
     State(state): State<AppState>,
     Owner(owner): Owner,
     Path(id): Path<String>,
+    headers: HeaderMap,
     query: Result<Query<Thin>, QueryRejection>,
 ) -> ApiResult<Response> {
-    respond(&state, owner, id, parse_every(query)?, Form::GeoJson).await
+    let mut resp = respond(
+        &state,
+        owner,
+        id,
+        parse_every(query)?,
+        Form::GeoJson,
+        accepts_gzip(&headers),
+    )
+    .await?;
+    resp.headers_mut()
+        .insert(header::VARY, HeaderValue::from_static("accept-encoding"));
+    Ok(resp)
 }
 
 async fn respond(
@@ -232,26 +290,41 @@ async fn respond(
     id: String,
     every: usize,
     form: Form,
+    take_gzip: bool,
 ) -> ApiResult<Response> {
     let row = done_session(state, owner, &id).await?;
-    let key = Key {
+    let runs = row.runs;
+    let key = |gzip: bool| Key {
         session: id.clone(),
-        runs: row.runs,
+        runs,
         form,
         every,
+        gzip,
     };
     let content_type = match form {
         Form::Points => "application/json",
         Form::GeoJson => GEO_JSON,
     };
-    let with_type = |body: Body| {
+    let with_type = |body: Body, gzipped: bool| {
         let mut resp = body.into_response();
-        resp.headers_mut()
-            .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+        let h = resp.headers_mut();
+        h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+        if gzipped {
+            h.insert(header::CONTENT_ENCODING, HeaderValue::from_static("gzip"));
+        }
         resp
     };
-    if let Some(body) = state.trajectories.get(&key) {
-        return Ok(with_type(Body::from(body)));
+    let cache = &state.trajectories;
+    if take_gzip && let Some(body) = cache.get(&key(true)) {
+        return Ok(with_type(Body::from(body), true));
+    }
+    if let Some(body) = cache.get(&key(false)) {
+        if take_gzip {
+            let z = gzip(&body);
+            cache.put(key(true), z.clone());
+            return Ok(with_type(Body::from(z), true));
+        }
+        return Ok(with_type(Body::from(body), false));
     }
     let (blob, footfalls) = state.store.results(owner, &id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(&id),
@@ -265,15 +338,21 @@ async fn respond(
     });
     // About 190 bytes a point as JSON, 60 as GeoJSON.
     let estimate = track.count() * if form == Form::Points { 190 } else { 60 };
-    if estimate <= MAX_CACHED_BODY.min(state.trajectories.capacity) {
+    if estimate <= MAX_CACHED_BODY.min(cache.capacity) {
         let body: Bytes = chunks(track, form).flatten().collect::<Vec<u8>>().into();
-        state.trajectories.put(key, body.clone());
-        return Ok(with_type(Body::from(body)));
+        cache.put(key(false), body.clone());
+        if take_gzip {
+            let z = gzip(&body);
+            cache.put(key(true), z.clone());
+            return Ok(with_type(Body::from(z), true));
+        }
+        return Ok(with_type(Body::from(body), false));
     }
+    // Too large to keep: streamed as it is written, uncompressed.
     let stream = futures_util::stream::iter(
         chunks(track, form).map(|c| Ok::<_, std::convert::Infallible>(Bytes::from(c))),
     );
-    Ok(with_type(Body::from_stream(stream)))
+    Ok(with_type(Body::from_stream(stream), false))
 }
 
 /// The body in pieces: the head, the points `CHUNK_POINTS` at a time, the tail.
