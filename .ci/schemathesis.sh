@@ -26,6 +26,10 @@ for _ in $(seq 300); do
 done
 [ "$status" = done ] || { echo "the seed session is $status"; exit 1; }
 export PEDNAV_SESSION=$session
-schemathesis --config-file .ci/schemathesis.toml run openapi.yaml --url "$base" \
-  -H "Authorization: Bearer $key" --checks all --max-examples "${MAX_EXAMPLES:-100}" \
-  --workers 1 --seed "${SEED:-1}"
+run() { # run CONFIG PHASES
+  schemathesis --config-file "$1" run openapi.yaml --url "$base" \
+    -H "Authorization: Bearer $key" --checks all --max-examples "${MAX_EXAMPLES:-100}" \
+    --workers 1 --seed "${SEED:-1}" --phases "$2"
+}
+run .ci/schemathesis-seeded.toml examples,coverage,fuzzing
+run .ci/schemathesis.toml stateful
