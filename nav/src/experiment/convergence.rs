@@ -1,0 +1,243 @@
+//! The z-gyro bias at rest on a turning platform: its estimate against time and its time to
+//! converge (TTC), for the paper's rotation rates (§3.2, Fig. 4) and schemes (§3.3, Fig. 5).
+//!
+//! The IMU stands still for the whole run with the platform turning from the first sample
+//! (§3.1: the platform runs from power-on); only zero-velocity updates aid the filter. The
+//! filter is told the scheme (the paper's simulation knew it) and starts its gyro bias
+//! estimate at zero with the GX3-25's ±0.2 °/s (§3.1) as its 1σ: the z bias is unknown to it,
+//! as the figures' estimates, which start far from the true bias, show.
+
+use super::{DEG, TruthSink, at_site, run};
+use crate::config::{Config, GyroBiasInit};
+use crate::error::Error;
+use crate::pipeline::Estimate;
+use crate::rotation::Rotation;
+use crate::sim::{ImuErrorModel, SimConfig, SimSample};
+
+/// The two tolerances the paper reports TTCs for: 0.1 °/s for the rates (§3.2) and 0.01 °/s
+/// for the schemes (§3.3). Both are reported for every case.
+pub const TOLERANCES_RAD_S: [f64; 2] = [0.1 * DEG, 0.01 * DEG];
+
+/// A convergence that happens this close to the end of the run is not one: the estimate must
+/// then stay within the tolerance for at least as long as the quickest convergence the paper
+/// reports took (about 100 s, §3.2–3.3).
+pub const MIN_HOLD_S: f64 = 100.0;
+
+/// The paper's rates for scheme 1 (§3.2, Fig. 4) [°/s].
+pub const RATES_DEG_S: [f64; 3] = [0.6, 1.0, 6.0];
+
+/// The paper's schemes (§3.3, Fig. 5), all at 6 °/s.
+pub const SCHEMES: [u8; 5] = [1, 2, 3, 4, 5];
+pub const SCHEME_RATE_DEG_S: f64 = 6.0;
+
+/// What the stationary runs share. The paper publishes neither its simulated biases nor its
+/// run length; these are the assumptions, each with its reason.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Setup {
+    /// Length of each run [s]. The slowest TTC the paper reports is about 1000 s (scheme 5,
+    /// §3.3), so a run must be longer than that to show it, and `MIN_HOLD_S` longer still.
+    pub duration_s: f64,
+    /// Runs per case, seeds 1 to `seeds`: the same unit (the biases below) with different
+    /// noise. One run's TTC is the last time a noisy estimate left a narrow band, and at
+    /// 0.01 °/s it varies tenfold from seed to seed (11–109 s at 6 °/s): one run cannot order
+    /// cases closer than that, so each case reports the median over the seeds, and each seed.
+    pub seeds: u32,
+    /// The true turn-on gyro bias [rad/s]. The z bias is inside the GX3-25's ±0.2 °/s (§3.1)
+    /// and outside the 0.1 °/s tolerance, so that a start at zero has to converge to meet
+    /// even the loose one; the x and y biases make the filter separate three unknowns.
+    pub gyro_bias_rad_s: [f64; 3],
+    /// Interval of the bias series kept for the figures [s].
+    pub series_step_s: f64,
+}
+
+impl Default for Setup {
+    fn default() -> Self {
+        Self {
+            duration_s: 1800.0,
+            seeds: 8,
+            gyro_bias_rad_s: [0.1 * DEG, -0.1 * DEG, 0.15 * DEG],
+            series_step_s: 1.0,
+        }
+    }
+}
+
+/// One point of the z-gyro bias series [s, rad/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BiasPoint {
+    pub t: f64,
+    pub estimate: f64,
+    pub sigma: f64,
+    pub truth: f64,
+}
+
+/// The result of one stationary run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Convergence {
+    pub rotation: Rotation,
+    pub seed: u64,
+    /// Time to converge to each of [`TOLERANCES_RAD_S`] and stay there [s], counted from the
+    /// first sample; `None` if the estimate never did (within the run, held `MIN_HOLD_S`).
+    pub ttc_s: [Option<f64>; 2],
+    /// The estimate's error and 1σ at the end of the run [rad/s].
+    pub final_error_rad_s: f64,
+    pub final_sigma_rad_s: f64,
+    pub duration_s: f64,
+    pub series: Vec<BiasPoint>,
+}
+
+/// The rotations of Fig. 4: scheme 1 at each of the paper's rates.
+pub fn rate_cases() -> Vec<Rotation> {
+    RATES_DEG_S
+        .iter()
+        .map(|r| Rotation::Continuous {
+            rate_rad_s: r * DEG,
+        })
+        .collect()
+}
+
+/// The rotations of Fig. 5: each scheme at 6 °/s.
+pub fn scheme_cases() -> Vec<(u8, Rotation)> {
+    SCHEMES
+        .iter()
+        .filter_map(|&n| Rotation::scheme(n, SCHEME_RATE_DEG_S * DEG).map(|r| (n, r)))
+        .collect()
+}
+
+/// The simulated recording of one case.
+pub fn simulation(setup: &Setup, rotation: Rotation, seed: u64) -> SimConfig {
+    SimConfig {
+        seed,
+        rounds: 0,
+        initial_standstill_s: setup.duration_s,
+        final_standstill_s: 0.0,
+        rotation,
+        errors: ImuErrorModel {
+            gyro_bias: Some(setup.gyro_bias_rad_s),
+            ..ImuErrorModel::default()
+        },
+        ..SimConfig::default()
+    }
+}
+
+/// The filter of one case: told the scheme, its gyro bias started at zero with the sensor's
+/// specification as the spread, forward filter only (the figures show a filter's estimate).
+pub fn filter(rotation: Rotation) -> Config {
+    let mut cfg = Config {
+        rotation,
+        smoothing: false,
+        ..Config::default()
+    };
+    cfg.filter.gyro_bias_init = GyroBiasInit::Zero;
+    cfg.filter.gyro_bias_calibrated = 0.2 * DEG;
+    cfg
+}
+
+/// Tracks when the error last left each tolerance, and samples the series.
+struct Tracker {
+    step: f64,
+    next_t: f64,
+    t0: Option<f64>,
+    last_t: f64,
+    last_out: [Option<f64>; 2],
+    last_error: f64,
+    last_sigma: f64,
+    series: Vec<BiasPoint>,
+}
+
+impl TruthSink for Tracker {
+    fn estimate(&mut self, e: &Estimate, truth: &SimSample) {
+        let t0 = *self.t0.get_or_insert(e.t);
+        let error = e.gyro_bias.z - truth.gyro_bias.z;
+        for (out, tol) in self.last_out.iter_mut().zip(TOLERANCES_RAD_S) {
+            if error.abs() > tol {
+                *out = Some(e.t - t0);
+            }
+        }
+        self.last_t = e.t - t0;
+        self.last_error = error;
+        self.last_sigma = e.gyro_bias_sigma.z;
+        if e.t >= self.next_t {
+            self.series.push(BiasPoint {
+                t: e.t - t0,
+                estimate: e.gyro_bias.z,
+                sigma: e.gyro_bias_sigma.z,
+                truth: truth.gyro_bias.z,
+            });
+            self.next_t = e.t + self.step;
+        }
+    }
+}
+
+/// Time to converge from when the error last left the tolerance (the next sample is the
+/// first of the run of samples inside it; one sample's difference is ignored).
+fn ttc(last_out: Option<f64>, end: f64) -> Option<f64> {
+    match last_out {
+        None => Some(0.0),
+        Some(t) if end - t >= MIN_HOLD_S => Some(t),
+        Some(_) => None,
+    }
+}
+
+/// Runs one stationary case with one seed.
+pub fn run_case(setup: &Setup, rotation: Rotation, seed: u64) -> Result<Convergence, Error> {
+    let sim = simulation(setup, rotation, seed);
+    let cfg = at_site(&sim, filter(rotation));
+    let mut tracker = Tracker {
+        step: setup.series_step_s,
+        next_t: f64::NEG_INFINITY,
+        t0: None,
+        last_t: 0.0,
+        last_out: [None; 2],
+        last_error: f64::NAN,
+        last_sigma: f64::NAN,
+        series: Vec::new(),
+    };
+    run(&sim, cfg, &mut tracker, &mut ())?;
+    let end = tracker.last_t;
+    Ok(Convergence {
+        rotation,
+        seed,
+        ttc_s: tracker.last_out.map(|out| ttc(out, end)),
+        final_error_rad_s: tracker.last_error,
+        final_sigma_rad_s: tracker.last_sigma,
+        duration_s: end,
+        series: tracker.series,
+    })
+}
+
+/// The median of TTCs, a run that never converged counting as longer than any that did;
+/// `None` when the median itself never converged (or there is nothing).
+pub fn median_ttc(ttcs: &[Option<f64>]) -> Option<f64> {
+    let mut v: Vec<f64> = ttcs.iter().map(|t| t.unwrap_or(f64::INFINITY)).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let m = if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    };
+    m.is_finite().then_some(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_median_counts_never_as_longest() {
+        assert_eq!(median_ttc(&[]), None);
+        assert_eq!(median_ttc(&[Some(3.0), None, Some(1.0)]), Some(3.0));
+        assert_eq!(median_ttc(&[Some(3.0), Some(1.0)]), Some(2.0));
+        assert_eq!(median_ttc(&[Some(3.0), None]), None);
+    }
+
+    #[test]
+    fn ttc_needs_the_hold() {
+        assert_eq!(ttc(None, 10.0), Some(0.0));
+        assert_eq!(ttc(Some(50.0), 1800.0), Some(50.0));
+        assert_eq!(ttc(Some(1750.0), 1800.0), None);
+    }
+}

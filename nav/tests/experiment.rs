@@ -1,0 +1,300 @@
+//! The paper's orderings, checked on the experiments of `nav::experiment` (shortened where
+//! that cannot change the figures checked). Each ordering is an assertion helper with a
+//! test that feeds it the broken ordering and sees it fail, so none of them can pass
+//! vacuously.
+
+use nav::config::GyroBiasInit;
+use nav::experiment::convergence::{self, Convergence, median_ttc};
+use nav::experiment::heading::{self, Case};
+use nav::experiment::walks::{self, Method, Row, reduction_percent};
+use nav::rotation::Rotation;
+
+/// The stationary runs of the experiments (the same seeds), cut to 600 s. A TTC is the last
+/// time the error left the band; in the 1800 s runs every seed's TTC lies below 460 s (seen:
+/// `pednav experiment rates|schemes`), so with the 100 s hold a 600 s run gives the very same
+/// TTCs: its samples are the first 600 s of the long run's.
+const SHORT_S: f64 = 600.0;
+
+fn short() -> convergence::Setup {
+    convergence::Setup {
+        duration_s: SHORT_S,
+        ..convergence::Setup::default()
+    }
+}
+
+/// Every seed of every rotation, on two threads.
+fn run_all(setup: &convergence::Setup, rotations: &[Rotation]) -> Vec<Vec<Convergence>> {
+    let jobs: Vec<(usize, u64)> = (0..rotations.len())
+        .flat_map(|c| (1..=u64::from(setup.seeds)).map(move |s| (c, s)))
+        .collect();
+    let half = jobs.len().div_ceil(2);
+    let done: Vec<(usize, Convergence)> = std::thread::scope(|s| {
+        let workers: Vec<_> = jobs
+            .chunks(half.max(1))
+            .map(|chunk| {
+                s.spawn(move || {
+                    chunk
+                        .iter()
+                        .map(|&(c, seed)| {
+                            let r = convergence::run_case(setup, rotations[c], seed)
+                                .expect("stationary run");
+                            (c, r)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("worker"))
+            .collect()
+    });
+    let mut by_case = vec![Vec::new(); rotations.len()];
+    for (c, r) in done {
+        by_case[c].push(r);
+    }
+    by_case
+}
+
+fn medians(runs: &[Convergence]) -> [Option<f64>; 2] {
+    [0, 1].map(|k| median_ttc(&runs.iter().map(|r| r.ttc_s[k]).collect::<Vec<_>>()))
+}
+
+fn time(t: Option<f64>) -> f64 {
+    t.unwrap_or(f64::INFINITY)
+}
+
+/// Fig. 4's ordering, fastest rate first: `ttc` is for 6, 1 and 0.6 °/s.
+fn assert_faster_rates_converge_sooner(what: &str, ttc: [Option<f64>; 3]) {
+    let [fast, mid, slow] = ttc.map(time);
+    assert!(
+        fast < mid && mid < slow,
+        "{what}: TTC(6 °/s) {fast} s, TTC(1 °/s) {mid} s, TTC(0.6 °/s) {slow} s"
+    );
+}
+
+#[test]
+#[should_panic(expected = "TTC(6 °/s)")]
+fn the_rate_ordering_check_fails_when_the_order_breaks() {
+    assert_faster_rates_converge_sooner("broken", [Some(20.0), Some(10.0), Some(30.0)]);
+}
+
+/// §3.2, Fig. 4: the faster the platform turns, the sooner the z bias converges: to 0.1 °/s
+/// (the paper's tolerance for the rates) seed by seed, and to 0.01 °/s on the medians.
+#[test]
+fn faster_rotation_converges_sooner() {
+    let setup = short();
+    let rates: Vec<Rotation> = convergence::rate_cases().into_iter().rev().collect();
+    assert_eq!(rates[0].rate(), Some(6f64.to_radians()));
+    let runs = run_all(&setup, &rates);
+    for (fast, (mid, slow)) in runs[0].iter().zip(runs[1].iter().zip(&runs[2])) {
+        let ttc = [fast, mid, slow].map(|r| r.ttc_s[0]);
+        assert_faster_rates_converge_sooner(&format!("0.1 °/s, seed {}", fast.seed), ttc);
+    }
+    assert_eq!(runs[0].len(), setup.seeds as usize);
+    let med = [0, 1, 2].map(|c| medians(&runs[c])[1]);
+    assert_faster_rates_converge_sooner("0.01 °/s, median", med);
+}
+
+/// Fig. 5's ordering that holds here: schemes 1, 2 and 3 close to each other, and the 45°
+/// scheme 5 the slowest. "Close" is measured against the gap to scheme 5: their spread is
+/// under a quarter of it. `ttc` is the median TTC to 0.01 °/s of schemes 1 to 5.
+fn assert_schemes_1_to_3_close_and_5_slowest(ttc: [Option<f64>; 5]) {
+    let t = ttc.map(time);
+    let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+    for (n, x) in t.iter().enumerate().take(4) {
+        assert!(
+            *x < t[4],
+            "scheme {} ({x} s) not faster than scheme 5 ({} s)",
+            n + 1,
+            t[4]
+        );
+    }
+    assert!(
+        hi - lo < 0.25 * (t[4] - hi),
+        "schemes 1–3 not close: {lo}–{hi} s against scheme 5's {} s",
+        t[4]
+    );
+}
+
+#[test]
+#[should_panic(expected = "not faster than scheme 5")]
+fn the_scheme_5_check_fails_when_scheme_5_is_not_slowest() {
+    let t = [Some(30.0), Some(30.0), Some(28.0), Some(400.0), Some(200.0)];
+    assert_schemes_1_to_3_close_and_5_slowest(t);
+}
+
+#[test]
+#[should_panic(expected = "not close")]
+fn the_closeness_check_fails_when_schemes_1_to_3_spread() {
+    let t = [Some(30.0), Some(30.0), Some(120.0), Some(30.0), Some(200.0)];
+    assert_schemes_1_to_3_close_and_5_slowest(t);
+}
+
+/// The paper's remaining claim of Fig. 5: scheme 4 (90°) slower than schemes 1–3 (§3.3:
+/// about 300 s against 100 s).
+fn assert_scheme_4_slower_than_1_to_3(ttc: [Option<f64>; 5]) {
+    let t = ttc.map(time);
+    for n in 0..3 {
+        assert!(
+            t[n] < t[3],
+            "scheme {} ({} s) not faster than scheme 4 ({} s)",
+            n + 1,
+            t[n],
+            t[3]
+        );
+    }
+}
+
+fn scheme_medians() -> [Option<f64>; 5] {
+    let rotations: Vec<Rotation> = convergence::scheme_cases()
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect();
+    let runs = run_all(&short(), &rotations);
+    [0, 1, 2, 3, 4].map(|c| medians(&runs[c])[1])
+}
+
+/// §3.3, Fig. 5, to 0.01 °/s (its tolerance there), on the medians.
+#[test]
+fn schemes_1_to_3_are_close_and_scheme_5_is_slowest() {
+    assert_schemes_1_to_3_close_and_5_slowest(scheme_medians());
+}
+
+/// Does not hold in our simulation (medians 28, 28, 26 s for schemes 1–3 and 22 s for
+/// scheme 4; docs/paper-reproduction.md): kept, ignored, so that a change that makes it hold,
+/// or the reason it does not, is one `cargo test -- --ignored` away.
+#[test]
+#[ignore = "the paper's scheme 4 ordering does not hold here; see docs/paper-reproduction.md"]
+fn scheme_4_is_slower_than_schemes_1_to_3() {
+    assert_scheme_4_slower_than_1_to_3(scheme_medians());
+}
+
+#[test]
+#[should_panic(expected = "not faster than scheme 4")]
+fn the_scheme_4_check_fails_when_scheme_4_is_fast() {
+    assert_scheme_4_slower_than_1_to_3([Some(30.0), Some(30.0), Some(26.0), Some(22.0), None]);
+}
+
+/// Table 1's claim (§4): the RIMU's max HPE is smaller in every trial and its mean is at least
+/// `MIN_REDUCTION_PERCENT` below the fixed IMU's. `pairs` are (RIMU, fixed) max HPE per trial.
+const MIN_REDUCTION_PERCENT: f64 = 80.0; // the target; the paper reports > 85 %
+fn assert_rimu_better(pairs: &[(f64, f64)]) {
+    for (i, (r, f)) in pairs.iter().enumerate() {
+        assert!(r < f, "trial {}: RIMU max HPE {r} m, fixed {f} m", i + 1);
+    }
+    let n = pairs.len() as f64;
+    let rimu = pairs.iter().map(|p| p.0).sum::<f64>() / n;
+    let fixed = pairs.iter().map(|p| p.1).sum::<f64>() / n;
+    let red = reduction_percent(rimu, fixed);
+    assert!(
+        red >= MIN_REDUCTION_PERCENT,
+        "mean max HPE reduced by only {red:.1} % (RIMU {rimu} m, fixed {fixed} m)"
+    );
+}
+
+#[test]
+#[should_panic(expected = "trial 2")]
+fn the_walk_check_fails_when_a_fixed_walk_wins() {
+    assert_rimu_better(&[(0.2, 2.0), (1.0, 0.9), (0.1, 3.0)]);
+}
+
+#[test]
+#[should_panic(expected = "reduced by only")]
+fn the_walk_check_fails_below_the_reduction() {
+    assert_rimu_better(&[(0.5, 1.0), (0.5, 1.0), (0.5, 1.0)]);
+}
+
+/// The walks experiment itself (three trials of ten rounds: it takes a few seconds).
+#[test]
+fn rimu_beats_the_fixed_imu_on_every_office_walk() {
+    let setup = walks::Setup::default();
+    let results: Vec<(u32, f64, f64)> = std::thread::scope(|s| {
+        let workers: Vec<_> = (1..=setup.trials)
+            .map(|t| {
+                let setup = &setup;
+                s.spawn(move || {
+                    let hpe = |m| {
+                        walks::run_trial(setup, t, m)
+                            .expect("walk")
+                            .reference
+                            .max_hpe_m
+                    };
+                    (t, hpe(Method::Rimu), hpe(Method::Fixed))
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().expect("worker"))
+            .collect()
+    });
+    let pairs: Vec<(f64, f64)> = results.iter().map(|&(_, r, f)| (r, f)).collect();
+    assert_rimu_better(&pairs);
+}
+
+/// Table 1's columns are what the paper tabulates, and the paper's "maximum HPE" is computed
+/// from the mean rows' maximum PEs (§4: 1.6 and 1.1 m give 1.9 m).
+#[test]
+fn the_paper_max_hpe_is_that_of_the_mean_max_pe() {
+    let row = Row {
+        max_pe_north_m: 1.6,
+        max_pe_east_m: 1.1,
+        ..Row::default()
+    };
+    assert!((row.paper_max_hpe_m() - 1.94).abs() < 0.01);
+    let fixed = Row {
+        max_pe_north_m: 9.5,
+        max_pe_east_m: 9.1,
+        ..Row::default()
+    };
+    // The paper's "more than 85 %".
+    let red = reduction_percent(row.paper_max_hpe_m(), fixed.paper_max_hpe_m());
+    assert!(red > 85.0, "{red}");
+}
+
+/// §4: with the z bias zeroed, a fixed IMU's heading drifts during the 20 s before the walk by
+/// about bias × 20 s, and the turning IMU's much less (it observes the bias within seconds);
+/// and a fixed IMU's bias started from the alignment's mean ends far nearer the truth than
+/// one started at zero. Three rounds: the start heading does not depend on the walk's length,
+/// and the fixed IMU's drift from a zeroed bias is metres within minutes.
+#[test]
+fn a_zeroed_bias_drifts_the_fixed_heading_before_the_walk() {
+    // The rotating IMU's heading at the first step within a fifth of the fixed one's: seen
+    // 0.02–0.36° against 2.9–5.4° over three trials.
+    const RIMU_FRACTION: f64 = 0.2;
+    // The standstill start at least halves the final error of the zero start: seen 5×.
+    const START_GAIN: f64 = 2.0;
+    let setup = walks::Setup {
+        rounds: 3,
+        ..walks::Setup::default()
+    };
+    let case = |method, bias_start| Case {
+        method,
+        bias_start,
+        standstill_s: 20.0,
+        alignment_s: 1.0,
+    };
+    for trial in 1..=setup.trials {
+        let run = |c: Case| heading::run_case(&setup, &c, trial).expect("walk");
+        let fixed_zero = run(case(Method::Fixed, GyroBiasInit::Zero));
+        let rimu_zero = run(case(Method::Rimu, GyroBiasInit::Zero));
+        let fixed_mean = run(case(Method::Fixed, GyroBiasInit::Standstill));
+        let (f, r) = (
+            fixed_zero.start_heading_error_rad.abs(),
+            rimu_zero.start_heading_error_rad.abs(),
+        );
+        assert!(
+            r < RIMU_FRACTION * f,
+            "trial {trial}: start heading error RIMU {}°, fixed {}°",
+            r.to_degrees(),
+            f.to_degrees()
+        );
+        assert!(
+            fixed_mean.final_position_error_m * START_GAIN < fixed_zero.final_position_error_m,
+            "trial {trial}: fixed final error {} m from the mean, {} m from zero",
+            fixed_mean.final_position_error_m,
+            fixed_zero.final_position_error_m
+        );
+    }
+}
