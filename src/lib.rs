@@ -10,6 +10,7 @@
 
 pub mod api;
 pub mod cli;
+pub mod experiment;
 pub mod geo;
 pub mod ingest;
 pub mod jobs;

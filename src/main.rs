@@ -26,6 +26,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => run_simulate(&args).map_err(Failure::Other),
         Command::Serve(args) => run_serve(&args).map_err(Failure::Other),
         Command::Keys(args) => run_keys(&args),
+        Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,230 @@
+//! `pednav experiment`: the paper's experiments on simulated data, run in-process through the
+//! same pipeline as `pednav process` ([`nav::experiment`] holds the experiments themselves),
+//! printed as tables or JSON, and with `--out DIR` written as a Markdown report with SVG
+//! figures. The cases of an experiment are independent, so they run on every core.
+//!
+//! `docs/paper-reproduction.md` puts the results beside the paper's.
+
+mod data;
+pub mod report;
+pub mod svg;
+
+pub use data::{HeadingOut, RatesOut, SchemesOut, WalksOut};
+
+use crate::cli::{ExperimentArgs, ExperimentKind, ExperimentOutput, ExperimentRuns};
+use anyhow::{Context, Result};
+use nav::experiment::{convergence, heading, walks};
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Runs `f` on every job, on as many threads as there are cores, and returns the results in
+/// the jobs' order. Jobs are handed out one at a time, so long and short ones balance.
+pub fn parallel<J: Sync, R: Send>(jobs: &[J], f: impl Fn(&J) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(jobs.len())
+        .max(1);
+    let next = AtomicUsize::new(0);
+    let mut done: Vec<(usize, R)> = std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(job) = jobs.get(i) else { break };
+                        mine.push((i, f(job)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| match w.join() {
+                Ok(v) => v,
+                Err(panic) => std::panic::resume_unwind(panic),
+            })
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, r)| r).collect()
+}
+
+/// Every run of the stationary experiment: each case with each seed.
+fn convergence_runs(
+    setup: &convergence::Setup,
+    rotations: &[nav::Rotation],
+) -> Result<Vec<Vec<convergence::Convergence>>> {
+    let jobs: Vec<(usize, u64)> = (0..rotations.len())
+        .flat_map(|c| (1..=u64::from(setup.seeds)).map(move |s| (c, s)))
+        .collect();
+    let runs = parallel(&jobs, |&(c, seed)| {
+        convergence::run_case(setup, rotations[c], seed)
+    });
+    let mut by_case: Vec<Vec<convergence::Convergence>> = vec![Vec::new(); rotations.len()];
+    for (&(c, _), run) in jobs.iter().zip(runs) {
+        by_case[c].push(run.context("a stationary run failed")?);
+    }
+    Ok(by_case)
+}
+
+/// Fig. 4: scheme 1 at 0.6, 1 and 6 °/s.
+pub fn rates(setup: &convergence::Setup) -> Result<(RatesOut, Vec<Vec<convergence::Convergence>>)> {
+    let runs = convergence_runs(setup, &convergence::rate_cases())?;
+    Ok((data::rates(setup, &runs), runs))
+}
+
+/// Fig. 5: schemes 1 to 5 at 6 °/s.
+pub fn schemes(
+    setup: &convergence::Setup,
+) -> Result<(SchemesOut, Vec<Vec<convergence::Convergence>>)> {
+    let cases = convergence::scheme_cases();
+    let rotations: Vec<_> = cases.iter().map(|(_, r)| *r).collect();
+    let runs = convergence_runs(setup, &rotations)?;
+    Ok((data::schemes(setup, &cases, &runs), runs))
+}
+
+/// Table 1: every trial walked turning and fixed.
+pub fn walks(setup: &walks::Setup) -> Result<(WalksOut, Vec<walks::WalkResult>)> {
+    let jobs: Vec<(u32, walks::Method)> = (1..=setup.trials)
+        .flat_map(|t| walks::Method::BOTH.map(|m| (t, m)))
+        .collect();
+    let results = parallel(&jobs, |&(t, m)| walks::run_trial(setup, t, m))
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .context("a walk failed")?;
+    Ok((data::walks(setup, &results), results))
+}
+
+/// §4's heading initialisation: every case on every trial.
+pub fn heading_init(setup: &walks::Setup) -> Result<HeadingOut> {
+    let cases = heading::cases();
+    let jobs: Vec<(usize, u32)> = (0..cases.len())
+        .flat_map(|c| (1..=setup.trials).map(move |t| (c, t)))
+        .collect();
+    let outcomes = parallel(&jobs, |&(c, t)| heading::run_case(setup, &cases[c], t))
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()
+        .context("a walk failed")?;
+    Ok(data::heading(setup, &cases, &outcomes))
+}
+
+/// A report: its files (name, contents) and the text printed without `--json`.
+struct Output<'a, T: serde::Serialize> {
+    name: &'a str,
+    json: &'a T,
+    markdown: String,
+    figures: Vec<(String, String)>,
+}
+
+fn emit<T: serde::Serialize>(opts: &ExperimentOutput, out: Output<'_, T>) -> Result<()> {
+    if let Some(dir) = &opts.out {
+        write_files(dir, &out)?;
+    }
+    let mut stdout = std::io::stdout().lock();
+    if opts.json {
+        serde_json::to_writer(&mut stdout, out.json)?;
+        writeln!(stdout)?;
+    } else {
+        stdout.write_all(out.markdown.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn write_files<T: serde::Serialize>(dir: &Path, out: &Output<'_, T>) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create the output directory {}", dir.display()))?;
+    let write = |name: &str, text: &str| -> Result<()> {
+        let path = dir.join(name);
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))
+    };
+    write(&format!("{}.md", out.name), &out.markdown)?;
+    write(
+        &format!("{}.json", out.name),
+        &(serde_json::to_string_pretty(out.json)? + "\n"),
+    )?;
+    for (name, svg) in &out.figures {
+        write(name, svg)?;
+    }
+    Ok(())
+}
+
+fn convergence_setup(r: &ExperimentRuns) -> Result<convergence::Setup> {
+    if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
+        anyhow::bail!("--duration-s must be a positive number of seconds");
+    }
+    Ok(convergence::Setup {
+        seeds: r.seeds,
+        duration_s: r.duration_s,
+        ..convergence::Setup::default()
+    })
+}
+
+/// `pednav experiment …`.
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    match &args.which {
+        ExperimentKind::Rates(r) => {
+            let (json, runs) = rates(&convergence_setup(r)?)?;
+            let out = Output {
+                name: "rates",
+                markdown: report::rates_markdown(&json),
+                figures: vec![(report::RATES_FIGURE.into(), report::rates_figure(&runs))],
+                json: &json,
+            };
+            emit(&r.output, out)
+        }
+        ExperimentKind::Schemes(r) => {
+            let (json, runs) = schemes(&convergence_setup(r)?)?;
+            let out = Output {
+                name: "schemes",
+                markdown: report::schemes_markdown(&json),
+                figures: vec![(report::SCHEMES_FIGURE.into(), report::schemes_figure(&runs))],
+                json: &json,
+            };
+            emit(&r.output, out)
+        }
+        ExperimentKind::Walks(w) => {
+            let setup = walks::Setup {
+                trials: w.trials,
+                ..walks::Setup::default()
+            };
+            let (json, results) = walks(&setup)?;
+            let out = Output {
+                name: "walks",
+                markdown: report::walks_markdown(&json),
+                figures: report::walks_figures(&json, &results),
+                json: &json,
+            };
+            emit(&w.output, out)
+        }
+        ExperimentKind::HeadingInit(w) => {
+            let setup = walks::Setup {
+                trials: w.trials,
+                ..walks::Setup::default()
+            };
+            let json = heading_init(&setup)?;
+            let out = Output {
+                name: "heading-init",
+                markdown: report::heading_markdown(&json),
+                figures: vec![(report::HEADING_FIGURE.into(), report::heading_figure(&json))],
+                json: &json,
+            };
+            emit(&w.output, out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parallel_keeps_the_order() {
+        let jobs: Vec<u64> = (0..50).collect();
+        let out = parallel(&jobs, |&j| j * j);
+        assert_eq!(out, jobs.iter().map(|j| j * j).collect::<Vec<_>>());
+        assert!(parallel(&[] as &[u8], |_| 0).is_empty());
+    }
+}
