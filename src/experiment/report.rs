@@ -190,7 +190,7 @@ fn convergence_figure(
         let color = PALETTE[i % PALETTE.len()];
         let Some(first) = case.first() else { continue };
         estimates.push(Line::new(
-            format!("{} (seed {})", label(i), first.seed),
+            label(i),
             color,
             first
                 .series
@@ -218,6 +218,7 @@ fn convergence_figure(
     if let Some(t) = truth {
         estimates.push(Line::new("truth", PALETTE[6], t).dashed().width(1.0));
     }
+    let seed = runs.first().and_then(|c| c.first()).map_or(0, |r| r.seed);
     let duration = runs
         .iter()
         .flatten()
@@ -225,7 +226,7 @@ fn convergence_figure(
         .fold(0.0, f64::max);
     let panels = [
         Panel {
-            title: "z-gyro bias estimate, first 300 s".into(),
+            title: format!("z-gyro bias estimate, first 300 s (seed {seed})"),
             x_label: "time [s]".into(),
             y_label: "z-gyro bias [°/s]".into(),
             x_range: Some((0.0, 300.0_f64.min(duration.max(1.0)))),
@@ -235,7 +236,7 @@ fn convergence_figure(
             ..Panel::default()
         },
         Panel {
-            title: "estimate − truth, whole run (band: ±0.01 °/s)".into(),
+            title: format!("estimate − truth, whole run, seed {seed} (band: ±0.01 °/s)"),
             x_label: "time [s]".into(),
             y_label: "error [°/s]".into(),
             x_range: Some((0.0, duration.max(1.0))),

@@ -10,7 +10,7 @@ pub const PALETTE: [&str; 7] = [
 ];
 
 /// Most points drawn per line: more than the pixels across a panel gains nothing.
-const MAX_POINTS: usize = 2000;
+const MAX_POINTS: usize = 1000;
 
 const PANEL_W: f64 = 560.0;
 const PANEL_H: f64 = 300.0;
@@ -18,7 +18,7 @@ const MARGIN_L: f64 = 70.0;
 const MARGIN_R: f64 = 20.0;
 const MARGIN_T: f64 = 34.0;
 const MARGIN_B: f64 = 50.0;
-const LEGEND_H: f64 = 18.0;
+const LEGEND_H: f64 = 32.0;
 const TITLE_H: f64 = 30.0;
 
 /// One line of a panel.
@@ -256,10 +256,15 @@ fn draw_panel(svg: &mut String, p: &Panel, ox: f64, oy: f64) {
             pts.join(" ")
         );
     }
-    // Legend, one row under the axis label.
+    // Legend under the axis label, wrapping to a second row.
     let mut x = x0;
-    let ly = oy + PANEL_H - 2.0;
+    let mut ly = oy + PANEL_H - 2.0;
     for line in &p.lines {
+        let item_w = 30.0 + 6.5 * line.label.chars().count() as f64;
+        if x > x0 && x + item_w > ox + PANEL_W - MARGIN_R {
+            x = x0;
+            ly += 15.0;
+        }
         let dash = if line.dashed {
             r#" stroke-dasharray="6 4""#
         } else {
@@ -275,7 +280,7 @@ fn draw_panel(svg: &mut String, p: &Panel, ox: f64, oy: f64) {
             x + 22.0,
             escape(&line.label)
         );
-        x += 30.0 + 6.5 * line.label.chars().count() as f64;
+        x += item_w;
     }
 }
 
