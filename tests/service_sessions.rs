@@ -3,10 +3,9 @@
 
 mod common;
 
-use common::{BIN, SHORT_WALK, Server, problem, short_walk};
+use common::{SHORT_WALK, Server, cli_json, problem, short_walk};
 use reqwest::StatusCode;
 use serde_json::Value;
-use std::process::Command;
 
 /// Non-default settings, given to the service as query parameters and to the CLI as flags:
 /// the same names, so the same numbers.
@@ -22,17 +21,7 @@ const FLAGS: [&str; 6] = [
 ];
 
 fn cli_metrics() -> Value {
-    let out = Command::new(BIN)
-        .args(["process", SHORT_WALK, "--json"])
-        .args(FLAGS)
-        .output()
-        .expect("run pednav process");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("CLI JSON")
+    cli_json(SHORT_WALK, &FLAGS)
 }
 
 async fn upload_done(server: &Server, key: &str) -> (String, Value) {

@@ -136,20 +136,7 @@ pub async fn reprocess(
     req: Request,
 ) -> ApiResult<Response> {
     let headers = req.headers().clone();
-    let (given, essence) = {
-        let g = headers
-            .get(header::CONTENT_TYPE)
-            .map(|v| v.to_str().unwrap_or("?"))
-            .unwrap_or("")
-            .to_string();
-        let e = g
-            .split(';')
-            .next()
-            .unwrap_or("")
-            .trim()
-            .to_ascii_lowercase();
-        (g, e)
-    };
+    let (given, essence) = upload::media_type(&headers);
     let body = upload::read_body(&headers, req.into_body(), state.body_limit).await?;
     let changes = if body.iter().all(u8::is_ascii_whitespace) {
         serde_json::Map::new()

@@ -283,9 +283,9 @@ pub fn idempotency_key(headers: &HeaderMap) -> ApiResult<Option<String>> {
     Ok(Some(s.to_string()))
 }
 
-/// The media type's essence, lower case: `multipart/form-data` of
+/// The `Content-Type` as given, and its essence in lower case: `multipart/form-data` of
 /// `multipart/form-data; boundary=x`.
-fn essence(headers: &HeaderMap) -> (String, String) {
+pub fn media_type(headers: &HeaderMap) -> (String, String) {
     let given = headers
         .get(header::CONTENT_TYPE)
         .map(|v| v.to_str().unwrap_or("?"))
@@ -302,7 +302,7 @@ fn essence(headers: &HeaderMap) -> (String, String) {
 
 /// Is the body `multipart/form-data`? Refuses any media type neither form takes (415).
 pub fn is_multipart(headers: &HeaderMap) -> ApiResult<bool> {
-    let (given, e) = essence(headers);
+    let (given, e) = media_type(headers);
     if e == MULTIPART {
         return Ok(true);
     }
