@@ -331,6 +331,76 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "409": { $ref: "#/components/responses/Problem" }
+  /v1/live:
+    get:
+      operationId: liveDevice
+      summary: Stream a walk live (WebSocket, subprotocol pednav.v1).
+      description: |
+        A WebSocket (RFC 6455) with the subprotocol `pednav.v1`; JSON text messages, each
+        with a `type`. Device → server: `start` {settings: the upload's settings as JSON,
+        `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
+        {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
+        2000)}; `end`; `resume` {session_id} after a dropped connection. Server → device:
+        `started` {session_id}; `ack` {seq} once the batch is stored (a batch resent after
+        a drop is acknowledged again and not counted twice); `position` {t, north, east,
+        down, lat, lon, stationary, steps} at every footfall and at least ten times a second
+        of walk time while moving; `resumed` {session_id, last_seq}; `ended` {session_id},
+        after which the session is processed as an upload; `error` {detail}. Where the
+        stream cannot go on the server closes with a code: 4001 the filter refused the walk
+        (the session is failed), 4003 another connection resumed the walk, 4010 nothing
+        heard for 45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
+      parameters:
+        - { $ref: "#/components/parameters/subprotocol" }
+      responses:
+        "101": { description: Switching to the WebSocket protocol pednav.v1. }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "426": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/live:
+    get:
+      operationId: liveWatch
+      summary: Watch a walk live (WebSocket, subprotocol pednav.v1).
+      description: |
+        First the positions so far, then each new one, then `ended` (at once for a walk
+        that is not under way). Only the owner's keys may watch: with `Authorization`, or,
+        from a browser, with a ticket from `POST /v1/sessions/{id}/live/ticket`. A watcher
+        more than 1024 messages behind is closed with 4008; it never slows the walk.
+      security:
+        - bearer: []
+        - {}
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { $ref: "#/components/parameters/subprotocol" }
+        - name: ticket
+          in: query
+          description: A one-use ticket, instead of the Authorization header.
+          schema: { type: string }
+      responses:
+        "101": { description: Switching to the WebSocket protocol pednav.v1. }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "426": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/live/ticket:
+    post:
+      operationId: liveTicket
+      summary: A one-use ticket to watch the session from a browser, good for 60 s.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+      responses:
+        "201":
+          description: The ticket, and the URL to open with it.
+          content:
+            application/json:
+              schema:
+                type: object
+                required: [ticket, expires_in_s, url]
+                properties:
+                  ticket: { type: string }
+                  expires_in_s: { type: integer }
+                  url: { type: string }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
 components:
   securitySchemes:
     bearer:
@@ -338,6 +408,12 @@ components:
       scheme: bearer
       description: A key from `pednav keys create`.
   parameters:
+    subprotocol:
+      name: Sec-WebSocket-Protocol
+      in: header
+      required: true
+      description: Must offer `pednav.v1` (alone or among others, comma-separated).
+      schema: { type: string, pattern: "^(.*,)? *pednav\\.v1 *(,.*)?$" }
     id:
       name: id
       in: path

@@ -14,6 +14,7 @@ pub mod experiment;
 pub mod geo;
 pub mod ingest;
 pub mod jobs;
+pub mod live;
 pub mod output;
 pub mod process;
 pub mod server;

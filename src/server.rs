@@ -80,6 +80,7 @@ pub async fn serve(
         trajectories: Arc::new(api::trajectory::BodyCache::new(
             config.trajectory_cache_bytes,
         )),
+        hub: Arc::new(crate::live::Hub::default()),
     });
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)

@@ -3,8 +3,8 @@
 use super::AppState;
 use super::error::ApiError;
 use axum::extract::FromRequestParts;
-use axum::http::header;
 use axum::http::request::Parts;
+use axum::http::{HeaderMap, header};
 
 /// The id of the API key that made the request; every session belongs to one.
 #[derive(Debug, Clone, Copy)]
@@ -14,8 +14,14 @@ impl FromRequestParts<AppState> for Owner {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, ApiError> {
-        let value = parts
-            .headers
+        owner_of(&parts.headers, state).await.map(Owner)
+    }
+}
+
+/// The owner of the key in the `Authorization: Bearer KEY` header.
+pub async fn owner_of(headers: &HeaderMap, state: &AppState) -> Result<i64, ApiError> {
+    {
+        let value = headers
             .get(header::AUTHORIZATION)
             .ok_or_else(|| {
                 ApiError::unauthorized(
@@ -34,7 +40,7 @@ impl FromRequestParts<AppState> for Owner {
                 ApiError::unauthorized("the Authorization header must be `Bearer KEY`")
             })?;
         match state.store.authenticate(key).await? {
-            Some(id) => Ok(Owner(id)),
+            Some(id) => Ok(id),
             None => Err(ApiError::unauthorized(
                 "unknown or revoked API key; create one with `pednav keys create`",
             )),

@@ -35,6 +35,8 @@ pub struct AppState {
     pub telemetry: Arc<Telemetry>,
     /// Rendered trajectory bodies of done sessions.
     pub trajectories: Arc<trajectory::BodyCache>,
+    /// Live walks under way, and watch tickets.
+    pub hub: Arc<crate::live::Hub>,
 }
 
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to
@@ -81,6 +83,9 @@ fn routes() -> Vec<Route> {
         post("/v1/sessions/{id}/reprocess", sessions::reprocess),
         get("/v1/sessions/{id}/trajectory", trajectory::points),
         get("/v1/sessions/{id}/trajectory.geojson", trajectory::geojson),
+        get("/v1/live", crate::live::device::connect),
+        get("/v1/sessions/{id}/live", crate::live::watch::connect),
+        post("/v1/sessions/{id}/live/ticket", crate::live::watch::ticket),
     ]
 }
 

@@ -138,7 +138,7 @@ pub async fn reprocess(
     let headers = req.headers().clone();
     let (given, essence) = upload::media_type(&headers);
     let body = upload::read_body(&headers, req.into_body(), state.body_limit).await?;
-    let changes = if body.iter().all(u8::is_ascii_whitespace) {
+    let changes = if body.is_empty() {
         serde_json::Map::new()
     } else if essence == "application/json" || essence.is_empty() {
         upload::settings_object(upload::Source::Reprocess, &body)?

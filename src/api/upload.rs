@@ -34,6 +34,8 @@ pub enum Source {
     Query,
     Metadata,
     Reprocess,
+    /// A live walk's `start` message.
+    Live,
 }
 
 impl Source {
@@ -42,6 +44,7 @@ impl Source {
             Source::Query => "query parameter",
             Source::Metadata => "setting",
             Source::Reprocess => "reprocess field",
+            Source::Live => "start setting",
         }
     }
 }
@@ -214,6 +217,17 @@ fn json_param(from: Source, name: &str, v: &Value) -> ApiResult<Option<String>> 
         (Kind::Boolean, _) => wrong("true or false"),
         (Kind::Number, _) => wrong("a number"),
     }
+}
+
+/// Settings from a JSON object (a live `start`'s `settings`), typed as the metadata part's.
+pub fn json_settings(from: Source, object: &serde_json::Map<String, Value>) -> ApiResult<Parsed> {
+    let mut params = BTreeMap::new();
+    for (k, v) in object {
+        if let Some(v) = json_param(from, k, v)? {
+            params.insert(k.clone(), v);
+        }
+    }
+    parse_settings(&params, from)
 }
 
 /// A JSON object of settings, as the `metadata` part and the reprocess body hold.

@@ -4,10 +4,12 @@
 
 mod jobs;
 mod keys;
+mod live;
 mod sessions;
 
 pub use jobs::{ClaimedJob, RetryPolicy};
 pub use keys::ApiKey;
+pub use live::NewLive;
 pub use sessions::{
     Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status,
 };

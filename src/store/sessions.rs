@@ -123,7 +123,7 @@ pub struct SessionFilter {
 
 /// Time-ordered unique id: 12 hex digits of Unix milliseconds (sorts as text until the year
 /// 10889), then 64 random bits so two uploads in the same millisecond do not collide.
-fn new_id() -> Result<String> {
+pub(super) fn new_id() -> Result<String> {
     Ok(format!(
         "{}{}",
         id_prefix(now_ms()),

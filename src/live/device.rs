@@ -1,0 +1,384 @@
+//! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
+//! a dropped connection a new one resumes the walk where the store says it stopped.
+
+use super::Hub;
+use super::protocol::{ClientMsg, MAX_MESSAGE, SUBPROTOCOL, ServerMsg, close};
+use super::session::{Live, Refused, Taken};
+use crate::api::AppState;
+use crate::api::auth::Owner;
+use crate::api::error::{ApiError, ApiResult};
+use crate::api::upload::{self, Source};
+use crate::store::{NewLive, StoreError};
+use axum::extract::State;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::http::{HeaderMap, StatusCode, header};
+use axum::response::Response;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio::sync::Mutex;
+
+/// A ping this often; a peer silent for `IDLE` is closed.
+const PING: Duration = Duration::from_secs(15);
+const IDLE: Duration = Duration::from_secs(45);
+/// Bad messages in a row before the connection is closed.
+const MAX_ERRORS: u32 = 50;
+
+/// The upgrade, or a problem+json answer a client can act on: 400 without the subprotocol
+/// offered, 426 for a request that is not a WebSocket handshake.
+pub fn upgrade(
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+    headers: &HeaderMap,
+) -> ApiResult<WebSocketUpgrade> {
+    let offered = headers
+        .get_all(header::SEC_WEBSOCKET_PROTOCOL)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .any(|p| p.trim() == SUBPROTOCOL);
+    if !offered {
+        return Err(ApiError::bad_request(format!(
+            "offer the WebSocket subprotocol {SUBPROTOCOL} (Sec-WebSocket-Protocol)"
+        )));
+    }
+    let ws = ws.map_err(|e| {
+        ApiError::new(
+            StatusCode::UPGRADE_REQUIRED,
+            format!(
+                "this is a WebSocket endpoint (subprotocol {SUBPROTOCOL}): {}",
+                e.body_text()
+            ),
+        )
+    })?;
+    Ok(ws
+        .protocols([SUBPROTOCOL])
+        .max_message_size(MAX_MESSAGE)
+        .max_frame_size(MAX_MESSAGE))
+}
+
+/// `GET /v1/live`.
+pub async fn connect(
+    State(state): State<AppState>,
+    Owner(owner): Owner,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> ApiResult<Response> {
+    let ws = upgrade(ws, &headers)?;
+    Ok(ws.on_upgrade(move |socket| async move {
+        Device {
+            state,
+            owner,
+            socket,
+            walk: None,
+            errors: 0,
+        }
+        .run()
+        .await
+    }))
+}
+
+struct Device {
+    state: AppState,
+    owner: i64,
+    socket: WebSocket,
+    /// The walk this connection feeds.
+    walk: Option<Walk>,
+    errors: u32,
+}
+
+struct Walk {
+    live: Arc<Mutex<Live>>,
+    /// The holder number this connection was given.
+    mine: u64,
+    rx: tokio::sync::watch::Receiver<u64>,
+}
+
+/// What the loop does after a message.
+enum Next {
+    Go,
+    Close(u16, String),
+}
+
+impl Device {
+    async fn run(mut self) {
+        let mut ping = tokio::time::interval(PING);
+        ping.tick().await;
+        let mut heard = Instant::now();
+        loop {
+            // A resume elsewhere bumps the walk's holder number: this connection then closes.
+            let taken_over = async {
+                match &mut self.walk {
+                    Some(w) => {
+                        while w.rx.changed().await.is_ok() {
+                            if *w.rx.borrow_and_update() != w.mine {
+                                return;
+                            }
+                        }
+                        std::future::pending().await
+                    }
+                    None => std::future::pending().await,
+                }
+            };
+            let next = tokio::select! {
+                msg = self.socket.recv() => {
+                    heard = Instant::now();
+                    match msg {
+                        None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                        Some(Ok(Message::Text(t))) => self.text(t.as_str()).await,
+                        Some(Ok(Message::Binary(_))) => {
+                            self.error("binary frames are not taken: send JSON text messages").await
+                        }
+                        Some(Ok(_)) => Next::Go,
+                    }
+                }
+                () = taken_over => Next::Close(
+                    close::TAKEN_OVER,
+                    "another connection resumed this walk".into(),
+                ),
+                _ = ping.tick() => {
+                    if heard.elapsed() > IDLE {
+                        Next::Close(close::IDLE, format!("nothing heard for {} s", IDLE.as_secs()))
+                    } else if self.socket.send(Message::Ping(Default::default())).await.is_err() {
+                        break;
+                    } else {
+                        Next::Go
+                    }
+                }
+            };
+            if let Next::Close(code, reason) = next {
+                let _ = self
+                    .socket
+                    .send(Message::Close(Some(CloseFrame {
+                        code,
+                        reason: Utf8Bytes::from(reason),
+                    })))
+                    .await;
+                break;
+            }
+        }
+    }
+
+    async fn send(&mut self, msg: ServerMsg<'_>) -> bool {
+        self.socket
+            .send(Message::Text(msg.text().into()))
+            .await
+            .is_ok()
+    }
+
+    async fn error(&mut self, detail: &str) -> Next {
+        self.errors += 1;
+        let _ = self.send(ServerMsg::Error { detail }).await;
+        if self.errors >= MAX_ERRORS {
+            Next::Close(
+                close::TOO_MANY_ERRORS,
+                format!("{MAX_ERRORS} bad messages in a row"),
+            )
+        } else {
+            Next::Go
+        }
+    }
+
+    async fn text(&mut self, text: &str) -> Next {
+        let msg: ClientMsg = match serde_json::from_str(text) {
+            Ok(m) => m,
+            Err(e) => {
+                return self
+                    .error(&format!(
+                        "message not understood: {e}; each is a JSON object with a type: start, \
+                         samples, end or resume"
+                    ))
+                    .await;
+            }
+        };
+        let next = match msg {
+            ClientMsg::Start { settings } => self.start(settings).await,
+            ClientMsg::Samples { seq, samples } => self.samples(seq, samples).await,
+            ClientMsg::End => self.end().await,
+            ClientMsg::Resume { session_id } => self.resume(session_id).await,
+        };
+        match next {
+            Ok(n) => {
+                self.errors = 0;
+                n
+            }
+            Err(detail) => self.error(&detail).await,
+        }
+    }
+
+    async fn start(
+        &mut self,
+        settings: serde_json::Map<String, serde_json::Value>,
+    ) -> Result<Next, String> {
+        if self.walk.is_some() {
+            return Err("a walk is under way on this connection: end it first".into());
+        }
+        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
+        if parsed.job.fit_heading {
+            return Err("start setting fit_heading: a live walk has no reference track".into());
+        }
+        if settings.contains_key("format") {
+            return Err("start setting format: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit and gyro_unit".into());
+        }
+        parsed.job.walk.format = crate::ingest::Format::Csv;
+        let store = &self.state.store;
+        let row = store
+            .create_live(NewLive {
+                owner_key_id: self.owner,
+                name: parsed.name.clone(),
+                device: parsed.device.clone(),
+                settings: serde_json::to_string(&parsed.job).map_err(|e| e.to_string())?,
+                params: serde_json::to_string(&parsed.params).map_err(|e| e.to_string())?,
+                latitude_deg: parsed.job.walk.latitude_deg,
+                longitude_deg: parsed.longitude_deg,
+                height_m: parsed.job.walk.height_m,
+            })
+            .await
+            .map_err(internal)?;
+        let live = Live::new(&row, self.owner)?;
+        live.holder.send_replace(1);
+        let rx = live.holder.subscribe();
+        let live = Arc::new(Mutex::new(live));
+        self.state.hub.insert(&row.id, live.clone());
+        self.walk = Some(Walk { live, mine: 1, rx });
+        self.send(ServerMsg::Started {
+            session_id: &row.id,
+        })
+        .await;
+        Ok(Next::Go)
+    }
+
+    async fn samples(&mut self, seq: i64, rows: Vec<Vec<f64>>) -> Result<Next, String> {
+        let Some(w) = &self.walk else {
+            return Err("samples before start: send start (or resume) first".into());
+        };
+        let (live, mine) = (w.live.clone(), w.mine);
+        let mut l = live.lock().await;
+        if *l.holder.borrow() != mine {
+            return Ok(Next::Close(
+                close::TAKEN_OVER,
+                "another connection resumed this walk".into(),
+            ));
+        }
+        match l.take(seq, &rows, &self.state.store).await {
+            Ok(Taken::Repeat) => {
+                drop(l);
+                self.send(ServerMsg::Ack { seq }).await;
+                Ok(Next::Go)
+            }
+            Ok(Taken::New(positions)) => {
+                drop(l);
+                self.send(ServerMsg::Ack { seq }).await;
+                for p in positions {
+                    if !self.send(ServerMsg::Position(p)).await {
+                        break;
+                    }
+                }
+                Ok(Next::Go)
+            }
+            Err(Refused::Bad(detail)) => Err(format!("batch {seq}: {detail}")),
+            Err(Refused::Store(e)) => Err(internal(e)),
+            Err(Refused::Fatal(reason)) => {
+                let id = l.id.clone();
+                drop(l);
+                if let Err(e) = self.state.store.fail_live(&id, &reason).await {
+                    tracing::error!(session = %id, "recording a failed live walk: {e}");
+                }
+                self.state.hub.remove(&id);
+                let detail = format!("the walk cannot go on: {reason}");
+                self.send(ServerMsg::Error { detail: &detail }).await;
+                Ok(Next::Close(close::WALK_FAILED, truncate(&detail)))
+            }
+        }
+    }
+
+    async fn end(&mut self) -> Result<Next, String> {
+        let Some(live) = self.walk.as_ref().map(|w| w.live.clone()) else {
+            return Err("end before start: there is no walk on this connection".into());
+        };
+        let l = live.lock().await;
+        if l.last_seq == 0 {
+            return Err("no samples yet: nothing to end".into());
+        }
+        let store = &self.state.store;
+        let body = l.upload(store).await.map_err(internal)?;
+        store.end_live(&l.id, body).await.map_err(internal)?;
+        self.state.queue.notify();
+        let id = l.id.clone();
+        let _ =
+            l.tx.send(ServerMsg::Ended { session_id: &id }.text().into());
+        drop(l);
+        self.state.hub.remove(&id);
+        self.walk = None;
+        self.send(ServerMsg::Ended { session_id: &id }).await;
+        Ok(Next::Go)
+    }
+
+    async fn resume(&mut self, id: String) -> Result<Next, String> {
+        if self.walk.is_some() {
+            return Err("a walk is under way on this connection: end it first".into());
+        }
+        let live = open(&self.state.hub, &self.state, self.owner, &id).await?;
+        let (holder_no, last_seq, rx) = {
+            let l = live.lock().await;
+            let holder_no = *l.holder.borrow() + 1;
+            // The connection that had the walk sees this and closes.
+            l.holder.send_replace(holder_no);
+            let mut rx = l.holder.subscribe();
+            rx.mark_unchanged();
+            (holder_no, l.last_seq, rx)
+        };
+        self.walk = Some(Walk {
+            live,
+            mine: holder_no,
+            rx,
+        });
+        self.send(ServerMsg::Resumed {
+            session_id: &id,
+            last_seq,
+        })
+        .await;
+        Ok(Next::Go)
+    }
+}
+
+/// `owner`'s unfinished live walk `id`: the one in memory, or rebuilt from the store (after
+/// a restart).
+pub async fn open(
+    hub: &Hub,
+    state: &AppState,
+    owner: i64,
+    id: &str,
+) -> Result<Arc<Mutex<Live>>, String> {
+    if let Some(live) = hub.get(id) {
+        if live.lock().await.owner == owner {
+            return Ok(live);
+        }
+        return Err(no_walk(id));
+    }
+    let row = match state.store.open_live(owner, id).await {
+        Ok(row) => row,
+        Err(StoreError::NotFound) => return Err(no_walk(id)),
+        Err(e) => return Err(internal(e)),
+    };
+    let live = Live::rebuild(&row, owner, &state.store).await?;
+    // Two connections may rebuild at once: the first one kept is the one used.
+    Ok(hub.insert(id, Arc::new(Mutex::new(live))))
+}
+
+fn no_walk(id: &str) -> String {
+    format!("no live walk {id:?} under way for this API key (it may have ended)")
+}
+
+fn internal(e: impl std::fmt::Display) -> String {
+    tracing::error!("live: {e}");
+    "the server failed to store this; try again".into()
+}
+
+/// Close reasons are at most 123 bytes (RFC 6455 §5.5).
+fn truncate(s: &str) -> String {
+    let mut end = s.len().min(120);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    s[..end].to_string()
+}

@@ -1,0 +1,100 @@
+//! Live walks over WebSocket. A device streams its samples on `GET /v1/live`; the server
+//! stores each batch, runs it through the same streaming pipeline as an upload (the forward
+//! filter: no smoothing, which would wait for each stance to end) and sends positions back to
+//! the device and to everyone watching on `GET /v1/sessions/{id}/live`. When the walk ends its
+//! batches become the session's upload and its job is queued, so it gets the same metrics,
+//! trajectory and GeoJSON as an uploaded walk.
+//!
+//! The protocol (`pednav.v1`, JSON text messages) is in the README and `openapi.yaml`;
+//! [`protocol`] holds its messages and close codes.
+
+pub mod device;
+pub mod protocol;
+pub mod session;
+pub mod watch;
+
+use crate::store::{hex, random_bytes};
+use session::Live;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// How long a watch ticket is good for.
+pub const TICKET_LIFETIME: Duration = Duration::from_secs(60);
+/// Tickets kept at most (unused ones expire; beyond this the oldest go).
+const MAX_TICKETS: usize = 10_000;
+
+/// A one-use ticket to watch a session from a browser, which cannot set headers.
+#[derive(Debug, Clone)]
+struct Ticket {
+    owner: i64,
+    session: String,
+    expires: Instant,
+}
+
+/// The live sessions of this server and the watch tickets.
+#[derive(Debug, Default)]
+pub struct Hub {
+    live: Mutex<HashMap<String, Arc<tokio::sync::Mutex<Live>>>>,
+    tickets: Mutex<HashMap<String, Ticket>>,
+}
+
+impl Hub {
+    pub fn get(&self, id: &str) -> Option<Arc<tokio::sync::Mutex<Live>>> {
+        self.lock_live().get(id).cloned()
+    }
+
+    /// Keep `live` under `id`, unless one is there already: that one is returned.
+    pub fn insert(
+        &self,
+        id: &str,
+        live: Arc<tokio::sync::Mutex<Live>>,
+    ) -> Arc<tokio::sync::Mutex<Live>> {
+        self.lock_live()
+            .entry(id.to_string())
+            .or_insert(live)
+            .clone()
+    }
+
+    pub fn remove(&self, id: &str) {
+        self.lock_live().remove(id);
+    }
+
+    fn lock_live(
+        &self,
+    ) -> std::sync::MutexGuard<'_, HashMap<String, Arc<tokio::sync::Mutex<Live>>>> {
+        self.live.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// A new ticket for `owner` to watch `session`.
+    pub fn ticket(&self, owner: i64, session: &str) -> crate::store::Result<String> {
+        let ticket = hex(&random_bytes::<24>()?);
+        let now = Instant::now();
+        let mut t = self.tickets.lock().unwrap_or_else(|p| p.into_inner());
+        t.retain(|_, v| v.expires > now);
+        if t.len() >= MAX_TICKETS
+            && let Some(oldest) = t
+                .iter()
+                .min_by_key(|(_, v)| v.expires)
+                .map(|(k, _)| k.clone())
+        {
+            t.remove(&oldest);
+        }
+        t.insert(
+            ticket.clone(),
+            Ticket {
+                owner,
+                session: session.to_string(),
+                expires: now + TICKET_LIFETIME,
+            },
+        );
+        Ok(ticket)
+    }
+
+    /// The owner a ticket was made for, if it is for `session` and still good; it is used up.
+    pub fn redeem(&self, ticket: &str, session: &str) -> Option<i64> {
+        let mut t = self.tickets.lock().unwrap_or_else(|p| p.into_inner());
+        let found = t.remove(ticket)?;
+        (found.session == session && found.expires > Instant::now()).then_some(found.owner)
+    }
+}

@@ -1,0 +1,79 @@
+//! The `pednav.v1` messages and close codes.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+/// The WebSocket subprotocol both endpoints speak.
+pub const SUBPROTOCOL: &str = "pednav.v1";
+
+/// Samples in one batch at most (10 s at 200 Hz).
+pub const MAX_BATCH: usize = 2000;
+/// Largest message accepted [bytes]: a full batch as JSON with room to spare.
+pub const MAX_MESSAGE: usize = 1 << 20;
+
+/// Close codes (RFC 6455 §7.4.2 leaves 4000–4999 to applications).
+pub mod close {
+    /// The filter refused the walk (a gap longer than it bridges, a diverged state): the
+    /// session is `failed` with the reason.
+    pub const WALK_FAILED: u16 = 4001;
+    /// Another connection resumed this session.
+    pub const TAKEN_OVER: u16 = 4003;
+    /// A watcher fell too far behind the walk.
+    pub const TOO_SLOW: u16 = 4008;
+    /// Nothing heard from the peer (not even a pong) for too long.
+    pub const IDLE: u16 = 4010;
+    /// Too many bad messages in a row.
+    pub const TOO_MANY_ERRORS: u16 = 4029;
+}
+
+/// Device → server.
+#[derive(Debug, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ClientMsg {
+    /// Begin a walk with the settings an upload takes.
+    Start {
+        #[serde(default)]
+        settings: Map<String, Value>,
+    },
+    /// One batch: `[t, ax, ay, az, gx, gy, gz]` rows in the units `start` declared.
+    Samples { seq: i64, samples: Vec<Vec<f64>> },
+    /// The walk is over.
+    End,
+    /// Take up a walk after a dropped connection.
+    Resume { session_id: String },
+}
+
+/// One position: at every footfall, and ten times a second of walk time while moving.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Position {
+    pub t: f64,
+    pub north: f64,
+    pub east: f64,
+    pub down: f64,
+    pub lat: f64,
+    pub lon: f64,
+    pub stationary: bool,
+    pub steps: u64,
+}
+
+/// Server → device and watchers.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum ServerMsg<'a> {
+    Started { session_id: &'a str },
+    Ack { seq: i64 },
+    Position(Position),
+    Ended { session_id: &'a str },
+    Resumed { session_id: &'a str, last_seq: i64 },
+    Error { detail: &'a str },
+}
+
+impl ServerMsg<'_> {
+    pub fn text(&self) -> String {
+        // These are plain structs of numbers and strings: serialising cannot fail.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// The query parameter that carries a watch ticket.
+pub const TICKET_PARAM: &str = "ticket";

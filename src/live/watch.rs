@@ -1,0 +1,122 @@
+//! `GET /v1/sessions/{id}/live`: watch a walk. First the positions so far, then each new one,
+//! then `ended`. A watcher that falls behind is dropped; it never slows the walk.
+
+use super::TICKET_LIFETIME;
+use super::device::{open, upgrade};
+use super::protocol::{ServerMsg, TICKET_PARAM, close};
+use crate::api::AppState;
+use crate::api::auth::{Owner, owner_of};
+use crate::api::error::{ApiError, ApiResult};
+use crate::store::StoreError;
+use axum::Json;
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
+use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use serde_json::json;
+use std::collections::HashMap;
+use tokio::sync::broadcast::error::RecvError;
+
+/// `POST /v1/sessions/{id}/live/ticket`: a one-use ticket for a browser's WebSocket, which
+/// cannot send an Authorization header: `GET /v1/sessions/{id}/live?ticket=…` within 60 s.
+pub async fn ticket(
+    State(state): State<AppState>,
+    Owner(owner): Owner,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    state.store.session(owner, &id).await.map_err(|e| match e {
+        StoreError::NotFound => ApiError::no_session(&id),
+        e => e.into(),
+    })?;
+    let ticket = state.hub.ticket(owner, &id)?;
+    Ok((
+        StatusCode::CREATED,
+        Json(json!({
+            "ticket": ticket,
+            "expires_in_s": TICKET_LIFETIME.as_secs(),
+            "url": format!("/v1/sessions/{id}/live?{TICKET_PARAM}={ticket}"),
+        })),
+    )
+        .into_response())
+}
+
+/// `GET /v1/sessions/{id}/live`, with `Authorization: Bearer KEY` or `?ticket=`.
+pub async fn connect(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(query): Query<HashMap<String, String>>,
+    headers: HeaderMap,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
+) -> ApiResult<Response> {
+    let owner = match query.get(TICKET_PARAM) {
+        Some(t) => state.hub.redeem(t, &id).ok_or_else(|| {
+            ApiError::unauthorized(
+                "the ticket is unknown, used, expired or for another session: get a new one \
+                 with POST /v1/sessions/{id}/live/ticket",
+            )
+        })?,
+        None => owner_of(&headers, &state).await?,
+    };
+    let row = state.store.session(owner, &id).await.map_err(|e| match e {
+        StoreError::NotFound => ApiError::no_session(&id),
+        e => e.into(),
+    })?;
+    let ws = upgrade(ws, &headers)?;
+    Ok(ws.on_upgrade(move |socket| watch(state, owner, row.id, socket)))
+}
+
+async fn watch(state: AppState, owner: i64, id: String, mut socket: WebSocket) {
+    let ended = ServerMsg::Ended { session_id: &id }.text();
+    let Ok(live) = open(&state.hub, &state, owner, &id).await else {
+        // Not under way: it ended (or was uploaded); its trajectory is the record.
+        let _ = socket.send(Message::Text(ended.into())).await;
+        let _ = socket.send(Message::Close(None)).await;
+        return;
+    };
+    // The history and the subscription under one lock: no position falls between them.
+    let (history, mut rx) = {
+        let l = live.lock().await;
+        let history: Vec<String> = l
+            .positions
+            .iter()
+            .map(|p| ServerMsg::Position(*p).text())
+            .collect();
+        (history, l.tx.subscribe())
+    };
+    drop(live);
+    for text in history {
+        if socket.send(Message::Text(text.into())).await.is_err() {
+            return;
+        }
+    }
+    loop {
+        tokio::select! {
+            msg = rx.recv() => match msg {
+                Ok(text) => {
+                    if socket.send(Message::Text(Utf8Bytes::from(&*text))).await.is_err() {
+                        return;
+                    }
+                }
+                Err(RecvError::Lagged(n)) => {
+                    let _ = socket
+                        .send(Message::Close(Some(CloseFrame {
+                            code: close::TOO_SLOW,
+                            reason: Utf8Bytes::from(format!("fell {n} messages behind the walk")),
+                        })))
+                        .await;
+                    return;
+                }
+                Err(RecvError::Closed) => {
+                    // The walk failed (or its server is stopping): nothing more will come.
+                    let _ = socket.send(Message::Close(None)).await;
+                    return;
+                }
+            },
+            msg = socket.recv() => match msg {
+                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                _ => {}
+            },
+        }
+    }
+}

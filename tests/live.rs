@@ -1,0 +1,604 @@
+//! Live walks through the real server with a real WebSocket client: the streamed track is the
+//! forward batch result of the same samples, a watcher sees what the device sees, a dropped
+//! connection resumes losing and repeating nothing, another owner is refused, and each kind of
+//! bad message gets its error.
+
+mod common;
+
+use common::{BIN, SHORT_WALK, Server, problem};
+use futures_util::{SinkExt, StreamExt};
+use pednav::ingest::{IngestOptions, SampleReader};
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+use std::collections::HashMap;
+use std::process::Command;
+use std::time::Duration;
+use tokio::net::TcpStream;
+use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
+
+type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
+
+const BATCH: usize = 20;
+/// How long a test waits for one message.
+const WAIT: Duration = Duration::from_secs(30);
+
+/// The x-io walk as rows of SI numbers, as a device that converts its own units would send.
+fn walk() -> Vec<[f64; 7]> {
+    let bytes = std::fs::read(SHORT_WALK).expect("the x-io walk");
+    SampleReader::new(&bytes[..], &IngestOptions::default())
+        .expect("reader")
+        .map(|s| {
+            let s = s.expect("sample");
+            [
+                s.t, s.accel.x, s.accel.y, s.accel.z, s.gyro.x, s.gyro.y, s.gyro.z,
+            ]
+        })
+        .collect()
+}
+
+fn settings() -> Value {
+    json!({"latitude_deg": 51.5, "longitude_deg": -0.12, "accel_unit": "mps2", "gyro_unit": "rad",
+           "name": "live loop"})
+}
+
+async fn connect(server: &Server, path: &str, key: Option<&str>) -> Ws {
+    let url = server.url(path).replacen("http", "ws", 1);
+    let mut req = url.into_client_request().expect("request");
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "pednav.v1".parse().unwrap());
+    if let Some(k) = key {
+        req.headers_mut()
+            .insert("authorization", format!("Bearer {k}").parse().unwrap());
+    }
+    let (ws, resp) = tokio_tungstenite::connect_async(req)
+        .await
+        .expect("WebSocket handshake");
+    assert_eq!(
+        resp.headers()["sec-websocket-protocol"],
+        "pednav.v1",
+        "subprotocol chosen"
+    );
+    ws
+}
+
+async fn send(ws: &mut Ws, v: Value) {
+    ws.send(Message::Text(v.to_string().into()))
+        .await
+        .expect("send");
+}
+
+/// The next JSON message (pings skipped); `None` when the server closed, with its code.
+async fn recv(ws: &mut Ws) -> Result<Value, Option<u16>> {
+    loop {
+        let msg = tokio::time::timeout(WAIT, ws.next())
+            .await
+            .expect("a message in time");
+        match msg {
+            Some(Ok(Message::Text(t))) => return Ok(serde_json::from_str(&t).expect("JSON")),
+            Some(Ok(Message::Close(frame))) => return Err(frame.map(|f| f.code.into())),
+            Some(Ok(_)) => continue,
+            Some(Err(_)) | None => return Err(None),
+        }
+    }
+}
+
+async fn expect(ws: &mut Ws, kind: &str) -> Value {
+    let v = recv(ws)
+        .await
+        .unwrap_or_else(|c| panic!("closed ({c:?}) waiting for {kind}"));
+    assert_eq!(v["type"], kind, "{v}");
+    v
+}
+
+/// Send batch `seq` and read up to its ack; positions before and after it are collected.
+async fn batch(ws: &mut Ws, seq: usize, rows: &[[f64; 7]], positions: &mut Vec<Value>) {
+    send(ws, json!({"type": "samples", "seq": seq, "samples": rows})).await;
+    loop {
+        let v = recv(ws).await.expect("ack");
+        match v["type"].as_str() {
+            Some("ack") => {
+                assert_eq!(v["seq"], seq);
+                return;
+            }
+            Some("position") => positions.push(v),
+            _ => panic!("unexpected {v}"),
+        }
+    }
+}
+
+/// Read positions until `ended`.
+async fn until_ended(ws: &mut Ws, positions: &mut Vec<Value>) -> Value {
+    loop {
+        let v = recv(ws).await.expect("ended");
+        match v["type"].as_str() {
+            Some("position") => positions.push(v),
+            Some("ended") => return v,
+            _ => panic!("unexpected {v}"),
+        }
+    }
+}
+
+/// `pednav process FILE --no-smoothing --out DIR`: at every sample, t → (north, east, down)
+/// and whether the foot was still.
+struct Forward {
+    at: HashMap<u64, [f64; 3]>,
+    moving: Vec<f64>,
+}
+
+fn forward_track(file: &str) -> Forward {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let run = Command::new(BIN)
+        .args([
+            "process",
+            file,
+            "--no-smoothing",
+            "--latitude-deg",
+            "51.5",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .expect("process");
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let mut f = Forward {
+        at: HashMap::new(),
+        moving: Vec::new(),
+    };
+    for l in std::fs::read_to_string(out.join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+    {
+        let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        f.at.insert(v[0].to_bits(), [v[1], v[2], v[3]]);
+        // Column 11: `stationary`, 1 or 0.
+        if v[11] == 0.0 {
+            f.moving.push(v[0]);
+        }
+    }
+    f
+}
+
+/// The live positions against the batch forward track of the same samples; and at least ten
+/// a second while the foot moves: every moving sample has a position at most 0.1 s before it.
+fn check_against_batch(positions: &[Value], track: &Forward) {
+    const TOL_M: f64 = 0.01;
+    assert!(positions.len() > 100, "{} positions", positions.len());
+    let mut worst: f64 = 0.0;
+    let mut times = Vec::new();
+    for p in positions {
+        let t = p["t"].as_f64().unwrap();
+        let b = track
+            .at
+            .get(&t.to_bits())
+            .unwrap_or_else(|| panic!("t = {t} not a sample time"));
+        for (k, key) in ["north", "east", "down"].iter().enumerate() {
+            worst = worst.max((p[key].as_f64().unwrap() - b[k]).abs());
+        }
+        times.push(t);
+    }
+    assert!(worst <= TOL_M, "live differs from batch by {worst} m");
+    assert!(track.moving.len() > 1000);
+    let mut k = 0;
+    for &t in &track.moving {
+        while k + 1 < times.len() && times[k + 1] <= t {
+            k += 1;
+        }
+        assert!(
+            times[k] <= t && t - times[k] <= 0.1 + 1e-6,
+            "moving at t = {t}, the last position was at {}",
+            times[k]
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut positions = Vec::new();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    let half = chunks.len() / 2;
+    for (i, c) in chunks[..half].iter().enumerate() {
+        batch(&mut dev, i + 1, c, &mut positions).await;
+    }
+    // A watcher joins half-way, as a browser would, with a ticket.
+    let resp = server
+        .client
+        .post(server.url(&format!("/v1/sessions/{id}/live/ticket")))
+        .bearer_auth(&key)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::CREATED);
+    let ticket: Value = resp.json().await.unwrap();
+    let mut watcher = connect(&server, ticket["url"].as_str().unwrap(), None).await;
+    // A ticket is good once.
+    let again = server
+        .get(ticket["url"].as_str().unwrap(), None)
+        .await
+        .unwrap();
+    assert_eq!(again.status(), StatusCode::UNAUTHORIZED);
+    for (i, c) in chunks[half..].iter().enumerate() {
+        batch(&mut dev, half + i + 1, c, &mut positions).await;
+    }
+    send(&mut dev, json!({"type": "end"})).await;
+    let ended = until_ended(&mut dev, &mut positions).await;
+    assert_eq!(ended["session_id"], id);
+    let mut seen = Vec::new();
+    until_ended(&mut watcher, &mut seen).await;
+    assert_eq!(seen, positions, "the watcher saw something else");
+
+    check_against_batch(&positions, &forward_track(SHORT_WALK));
+    // One position at least at each footfall: every step count appears.
+    let steps: Vec<u64> = positions
+        .iter()
+        .map(|p| p["steps"].as_u64().unwrap())
+        .collect();
+    let last = *steps.last().unwrap();
+    for s in 1..=last {
+        assert!(steps.contains(&s), "no position with steps = {s}");
+    }
+
+    // Then a stored session like an upload: metrics as the CLI gives for its upload.
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["metrics"]["samples"], rows.len());
+    assert_eq!(done["metrics"]["steps"], last);
+    let raw = server
+        .get(&format!("/v1/sessions/{id}/raw"), Some(&key))
+        .await
+        .unwrap()
+        .bytes()
+        .await
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("live.csv");
+    std::fs::write(&file, &raw).unwrap();
+    let cli = common::cli_json(file.to_str().unwrap(), &["--latitude-deg", "51.5"]);
+    assert_eq!(done["metrics"], cli);
+    // …and the x-io file itself gives the same walk.
+    let xio = common::cli_json(SHORT_WALK, &["--latitude-deg", "51.5"]);
+    assert_eq!(done["metrics"]["rpe_m"], xio["rpe_m"]);
+    let geo = server
+        .get(&format!("/v1/sessions/{id}/trajectory.geojson"), Some(&key))
+        .await
+        .unwrap();
+    assert_eq!(geo.status(), StatusCode::OK);
+    // A watcher of an ended walk hears that it ended.
+    let mut late = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    expect(&mut late, "ended").await;
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    let cut = chunks.len() / 3;
+
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut positions = Vec::new();
+    for (i, c) in chunks[..cut].iter().enumerate() {
+        batch(&mut dev, i + 1, c, &mut positions).await;
+    }
+    // The next batch goes out and the line drops before its ack is read.
+    send(
+        &mut dev,
+        json!({"type": "samples", "seq": cut + 1, "samples": chunks[cut]}),
+    )
+    .await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    drop(dev);
+
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut dev, json!({"type": "resume", "session_id": id})).await;
+    let resumed = expect(&mut dev, "resumed").await;
+    let last = resumed["last_seq"].as_u64().unwrap() as usize;
+    assert!(
+        last == cut || last == cut + 1,
+        "last_seq {last}, sent {}",
+        cut + 1
+    );
+    // Resending what was stored is acknowledged and not counted again.
+    let mut repeat = Vec::new();
+    batch(&mut dev, last, chunks[last - 1], &mut repeat).await;
+    assert!(repeat.is_empty(), "a repeated batch gave positions");
+    for (i, c) in chunks[last..].iter().enumerate() {
+        batch(&mut dev, last + i + 1, c, &mut positions).await;
+    }
+    send(&mut dev, json!({"type": "end"})).await;
+    until_ended(&mut dev, &mut positions).await;
+    let done = server.wait(&key, &id).await;
+    assert_eq!(
+        done["metrics"]["samples"],
+        rows.len(),
+        "samples lost or doubled"
+    );
+    // The track went on where it stopped: what the device heard after the cut is the batch
+    // forward track too.
+    check_against_batch(&positions, &forward_track(SHORT_WALK));
+    let xio = common::cli_json(SHORT_WALK, &["--latitude-deg", "51.5"]);
+    assert_eq!(done["metrics"]["rpe_m"], xio["rpe_m"]);
+
+    // A second resume takes the walk over: the first connection is closed with 4003.
+    let mut a = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut a, json!({"type": "start", "settings": settings()})).await;
+    let id2 = expect(&mut a, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    batch(&mut a, 1, chunks[0], &mut Vec::new()).await;
+    let mut b = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut b, json!({"type": "resume", "session_id": id2})).await;
+    assert_eq!(expect(&mut b, "resumed").await["last_seq"], 1);
+    assert_eq!(recv(&mut a).await.err(), Some(Some(4003)));
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn another_owner_cannot_resume_or_watch() {
+    let server = Server::start().await;
+    let alice = server.key("alice");
+    let bob = server.key("bob");
+    let mut dev = connect(&server, "/v1/live", Some(&alice)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+
+    let mut theirs = connect(&server, "/v1/live", Some(&bob)).await;
+    send(&mut theirs, json!({"type": "resume", "session_id": id})).await;
+    let e = expect(&mut theirs, "error").await;
+    assert!(
+        e["detail"].as_str().unwrap().contains("no live walk"),
+        "{e}"
+    );
+    // Watching: refused at the handshake, as a missing session is.
+    let url = server
+        .url(&format!("/v1/sessions/{id}/live"))
+        .replacen("http", "ws", 1);
+    let mut req = url.into_client_request().unwrap();
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "pednav.v1".parse().unwrap());
+    req.headers_mut()
+        .insert("authorization", format!("Bearer {bob}").parse().unwrap());
+    match tokio_tungstenite::connect_async(req).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+            assert_eq!(resp.status(), 404)
+        }
+        other => panic!("bob watched alice's walk: {:?}", other.map(|_| ())),
+    }
+    let t = server
+        .client
+        .post(server.url(&format!("/v1/sessions/{id}/live/ticket")))
+        .bearer_auth(&bob)
+        .send()
+        .await
+        .unwrap();
+    problem(t, StatusCode::NOT_FOUND).await;
+    // No key: 401 before any upgrade; a plain GET: 426; no subprotocol: 400.
+    problem(
+        server.get("/v1/live", None).await.unwrap(),
+        StatusCode::UNAUTHORIZED,
+    )
+    .await;
+    let plain = server
+        .client
+        .get(server.url("/v1/live"))
+        .bearer_auth(&alice)
+        .header("sec-websocket-protocol", "pednav.v1")
+        .send()
+        .await
+        .unwrap();
+    problem(plain, StatusCode::UPGRADE_REQUIRED).await;
+    let mut req = server
+        .url("/v1/live")
+        .replacen("http", "ws", 1)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert("authorization", format!("Bearer {alice}").parse().unwrap());
+    match tokio_tungstenite::connect_async(req).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => assert_eq!(resp.status(), 400),
+        other => panic!("no subprotocol accepted: {:?}", other.map(|_| ())),
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    let bad = |v: &str| Message::Text(v.to_string().into());
+    let before_start: Vec<(Message, &str)> = vec![
+        (bad("{not json"), "not understood"),
+        (bad(r#"{"type":"fly"}"#), "unknown variant"),
+        (
+            bad(r#"{"type":"samples","seq":1,"samples":[]}"#),
+            "samples before start",
+        ),
+        (bad(r#"{"type":"end"}"#), "end before start"),
+        (
+            bad(r#"{"type":"resume","session_id":"nope"}"#),
+            "no live walk",
+        ),
+        (
+            bad(r#"{"type":"start","settings":{"rotation":"sideways"}}"#),
+            "start setting rotation",
+        ),
+        (
+            bad(r#"{"type":"start","settings":{"latitude_deg":"north"}}"#),
+            "expected a number",
+        ),
+        (
+            bad(r#"{"type":"start","settings":{"format":"xio"}}"#),
+            "start setting format",
+        ),
+        (Message::Binary(vec![1u8, 2, 3].into()), "binary frames"),
+    ];
+    for (msg, says) in before_start {
+        dev.send(msg).await.unwrap();
+        let e = expect(&mut dev, "error").await;
+        assert!(
+            e["detail"].as_str().unwrap().contains(says),
+            "{says:?}: {e}"
+        );
+    }
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    assert!(
+        expect(&mut dev, "error").await["detail"]
+            .as_str()
+            .unwrap()
+            .contains("under way")
+    );
+    batch(&mut dev, 1, &rows[..BATCH], &mut Vec::new()).await;
+    let next = &rows[BATCH..2 * BATCH];
+    let mut backwards = next.to_vec();
+    backwards.swap(3, 4);
+    let cases: Vec<(Value, &str)> = vec![
+        (
+            json!({"type": "samples", "seq": 3, "samples": next}),
+            "out of order: the next one is 2",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": []}),
+            "no samples",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": [[1.0, 2.0, 3.0]]}),
+            "3 values",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": backwards}),
+            "does not come after",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": &rows[..BATCH]}),
+            "does not come after",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": [["a", 0, 0, 0, 0, 0, 0]]}),
+            "not understood",
+        ),
+        (
+            json!({"type": "samples", "seq": 2, "samples": vec![rows[0]; 2001]}),
+            "at most 2000",
+        ),
+    ];
+    for (msg, says) in cases {
+        send(&mut dev, msg).await;
+        let e = expect(&mut dev, "error").await;
+        assert!(
+            e["detail"].as_str().unwrap().contains(says),
+            "{says:?}: {e}"
+        );
+    }
+    // Refused batches reached neither the store nor the filter: batch 2 is still next.
+    batch(&mut dev, 2, next, &mut Vec::new()).await;
+
+    // A gap longer than the filter bridges: the walk cannot go on (close 4001, session failed).
+    let mut late: Vec<[f64; 7]> = rows[2 * BATCH..3 * BATCH].to_vec();
+    for r in &mut late {
+        r[0] += 5.0;
+    }
+    send(
+        &mut dev,
+        json!({"type": "samples", "seq": 3, "samples": late}),
+    )
+    .await;
+    loop {
+        match recv(&mut dev).await {
+            Ok(v) if v["type"] == "error" => {
+                assert!(
+                    v["detail"].as_str().unwrap().contains("cannot go on"),
+                    "{v}"
+                );
+            }
+            Ok(_) => {}
+            Err(code) => {
+                assert_eq!(code, Some(4001));
+                break;
+            }
+        }
+    }
+    let s = server
+        .get_json(&format!("/v1/sessions/{id}"), &key, StatusCode::OK)
+        .await;
+    assert_eq!(s["status"], "failed", "{s}");
+    assert!(s["error"].as_str().unwrap().contains("t = "), "{s}");
+    server.stop().await;
+}
+
+/// The server stops mid-walk and starts again on the same database: the device resumes, the
+/// walk is rebuilt from its stored batches, and it ends as if nothing had happened.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_walk_resumes_across_a_server_restart() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    let cut = chunks.len() / 2;
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let mut before = Vec::new();
+    for (i, c) in chunks[..cut].iter().enumerate() {
+        batch(&mut dev, i + 1, c, &mut before).await;
+    }
+    drop(dev);
+    let dir = server.stop().await;
+    let server = Server::start_in(dir, |_| {}).await;
+
+    // A watcher of the rebuilt walk gets the positions from before the restart.
+    let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut dev, json!({"type": "resume", "session_id": id})).await;
+    assert_eq!(expect(&mut dev, "resumed").await["last_seq"], cut);
+    let mut after = Vec::new();
+    for (i, c) in chunks[cut..].iter().enumerate() {
+        batch(&mut dev, cut + i + 1, c, &mut after).await;
+    }
+    send(&mut dev, json!({"type": "end"})).await;
+    until_ended(&mut dev, &mut after).await;
+    let mut seen = Vec::new();
+    until_ended(&mut watcher, &mut seen).await;
+    let all: Vec<Value> = before.iter().chain(&after).cloned().collect();
+    assert_eq!(seen, all, "the rebuilt walk's history or its sequel differ");
+    check_against_batch(&all, &forward_track(SHORT_WALK));
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["metrics"]["samples"], rows.len());
+    server.stop().await;
+}
