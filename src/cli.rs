@@ -34,6 +34,9 @@ pub enum Command {
     Keys(KeysArgs),
     /// Reproduce the rotating-IMU paper's experiments on simulated data.
     Experiment(ExperimentArgs),
+    /// Stream a recorded walk to the service's live endpoint as a device would, and print the
+    /// positions it sends back.
+    Replay(ReplayArgs),
 }
 
 #[derive(Debug, Args)]
@@ -54,6 +57,30 @@ pub struct ServeArgs {
     /// died runs again this long after its last heartbeat.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
     pub job_lease_s: u64,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The walk, in any format `process` reads (its units are converted to m/s² and rad/s).
+    pub file: PathBuf,
+    /// The server, `ws://HOST:PORT` (the path /v1/live is added).
+    #[arg(long)]
+    pub url: String,
+    /// An API key from `pednav keys create`.
+    #[arg(long)]
+    pub key: String,
+    /// Walk time per wall-clock time: 1 is real time, 10 ten times faster, 0 as fast as the
+    /// server acknowledges.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Samples per batch.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=2000))]
+    pub batch: u32,
+    /// Longitude of the start [°] (latitude and height are among the walk settings).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub longitude_deg: f64,
+    #[command(flatten)]
+    pub settings: WalkSettings,
 }
 
 #[derive(Debug, Args)]

@@ -17,6 +17,7 @@ pub mod jobs;
 pub mod live;
 pub mod output;
 pub mod process;
+pub mod replay;
 pub mod server;
 pub mod simulate;
 pub mod store;

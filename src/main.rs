@@ -27,6 +27,9 @@ fn main() -> ExitCode {
         Command::Serve(args) => run_serve(&args).map_err(Failure::Other),
         Command::Keys(args) => run_keys(&args),
         Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
+        Command::Replay(args) => runtime()
+            .and_then(|rt| rt.block_on(pednav::replay::run(&args)))
+            .map_err(Failure::Other),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

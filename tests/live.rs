@@ -602,3 +602,70 @@ async fn a_walk_resumes_across_a_server_restart() {
     assert_eq!(done["metrics"]["samples"], rows.len());
     server.stop().await;
 }
+
+/// `pednav replay` streams a recorded walk as a device would and prints the positions.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn replay_streams_a_file_and_prints_its_positions() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let url = server.base.replacen("http", "ws", 1);
+    let k = key.clone();
+    let out = tokio::task::spawn_blocking(move || {
+        Command::new(BIN)
+            .args([
+                "replay", SHORT_WALK, "--url", &url, "--key", &k, "--speed", "0",
+            ])
+            .args(["--latitude-deg", "51.5"])
+            .output()
+            .expect("replay")
+    })
+    .await
+    .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let mut lines = stdout.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t\tnorth\teast\tdown\tlat\tlon\tstationary\tsteps")
+    );
+    let positions: Vec<Value> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split('\t').collect();
+            assert_eq!(f.len(), 8, "{l}");
+            let n = |i: usize| f[i].parse::<f64>().unwrap();
+            json!({"t": n(0), "north": n(1), "east": n(2), "down": n(3),
+                   "stationary": f[6] == "true", "steps": f[7].parse::<u64>().unwrap()})
+        })
+        .collect();
+    check_against_batch(&positions, &forward_track(SHORT_WALK));
+    assert!(stderr.contains("817 acknowledged"), "{stderr}");
+    let id = stderr
+        .split_whitespace()
+        .nth(1)
+        .unwrap()
+        .trim_end_matches(':')
+        .to_string();
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["metrics"]["samples"], 16334);
+
+    // A server that is not there: a clear error, exit non-zero.
+    let bad = Command::new(BIN)
+        .args([
+            "replay",
+            SHORT_WALK,
+            "--url",
+            "ws://127.0.0.1:9",
+            "--key",
+            "x",
+            "--speed",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("connecting to ws://127.0.0.1:9/v1/live")
+    );
+    server.stop().await;
+}
