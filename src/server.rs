@@ -80,7 +80,9 @@ pub async fn serve(
         trajectories: Arc::new(api::trajectory::BodyCache::new(
             config.trajectory_cache_bytes,
         )),
-        hub: Arc::new(crate::live::Hub::default()),
+        hub: Arc::new(crate::live::Hub::new(crate::live::writer::Writer::start(
+            store.clone(),
+        ))),
     });
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)

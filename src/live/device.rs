@@ -259,7 +259,7 @@ impl Device {
                 "another connection resumed this walk".into(),
             ));
         }
-        match l.take(seq, &rows, &self.state.store).await {
+        match l.take(seq, &rows, &self.state.hub.writer).await {
             Ok(Taken::Repeat) => {
                 drop(l);
                 self.send(ServerMsg::Ack { seq }).await;

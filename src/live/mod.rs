@@ -12,6 +12,7 @@ pub mod device;
 pub mod protocol;
 pub mod session;
 pub mod watch;
+pub mod writer;
 
 use crate::store::{hex, random_bytes};
 use session::Live;
@@ -32,14 +33,24 @@ struct Ticket {
     expires: Instant,
 }
 
-/// The live sessions of this server and the watch tickets.
-#[derive(Debug, Default)]
+/// The live sessions of this server, the watch tickets, and the writer their batches go
+/// through.
+#[derive(Debug)]
 pub struct Hub {
     live: Mutex<HashMap<String, Arc<tokio::sync::Mutex<Live>>>>,
     tickets: Mutex<HashMap<String, Ticket>>,
+    pub writer: writer::Writer,
 }
 
 impl Hub {
+    pub fn new(writer: writer::Writer) -> Self {
+        Self {
+            live: Mutex::default(),
+            tickets: Mutex::default(),
+            writer,
+        }
+    }
+
     pub fn get(&self, id: &str) -> Option<Arc<tokio::sync::Mutex<Live>>> {
         self.lock_live().get(id).cloned()
     }

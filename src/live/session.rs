@@ -127,7 +127,7 @@ impl Live {
         &mut self,
         seq: i64,
         rows: &[Vec<f64>],
-        store: &Store,
+        writer: &super::writer::Writer,
     ) -> Result<Taken, Refused> {
         if let Some(reason) = &self.failed {
             return Err(Refused::Fatal(reason.clone()));
@@ -142,8 +142,8 @@ impl Live {
             )));
         }
         self.check(rows).map_err(Refused::Bad)?;
-        store
-            .append_batch(&self.id, seq, encode(rows))
+        writer
+            .append(&self.id, seq, encode(rows))
             .await
             .map_err(Refused::Store)?;
         self.last_seq = seq;

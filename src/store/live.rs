@@ -66,17 +66,6 @@ impl Store {
         Ok(n > 0)
     }
 
-    /// Keep batch `seq` of live session `id`. Committed when this returns.
-    pub async fn append_batch(&self, id: &str, seq: i64, samples: Vec<u8>) -> Result<()> {
-        sqlx::query("INSERT INTO live_batches (session_id, seq, samples) VALUES (?, ?, ?)")
-            .bind(id.to_string())
-            .bind(seq)
-            .bind(samples)
-            .execute(&self.pool)
-            .await?;
-        Ok(())
-    }
-
     /// Every batch of live session `id`, in order.
     pub async fn batches(&self, id: &str) -> Result<Vec<(i64, Vec<u8>)>> {
         Ok(sqlx::query_as(
@@ -125,5 +114,42 @@ impl Store {
         .execute(&self.pool)
         .await?;
         Ok(())
+    }
+}
+
+impl Store {
+    /// Keep several batches (of any sessions) in one transaction: one commit, one sync, for
+    /// however many devices are streaming. Each gets its own result: a batch that breaks a
+    /// constraint (its session deleted, say) fails alone.
+    pub async fn append_batches(&self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+        let mut results: Vec<Result<()>> = Vec::with_capacity(batches.len());
+        let mut tx = match self.pool.begin().await {
+            Ok(tx) => tx,
+            Err(e) => {
+                let msg = e.to_string();
+                return batches
+                    .iter()
+                    .map(|_| Err(StoreError::Other(msg.clone().into())))
+                    .collect();
+            }
+        };
+        for (id, seq, samples) in batches {
+            let r =
+                sqlx::query("INSERT INTO live_batches (session_id, seq, samples) VALUES (?, ?, ?)")
+                    .bind(id.clone())
+                    .bind(*seq)
+                    .bind(samples.clone())
+                    .execute(&mut *tx)
+                    .await;
+            results.push(r.map(|_| ()).map_err(StoreError::from));
+        }
+        if let Err(e) = tx.commit().await {
+            let msg = e.to_string();
+            return batches
+                .iter()
+                .map(|_| Err(StoreError::Other(msg.clone().into())))
+                .collect();
+        }
+        results
     }
 }
