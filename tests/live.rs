@@ -120,6 +120,29 @@ async fn until_ended(ws: &mut Ws, positions: &mut Vec<Value>) -> Value {
     }
 }
 
+/// A device connection with a walk started: the socket and the session id.
+async fn start(server: &Server, key: &str) -> (Ws, String) {
+    let mut dev = connect(server, "/v1/live", Some(key)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    (dev, id)
+}
+
+/// Send batches `range` of `chunks` (seq = index + 1), each up to its ack.
+async fn stream(
+    ws: &mut Ws,
+    chunks: &[&[[f64; 7]]],
+    range: std::ops::Range<usize>,
+    positions: &mut Vec<Value>,
+) {
+    for i in range {
+        batch(ws, i + 1, chunks[i], positions).await;
+    }
+}
+
 /// `pednav process FILE --no-smoothing --out DIR`: at every sample, t → (north, east, down)
 /// and whether the foot was still.
 struct Forward {
@@ -204,18 +227,11 @@ async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same(
     let server = Server::start().await;
     let key = server.key("alice");
     let rows = walk();
-    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
-    let id = expect(&mut dev, "started").await["session_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let (mut dev, id) = start(&server, &key).await;
     let mut positions = Vec::new();
     let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
     let half = chunks.len() / 2;
-    for (i, c) in chunks[..half].iter().enumerate() {
-        batch(&mut dev, i + 1, c, &mut positions).await;
-    }
+    stream(&mut dev, &chunks, 0..half, &mut positions).await;
     // A watcher joins half-way, as a browser would, with a ticket.
     let resp = server
         .client
@@ -233,9 +249,7 @@ async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same(
         .await
         .unwrap();
     assert_eq!(again.status(), StatusCode::UNAUTHORIZED);
-    for (i, c) in chunks[half..].iter().enumerate() {
-        batch(&mut dev, half + i + 1, c, &mut positions).await;
-    }
+    stream(&mut dev, &chunks, half..chunks.len(), &mut positions).await;
     send(&mut dev, json!({"type": "end"})).await;
     let ended = until_ended(&mut dev, &mut positions).await;
     assert_eq!(ended["session_id"], id);
@@ -293,16 +307,9 @@ async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
     let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
     let cut = chunks.len() / 3;
 
-    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
-    let id = expect(&mut dev, "started").await["session_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let (mut dev, id) = start(&server, &key).await;
     let mut positions = Vec::new();
-    for (i, c) in chunks[..cut].iter().enumerate() {
-        batch(&mut dev, i + 1, c, &mut positions).await;
-    }
+    stream(&mut dev, &chunks, 0..cut, &mut positions).await;
     // The next batch goes out and the line drops before its ack is read.
     send(
         &mut dev,
@@ -325,9 +332,7 @@ async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
     let mut repeat = Vec::new();
     batch(&mut dev, last, chunks[last - 1], &mut repeat).await;
     assert!(repeat.is_empty(), "a repeated batch gave positions");
-    for (i, c) in chunks[last..].iter().enumerate() {
-        batch(&mut dev, last + i + 1, c, &mut positions).await;
-    }
+    stream(&mut dev, &chunks, last..chunks.len(), &mut positions).await;
     send(&mut dev, json!({"type": "end"})).await;
     until_ended(&mut dev, &mut positions).await;
     let done = server.wait(&key, &id).await;
@@ -343,12 +348,7 @@ async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
     assert_eq!(done["metrics"]["rpe_m"], xio["rpe_m"]);
 
     // A second resume takes the walk over: the first connection is closed with 4003.
-    let mut a = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut a, json!({"type": "start", "settings": settings()})).await;
-    let id2 = expect(&mut a, "started").await["session_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let (mut a, id2) = start(&server, &key).await;
     batch(&mut a, 1, chunks[0], &mut Vec::new()).await;
     let mut b = connect(&server, "/v1/live", Some(&key)).await;
     send(&mut b, json!({"type": "resume", "session_id": id2})).await;
@@ -362,12 +362,7 @@ async fn another_owner_cannot_resume_or_watch() {
     let server = Server::start().await;
     let alice = server.key("alice");
     let bob = server.key("bob");
-    let mut dev = connect(&server, "/v1/live", Some(&alice)).await;
-    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
-    let id = expect(&mut dev, "started").await["session_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let (_dev, id) = start(&server, &alice).await;
 
     let mut theirs = connect(&server, "/v1/live", Some(&bob)).await;
     send(&mut theirs, json!({"type": "resume", "session_id": id})).await;
@@ -568,16 +563,9 @@ async fn a_walk_resumes_across_a_server_restart() {
     let rows = walk();
     let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
     let cut = chunks.len() / 2;
-    let mut dev = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
-    let id = expect(&mut dev, "started").await["session_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let (mut dev, id) = start(&server, &key).await;
     let mut before = Vec::new();
-    for (i, c) in chunks[..cut].iter().enumerate() {
-        batch(&mut dev, i + 1, c, &mut before).await;
-    }
+    stream(&mut dev, &chunks, 0..cut, &mut before).await;
     drop(dev);
     let dir = server.stop().await;
     let server = Server::start_in(dir, |_| {}).await;
@@ -588,9 +576,7 @@ async fn a_walk_resumes_across_a_server_restart() {
     send(&mut dev, json!({"type": "resume", "session_id": id})).await;
     assert_eq!(expect(&mut dev, "resumed").await["last_seq"], cut);
     let mut after = Vec::new();
-    for (i, c) in chunks[cut..].iter().enumerate() {
-        batch(&mut dev, cut + i + 1, c, &mut after).await;
-    }
+    stream(&mut dev, &chunks, cut..chunks.len(), &mut after).await;
     send(&mut dev, json!({"type": "end"})).await;
     until_ended(&mut dev, &mut after).await;
     let mut seen = Vec::new();
