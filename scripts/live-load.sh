@@ -19,6 +19,20 @@ trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$dir"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
 key=$("$bin" keys create --db "$dir/p.db" --name load | tail -n 1)
 ticks=$(getconf CLK_TCK)
+# The disk under the database: an ack waits for a sync, so its tail bounds the ack's.
+python3 - "$dir" <<'PY'
+import os, sys, time
+fd = os.open(os.path.join(sys.argv[1], "fsync-probe"), os.O_WRONLY | os.O_CREAT)
+lat, end = [], time.time() + 10
+while time.time() < end:
+    os.write(fd, b"x" * 4096)
+    t0 = time.perf_counter(); os.fsync(fd); lat.append(time.perf_counter() - t0)
+    time.sleep(0.002)
+lat.sort()
+q = lambda p: lat[min(int(len(lat) * p), len(lat) - 1)] * 1e3
+print(f"disk: {len(lat)} fsyncs in 10 s, p50 {q(0.5):.2f} ms, p99 {q(0.99):.2f} ms, "
+      f"p99.9 {q(0.999):.1f} ms, max {lat[-1] * 1e3:.1f} ms, {sum(x > 0.02 for x in lat)} over 20 ms")
+PY
 cpu() { awk '{print $14 + $15}' "/proc/$server/stat"; }
 echo "$(nproc) cores; each device 200 Hz in batches of 20 for ${SECONDS_PER_RUN:-30} s"
 for n in ${DEVICES:-50 100 200 300}; do
