@@ -84,9 +84,10 @@ async fn a_job_killed_mid_run_completes_after_restart_with_nothing_lost() {
     let key = keys_create(&db, "alice");
     let client = Client::new();
 
-    let (mut first, base) = serve(&db);
+    const WALKS: usize = 6;
+    let (mut first, mut base) = serve(&db);
     let mut ids = Vec::new();
-    for i in 0..4 {
+    for i in 0..WALKS {
         let resp = client
             .post(format!(
                 "{base}/v1/sessions?name=walk{i}&latitude_deg=52.94&height_m=50"
@@ -101,29 +102,26 @@ async fn a_job_killed_mid_run_completes_after_restart_with_nothing_lost() {
         let s: Value = resp.json().await.expect("JSON");
         ids.push(s["id"].as_str().expect("id").to_string());
     }
-    // Kill the server the moment a job is running (one worker: one at a time).
-    let deadline = Instant::now() + JOB_DEADLINE;
-    let running = 'find: loop {
-        for id in &ids {
-            if status(&client, &base, &key, id).await["status"] == "running" {
-                break 'find id.clone();
+    // Kill the server the moment a job is seen running (one worker: one at a time). The job
+    // may finish between the look and the kill; then the kill did not land mid-run, and the
+    // server is started again to try once more (the other walks are still queued).
+    let mut killed_mid_run = None;
+    for _attempt in 0..4 {
+        let deadline = Instant::now() + JOB_DEADLINE;
+        'find: loop {
+            for id in &ids {
+                if status(&client, &base, &key, id).await["status"] == "running" {
+                    break 'find;
+                }
             }
+            assert!(Instant::now() < deadline, "no job started");
+            tokio::time::sleep(Duration::from_millis(2)).await;
         }
-        assert!(Instant::now() < deadline, "no job started");
-        tokio::time::sleep(Duration::from_millis(2)).await;
-    };
-    first.kill().expect("SIGKILL");
-    first.wait().expect("reap");
-
-    // On disk, as the dead server left it: the job was mid-run, and all four are there.
-    {
+        first.kill().expect("SIGKILL");
+        first.wait().expect("reap");
+        // On disk, as the dead server left it: a job mid-run, and every upload there.
         let store = Store::open(&db).await.expect("open the database");
         let owner = store.authenticate(&key).await.expect("auth").expect("key");
-        let row = store
-            .session(owner, &running)
-            .await
-            .expect("the killed session");
-        assert_eq!(row.status, "running", "killed while it ran");
         let all = store
             .sessions(
                 owner,
@@ -134,9 +132,21 @@ async fn a_job_killed_mid_run_completes_after_restart_with_nothing_lost() {
             )
             .await
             .expect("list");
-        assert_eq!(all.len(), 4);
+        assert_eq!(all.len(), WALKS, "an upload answered 202 is missing");
+        killed_mid_run = all
+            .iter()
+            .find(|r| r.status == "running")
+            .map(|r| r.id.clone());
         store.close().await;
+        if killed_mid_run.is_some() {
+            break;
+        }
+        (first, base) = serve(&db);
     }
+    assert!(
+        killed_mid_run.is_some(),
+        "the kill never landed while a job ran"
+    );
 
     let (mut second, base) = serve(&db);
     let expected = cli_json(
