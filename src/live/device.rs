@@ -1,7 +1,6 @@
 //! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
 //! a dropped connection a new one resumes the walk where the store says it stopped.
 
-use super::Hub;
 use super::protocol::{ClientMsg, MAX_MESSAGE, SUBPROTOCOL, ServerMsg, close};
 use super::session::{Live, Refused, Taken};
 use crate::api::AppState;
@@ -317,7 +316,7 @@ impl Device {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
-        let live = open(&self.state.hub, &self.state, self.owner, &id).await?;
+        let live = open(&self.state, self.owner, &id).await?;
         let (holder_no, last_seq, rx) = {
             let l = live.lock().await;
             let holder_no = *l.holder.borrow() + 1;
@@ -343,12 +342,8 @@ impl Device {
 
 /// `owner`'s unfinished live walk `id`: the one in memory, or rebuilt from the store (after
 /// a restart).
-pub async fn open(
-    hub: &Hub,
-    state: &AppState,
-    owner: i64,
-    id: &str,
-) -> Result<Arc<Mutex<Live>>, String> {
+pub async fn open(state: &AppState, owner: i64, id: &str) -> Result<Arc<Mutex<Live>>, String> {
+    let hub = &state.hub;
     if let Some(live) = hub.get(id) {
         if live.lock().await.owner == owner {
             return Ok(live);

@@ -68,7 +68,7 @@ pub async fn connect(
 
 async fn watch(state: AppState, owner: i64, id: String, mut socket: WebSocket) {
     let ended = ServerMsg::Ended { session_id: &id }.text();
-    let Ok(live) = open(&state.hub, &state, owner, &id).await else {
+    let Ok(live) = open(&state, owner, &id).await else {
         // Not under way: it ended (or was uploaded); its trajectory is the record.
         let _ = socket.send(Message::Text(ended.into())).await;
         let _ = socket.send(Message::Close(None)).await;
