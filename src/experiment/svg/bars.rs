@@ -25,16 +25,7 @@ pub fn bars(
         .max(1e-9)
         * 1.08;
     let sy = |y: f64| y0 + h - y / top * h;
-    let mut svg = String::new();
-    let _ = writeln!(
-        svg,
-        r##"<svg xmlns="http://www.w3.org/2000/svg" version="1.1" width="{width:.0}" height="{height:.0}" viewBox="0 0 {width:.0} {height:.0}" font-family="sans-serif">"##
-    );
-    let _ = writeln!(
-        svg,
-        r##"<rect width="{width:.0}" height="{height:.0}" fill="#fafafa"/><text x="12" y="21" font-size="16" font-weight="bold">{}</text>"##,
-        escape(title)
-    );
+    let mut svg = super::document(width, height, title);
     let _ = writeln!(
         svg,
         r##"<rect x="{x0:.1}" y="{y0:.1}" width="{w:.1}" height="{h:.1}" fill="#ffffff" stroke="#888888"/>"##

@@ -287,12 +287,8 @@ fn draw_panel(svg: &mut String, p: &Panel, ox: f64, oy: f64) {
     }
 }
 
-/// A figure of panels in a grid of `columns`, under a title.
-pub fn figure(title: &str, panels: &[Panel], columns: usize) -> String {
-    let columns = columns.max(1);
-    let rows = panels.len().div_ceil(columns).max(1);
-    let width = PANEL_W * columns as f64;
-    let height = TITLE_H + (PANEL_H + LEGEND_H) * rows as f64;
+/// The start of an SVG document of `width` × `height`: its background and its title.
+pub(super) fn document(width: f64, height: f64, title: &str) -> String {
     let mut svg = String::new();
     let _ = writeln!(
         svg,
@@ -303,6 +299,16 @@ pub fn figure(title: &str, panels: &[Panel], columns: usize) -> String {
         r##"<rect width="{width:.0}" height="{height:.0}" fill="#fafafa"/><text x="12" y="21" font-size="16" font-weight="bold">{}</text>"##,
         escape(title)
     );
+    svg
+}
+
+/// A figure of panels in a grid of `columns`, under a title.
+pub fn figure(title: &str, panels: &[Panel], columns: usize) -> String {
+    let columns = columns.max(1);
+    let rows = panels.len().div_ceil(columns).max(1);
+    let width = PANEL_W * columns as f64;
+    let height = TITLE_H + (PANEL_H + LEGEND_H) * rows as f64;
+    let mut svg = document(width, height, title);
     for (i, p) in panels.iter().enumerate() {
         let (c, r) = (i % columns, i / columns);
         draw_panel(
