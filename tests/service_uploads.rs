@@ -193,12 +193,6 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
             StatusCode::UNPROCESSABLE_ENTITY,
             "the walk file cannot be read",
         ),
-        (
-            "",
-            form(None, Some(vec![b'0'; 3 << 20]), None),
-            StatusCode::PAYLOAD_TOO_LARGE,
-            "larger than this server's limit",
-        ),
     ];
     for (query, f, status, says) in cases {
         let resp = post_form(&server, &key, query, f).await;
@@ -206,6 +200,29 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
         let detail = p["detail"].as_str().unwrap();
         assert!(detail.contains(says), "expected {says:?} in {detail:?}");
     }
+    // Too large: refused from the declared length, before the body. Sent by hand, headers only,
+    // as a client waiting for `100 Continue` would: a client that pushes the body regardless
+    // may see its write fail before it reads the 413.
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let mut tcp = tokio::net::TcpStream::connect(&addr)
+        .await
+        .expect("connect");
+    let head = format!(
+        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {key}\r\n\
+         Content-Type: multipart/form-data; boundary=x\r\nContent-Length: {}\r\n\r\n",
+        3 << 20
+    );
+    tokio::io::AsyncWriteExt::write_all(&mut tcp, head.as_bytes())
+        .await
+        .unwrap();
+    let mut answer = Vec::new();
+    let _ = tokio::io::AsyncReadExt::read_to_end(&mut tcp, &mut answer).await;
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(
+        answer.contains("larger than this server's limit"),
+        "{answer}"
+    );
     // None of them left a session behind.
     let list = server.get_json("/v1/sessions", &key, StatusCode::OK).await;
     assert_eq!(list["sessions"], json!([]));
