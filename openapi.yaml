@@ -340,15 +340,18 @@ paths:
         with a `type`. Device → server: `start` {settings: the upload's settings as JSON,
         `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
         {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
-        2000)}; `end`; `resume` {session_id} after a dropped connection. Server → device:
-        `started` {session_id}; `ack` {seq} once the batch is stored (a batch resent after
-        a drop is acknowledged again and not counted twice); `position` {t, north, east,
-        down, lat, lon, stationary, steps} at every footfall and at least ten times a second
-        of walk time while moving; `resumed` {session_id, last_seq}; `ended` {session_id},
-        after which the session is processed as an upload; `error` {detail}. Where the
-        stream cannot go on the server closes with a code: 4001 the filter refused the walk
-        (the session is failed), 4003 another connection resumed the walk, 4010 nothing
-        heard for 45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
+        2000)}; `end`; `resume` {session_id, after_t (optional: the time of the last
+        position the device heard)} after a dropped connection. Server → device: `started`
+        {session_id}; `ack` {seq} once the batch is stored on disk (a batch resent after a
+        drop is acknowledged again and not counted twice); `position` {t, north, east, down,
+        lat, lon, stationary, steps} at every footfall and at least ten times a second of
+        walk time while moving, following the ack of its batch; `resumed` {session_id,
+        last_seq}, then with after_t every position after it; `ended` {session_id}, after
+        the last position, and the session is then processed as an upload; `error`
+        {detail}. Where the stream cannot go on the server closes with a code: 4001 the
+        filter refused the walk (the session is failed), 4003 another connection resumed the
+        walk, 4008 the device fell more than 1024 positions behind, 4010 nothing heard for
+        45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
       parameters:
         - { $ref: "#/components/parameters/subprotocol" }
       responses:

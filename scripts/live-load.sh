@@ -2,7 +2,9 @@
 # Issue 4's load figure: DEVICES (default "50 100 200 300") devices streaming at once to the
 # real server on loopback, each at 200 Hz in batches of 20, in real time for SECONDS (default
 # 30): how many batches are acknowledged, the time from sending a batch to its ack (p50, p99,
-# max), and the server's CPU use over the run. Prints figures; asserts nothing.
+# max) and to each position it gave, the server's own ack and commit times from /metrics, and
+# its CPU use over the run. FLOOR=1 adds the same load against null endpoints (below).
+# LIVE_LOAD_DUMP=FILE keeps every batch's figures. Prints figures; asserts nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet --bin pednav --example live_load
@@ -34,10 +36,51 @@ print(f"disk: {len(lat)} fsyncs in 10 s, p50 {q(0.5):.2f} ms, p99 {q(0.99):.2f} 
       f"p99.9 {q(0.999):.1f} ms, max {lat[-1] * 1e3:.1f} ms, {sum(x > 0.02 for x in lat)} over 20 ms")
 PY
 cpu() { awk '{print $14 + $15}' "/proc/$server/stat"; }
+# The server's own view, from /metrics: the histograms of ack times (batch read to ack
+# written) and group commits, as the bucket that holds the 50th and 99th percentile.
+scrape() { curl -sf "http://127.0.0.1:$port/metrics" | grep -E '^pednav_live_(ack|commit)_seconds_bucket'; }
+server_view() {
+  python3 - "$1" "$2" <<'PY'
+import re, sys
+def read(path):
+    out = {}
+    for line in open(path):
+        m = re.match(r'pednav_live_(\w+)_seconds_bucket\{le="([^"]+)"\} (\d+)', line)
+        if m:
+            out.setdefault(m[1], []).append((float(m[2]), int(m[3])))
+    return out
+before, after = read(sys.argv[1]), read(sys.argv[2])
+for name in ("ack", "commit"):
+    rows = [(le, n - dict(before.get(name, [])).get(le, 0)) for le, n in after.get(name, [])]
+    total = rows[-1][1] if rows else 0
+    def q(p):
+        for le, n in rows:
+            if n >= p * total:
+                return "over 3.3 s" if le == float("inf") else f"<= {le * 1e3:.1f} ms"
+    print(f"  server {name}s: {total}; p50 {q(0.5)}, p99 {q(0.99)}")
+PY
+}
 echo "$(nproc) cores; each device 200 Hz in batches of 20 for ${SECONDS_PER_RUN:-30} s"
+# FLOOR=1: before each run, the same load against the generator's null endpoints, so that
+# what the machine sets and what the service adds are measured side by side, in the same
+# sitting: one acks at once, the other once an fdatasync on the database's disk has covered
+# the batch (group commit, one thread); neither runs a filter or SQLite.
+if [ "${FLOOR:-0}" = 1 ]; then
+  "$load" --null-server "127.0.0.1:$((port + 1))" &
+  null=$!
+  "$load" --null-server "127.0.0.1:$((port + 2))" "$dir/null-sync.log" &
+  null_sync=$!
+  trap 'kill $server $null $null_sync 2>/dev/null; wait $server 2>/dev/null; rm -rf "$dir"' EXIT
+fi
 for n in ${DEVICES:-50 100 200 300}; do
-  c0=$(cpu); t0=$(date +%s.%N)
+  if [ "${FLOOR:-0}" = 1 ]; then
+    printf 'null endpoint, '
+    "$load" "ws://127.0.0.1:$((port + 1))" none "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}" | sed -n 1p
+    printf 'null endpoint with fdatasync, '
+    "$load" "ws://127.0.0.1:$((port + 2))" none "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}" | sed -n 1p
+  fi
+  scrape >"$dir/m0"; c0=$(cpu); t0=$(date +%s.%N)
   "$load" "ws://127.0.0.1:$port" "$key" "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}"
-  c1=$(cpu); t1=$(date +%s.%N)
+  c1=$(cpu); t1=$(date +%s.%N); scrape >"$dir/m1"; server_view "$dir/m0" "$dir/m1"
   python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s')"
 done

@@ -77,7 +77,7 @@ pub async fn run(args: &ReplayArgs) -> Result<()> {
         .insert("sec-websocket-protocol", SUBPROTOCOL.parse()?);
     req.headers_mut()
         .insert("authorization", format!("Bearer {}", args.key).parse()?);
-    let (ws, _) = tokio_tungstenite::connect_async(req)
+    let (ws, _) = tokio_tungstenite::connect_async_with_config(req, None, true)
         .await
         .with_context(|| format!("connecting to {url}"))?;
     let (mut tx, mut rx) = ws.split();

@@ -5,6 +5,7 @@ use crate::api::{self, AppState};
 use crate::jobs::Queue;
 use crate::store::{RetryPolicy, Store, StoreError};
 use crate::telemetry::Telemetry;
+use axum::serve::ListenerExt;
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -70,6 +71,12 @@ pub async fn serve(
         })?;
     let telemetry = Arc::new(Telemetry::new());
     let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone());
+    let writer = crate::live::writer::Writer::start(&store, telemetry.clone())
+        .await
+        .map_err(|source| ServeError::Store {
+            path: config.db.clone(),
+            source,
+        })?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let workers = queue.spawn_workers(config.workers, stop_rx);
     let app = api::router(AppState {
@@ -80,9 +87,15 @@ pub async fn serve(
         trajectories: Arc::new(api::trajectory::BodyCache::new(
             config.trajectory_cache_bytes,
         )),
-        hub: Arc::new(crate::live::Hub::new(crate::live::writer::Writer::start(
-            store.clone(),
-        ))),
+        hub: Arc::new(crate::live::Hub::new(writer, store.clone())),
+    });
+    // Without TCP_NODELAY a small message written while the previous one is still unacked
+    // (a live ack after a position) waits for the peer's delayed ACK, up to 40–200 ms on
+    // Linux: the live stream's ack latency tail was that wait.
+    let listener = listener.tap_io(|tcp| {
+        if let Err(e) = tcp.set_nodelay(true) {
+            tracing::debug!("TCP_NODELAY on an incoming connection: {e}");
+        }
     });
     let result = axum::serve(listener, app)
         .with_graceful_shutdown(shutdown)

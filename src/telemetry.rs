@@ -48,6 +48,11 @@ fn request_histogram() -> Histogram {
 }
 
 /// 10 ms to about 3 min: the x-io walk to an hour-long one.
+/// 0.1 ms to 3.3 s: a live ack is meant to take a few milliseconds.
+fn live_histogram() -> Histogram {
+    Histogram::new(exponential_buckets(0.0001, 2.0, 16))
+}
+
 fn job_histogram() -> Histogram {
     Histogram::new(exponential_buckets(0.01, 2.0, 15))
 }
@@ -60,6 +65,8 @@ pub struct Telemetry {
     request_seconds: Family<RouteLabels, Histogram, fn() -> Histogram>,
     job_seconds: Family<OutcomeLabels, Histogram, fn() -> Histogram>,
     queue: Family<StateLabels, Gauge>,
+    live_ack_seconds: Histogram,
+    live_commit_seconds: Histogram,
 }
 
 impl Default for Telemetry {
@@ -101,12 +108,26 @@ impl Telemetry {
             "Jobs in the queue by state (queued, running, done, failed)",
             queue.clone(),
         );
+        let live_ack_seconds = live_histogram();
+        registry.register(
+            "live_ack_seconds",
+            "Time from reading a live batch to writing its ack (stored and synced in between)",
+            live_ack_seconds.clone(),
+        );
+        let live_commit_seconds = live_histogram();
+        registry.register(
+            "live_commit_seconds",
+            "Time one group commit of live batches took, from the write lock to the sync",
+            live_commit_seconds.clone(),
+        );
         Self {
             registry,
             requests,
             request_seconds,
             job_seconds,
             queue,
+            live_ack_seconds,
+            live_commit_seconds,
         }
     }
 
@@ -134,6 +155,16 @@ impl Telemetry {
                 outcome: outcome.to_string(),
             })
             .observe(took.as_secs_f64());
+    }
+
+    /// Record one live batch's time from being read to its ack being written.
+    pub fn live_ack(&self, took: Duration) {
+        self.live_ack_seconds.observe(took.as_secs_f64());
+    }
+
+    /// Record one group commit of live batches.
+    pub fn live_commit(&self, took: Duration) {
+        self.live_commit_seconds.observe(took.as_secs_f64());
     }
 
     /// The exposition, with the queue depth read from `store` now.

@@ -208,6 +208,10 @@ fn check_against_batch(positions: &[Value], track: &Forward) {
         times.push(t);
     }
     assert!(worst <= TOL_M, "live differs from batch by {worst} m");
+    assert!(
+        times.windows(2).all(|w| w[0] < w[1]),
+        "a position came twice or out of order"
+    );
     assert!(track.moving.len() > 1000);
     let mut k = 0;
     for &t in &track.moving {
@@ -293,6 +297,25 @@ async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same(
         .await
         .unwrap();
     assert_eq!(geo.status(), StatusCode::OK);
+    // /metrics timed every ack (a watcher's positions are not acks), and a commit or more.
+    let text = server
+        .get("/metrics", None)
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let count = |name: &str| -> u64 {
+        text.lines()
+            .find_map(|l| l.strip_prefix(name)?.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no {name} in {text}"))
+    };
+    assert_eq!(count("pednav_live_ack_seconds_count"), chunks.len() as u64);
+    let commits = count("pednav_live_commit_seconds_count");
+    assert!(
+        (1..=chunks.len() as u64).contains(&commits),
+        "{commits} commits"
+    );
     // A watcher of an ended walk hears that it ended.
     let mut late = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
     expect(&mut late, "ended").await;
@@ -319,8 +342,16 @@ async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
     tokio::time::sleep(Duration::from_millis(200)).await;
     drop(dev);
 
+    // The device says which position it heard last: the ones after it (of batches it sent
+    // before the drop, whose positions it did not get) come again after `resumed`.
+    // (Nothing heard yet: everything from the start.)
+    let heard = positions.last().map_or(json!(f64::MIN), |p| p["t"].clone());
     let mut dev = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut dev, json!({"type": "resume", "session_id": id})).await;
+    send(
+        &mut dev,
+        json!({"type": "resume", "session_id": id, "after_t": heard}),
+    )
+    .await;
     let resumed = expect(&mut dev, "resumed").await;
     let last = resumed["last_seq"].as_u64().unwrap() as usize;
     assert!(
@@ -328,10 +359,10 @@ async fn a_dropped_connection_resumes_losing_and_repeating_nothing() {
         "last_seq {last}, sent {}",
         cut + 1
     );
-    // Resending what was stored is acknowledged and not counted again.
-    let mut repeat = Vec::new();
-    batch(&mut dev, last, chunks[last - 1], &mut repeat).await;
-    assert!(repeat.is_empty(), "a repeated batch gave positions");
+    // Resending what was stored is acknowledged and not run again: run again, it would give
+    // its positions a second time, out of order (checked with the track below), and the
+    // filter would refuse its samples as not after the last.
+    batch(&mut dev, last, chunks[last - 1], &mut positions).await;
     stream(&mut dev, &chunks, last..chunks.len(), &mut positions).await;
     send(&mut dev, json!({"type": "end"})).await;
     until_ended(&mut dev, &mut positions).await;
@@ -573,7 +604,12 @@ async fn a_walk_resumes_across_a_server_restart() {
     // A watcher of the rebuilt walk gets the positions from before the restart.
     let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
     let mut dev = connect(&server, "/v1/live", Some(&key)).await;
-    send(&mut dev, json!({"type": "resume", "session_id": id})).await;
+    let heard = before.last().unwrap()["t"].clone();
+    send(
+        &mut dev,
+        json!({"type": "resume", "session_id": id, "after_t": heard}),
+    )
+    .await;
     assert_eq!(expect(&mut dev, "resumed").await["last_seq"], cut);
     let mut after = Vec::new();
     stream(&mut dev, &chunks, cut..chunks.len(), &mut after).await;

@@ -117,8 +117,8 @@ impl Queue {
                     .await;
             }
         };
-        let mut task =
-            tokio::task::spawn_blocking(move || run::run(&body, reference.as_deref(), &settings));
+        let task = background(move || run::run(&body, reference.as_deref(), &settings));
+        tokio::pin!(task);
         let mut beat = tokio::time::interval(self.lease / 3);
         beat.tick().await;
         let result = loop {
@@ -159,13 +159,9 @@ impl Queue {
             }
             Ok(Err(run::RunError::Bad(msg))) => self.fail(&job, &msg, true, started).await,
             Ok(Err(run::RunError::Internal(msg))) => self.fail(&job, &msg, false, started).await,
-            Err(join) => {
-                let msg = if join.is_panic() {
-                    "internal error while processing"
-                } else {
-                    "processing was cancelled"
-                };
-                error!(worker, session = %job.session_id, "{msg}: {join}");
+            Err(why) => {
+                let msg = "internal error while processing";
+                error!(worker, session = %job.session_id, "{msg}: {why}");
                 self.fail(&job, msg, false, started).await;
             }
         }
@@ -185,3 +181,37 @@ impl Queue {
         }
     }
 }
+
+/// Run `f` on a thread of its own at a lower priority (nice 10 on Linux), and wait for it.
+/// Post-processing a walk is throughput work: on a busy machine it must not take the cores
+/// from the live streams' acks and positions, which someone is waiting for. A thread of its
+/// own, not the blocking pool, since a thread's priority cannot be raised back without
+/// privileges and the pool's threads run the live filters too.
+async fn background<T: Send + 'static>(
+    f: impl FnOnce() -> T + Send + 'static,
+) -> Result<T, String> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name("pednav-job".into())
+        .spawn(move || {
+            lower_priority();
+            let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+            let _ = tx.send(out);
+        })
+        .map_err(|e| format!("starting a job thread: {e}"))?;
+    match rx.await {
+        Ok(Ok(out)) => Ok(out),
+        Ok(Err(_)) => Err("the job panicked".into()),
+        Err(_) => Err("the job thread ended without a result".into()),
+    }
+}
+
+#[cfg(target_os = "linux")]
+fn lower_priority() {
+    // On Linux each thread has its own nice value, and PRIO_PROCESS with a thread id names
+    // that thread. A failure leaves the thread at its priority, which is harmless.
+    let _ = rustix::process::setpriority_process(Some(rustix::thread::gettid()), 10);
+}
+
+#[cfg(not(target_os = "linux"))]
+fn lower_priority() {}

@@ -1,7 +1,7 @@
 //! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
 //! a dropped connection a new one resumes the walk where the store says it stopped.
 
-use super::protocol::{ClientMsg, MAX_MESSAGE, SUBPROTOCOL, ServerMsg, close};
+use super::protocol::{ClientMsg, MAX_MESSAGE, Position, SUBPROTOCOL, ServerMsg, close};
 use super::session::{Live, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
@@ -15,7 +15,8 @@ use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::Response;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tokio::sync::Mutex;
+use tokio::sync::broadcast::{self, error::RecvError, error::TryRecvError};
+use tokio::sync::{Mutex, watch};
 
 /// A ping this often; a peer silent for `IDLE` is closed.
 const PING: Duration = Duration::from_secs(15);
@@ -89,7 +90,67 @@ struct Walk {
     live: Arc<Mutex<Live>>,
     /// The holder number this connection was given.
     mine: u64,
-    rx: tokio::sync::watch::Receiver<u64>,
+    rx: watch::Receiver<u64>,
+    /// The walk's positions as the runner makes them.
+    positions: broadcast::Receiver<Arc<str>>,
+    /// Changes when the filter gives up.
+    failures: watch::Receiver<Option<String>>,
+}
+
+/// What the walk this connection feeds did.
+enum WalkEvent {
+    TakenOver,
+    Position(Arc<str>),
+    Lagged(u64),
+    Failed(String),
+}
+
+impl Walk {
+    async fn new(live: Arc<Mutex<Live>>, mine: u64, after: f64) -> (Self, Vec<Position>) {
+        let (rx, failures, track) = {
+            let l = live.lock().await;
+            let mut rx = l.holder.subscribe();
+            rx.mark_unchanged();
+            (rx, l.track.failures(), l.track.clone())
+        };
+        let (history, positions) = track.subscribe(after);
+        let walk = Self {
+            live,
+            mine,
+            rx,
+            positions,
+            failures,
+        };
+        (walk, history)
+    }
+
+    async fn next(&mut self) -> WalkEvent {
+        loop {
+            tokio::select! {
+                changed = self.rx.changed() => {
+                    if changed.is_err() {
+                        std::future::pending::<()>().await;
+                    }
+                    if *self.rx.borrow_and_update() != self.mine {
+                        return WalkEvent::TakenOver;
+                    }
+                }
+                p = self.positions.recv() => match p {
+                    Ok(text) => return WalkEvent::Position(text),
+                    Err(RecvError::Lagged(n)) => return WalkEvent::Lagged(n),
+                    Err(RecvError::Closed) => std::future::pending::<()>().await,
+                },
+                f = self.failures.changed() => {
+                    if f.is_err() {
+                        std::future::pending::<()>().await;
+                    }
+                    if let Some(reason) = self.failures.borrow_and_update().clone() {
+                        return WalkEvent::Failed(reason);
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// What the loop does after a message.
@@ -104,17 +165,11 @@ impl Device {
         ping.tick().await;
         let mut heard = Instant::now();
         loop {
-            // A resume elsewhere bumps the walk's holder number: this connection then closes.
-            let taken_over = async {
+            // The walk's news: positions to pass on, a resume elsewhere (this connection then
+            // closes), or the filter giving up.
+            let walk_event = async {
                 match &mut self.walk {
-                    Some(w) => {
-                        while w.rx.changed().await.is_ok() {
-                            if *w.rx.borrow_and_update() != w.mine {
-                                return;
-                            }
-                        }
-                        std::future::pending().await
-                    }
+                    Some(w) => w.next().await,
                     None => std::future::pending().await,
                 }
             };
@@ -130,10 +185,23 @@ impl Device {
                         Some(Ok(_)) => Next::Go,
                     }
                 }
-                () = taken_over => Next::Close(
-                    close::TAKEN_OVER,
-                    "another connection resumed this walk".into(),
-                ),
+                event = walk_event => match event {
+                    WalkEvent::TakenOver => Next::Close(
+                        close::TAKEN_OVER,
+                        "another connection resumed this walk".into(),
+                    ),
+                    WalkEvent::Position(text) => {
+                        if self.socket.send(Message::Text(Utf8Bytes::from(&*text))).await.is_err() {
+                            break;
+                        }
+                        Next::Go
+                    }
+                    WalkEvent::Lagged(n) => Next::Close(
+                        close::TOO_SLOW,
+                        format!("fell {n} positions behind the walk"),
+                    ),
+                    WalkEvent::Failed(reason) => self.fatal(reason).await,
+                },
                 _ = ping.tick() => {
                     if heard.elapsed() > IDLE {
                         Next::Close(close::IDLE, format!("nothing heard for {} s", IDLE.as_secs()))
@@ -178,6 +246,7 @@ impl Device {
     }
 
     async fn text(&mut self, text: &str) -> Next {
+        let read = Instant::now();
         let msg: ClientMsg = match serde_json::from_str(text) {
             Ok(m) => m,
             Err(e) => {
@@ -191,9 +260,12 @@ impl Device {
         };
         let next = match msg {
             ClientMsg::Start { settings } => self.start(settings).await,
-            ClientMsg::Samples { seq, samples } => self.samples(seq, samples).await,
+            ClientMsg::Samples { seq, samples } => self.samples(seq, samples, read).await,
             ClientMsg::End => self.end().await,
-            ClientMsg::Resume { session_id } => self.resume(session_id).await,
+            ClientMsg::Resume {
+                session_id,
+                after_t,
+            } => self.resume(session_id, after_t).await,
         };
         match next {
             Ok(n) => {
@@ -233,12 +305,11 @@ impl Device {
             })
             .await
             .map_err(internal)?;
-        let live = Live::new(&row, self.owner)?;
+        let live = Live::new(&row, self.owner, &self.state.hub.ctx)?;
         live.holder.send_replace(1);
-        let rx = live.holder.subscribe();
         let live = Arc::new(Mutex::new(live));
         self.state.hub.insert(&row.id, live.clone());
-        self.walk = Some(Walk { live, mine: 1, rx });
+        self.walk = Some(Walk::new(live, 1, f64::INFINITY).await.0);
         self.send(ServerMsg::Started {
             session_id: &row.id,
         })
@@ -246,7 +317,12 @@ impl Device {
         Ok(Next::Go)
     }
 
-    async fn samples(&mut self, seq: i64, rows: Vec<Vec<f64>>) -> Result<Next, String> {
+    async fn samples(
+        &mut self,
+        seq: i64,
+        rows: Vec<Vec<f64>>,
+        read: Instant,
+    ) -> Result<Next, String> {
         let Some(w) = &self.walk else {
             return Err("samples before start: send start (or resume) first".into());
         };
@@ -258,36 +334,36 @@ impl Device {
                 "another connection resumed this walk".into(),
             ));
         }
-        match l.take(seq, &rows, &self.state.hub.writer).await {
-            Ok(Taken::Repeat) => {
-                drop(l);
-                self.send(ServerMsg::Ack { seq }).await;
-                Ok(Next::Go)
-            }
-            Ok(Taken::New(positions)) => {
-                drop(l);
-                self.send(ServerMsg::Ack { seq }).await;
-                for p in positions {
-                    if !self.send(ServerMsg::Position(p)).await {
-                        break;
-                    }
-                }
+        let taken = l.take(seq, &rows, &self.state.hub.writer).await;
+        drop(l);
+        match taken {
+            // The ack says only that the batch is stored: its positions follow as the
+            // walk's runner makes them.
+            Ok(Taken::New | Taken::Repeat) => {
+                self.ack(seq, read).await;
                 Ok(Next::Go)
             }
             Err(Refused::Bad(detail)) => Err(format!("batch {seq}: {detail}")),
             Err(Refused::Store(e)) => Err(internal(e)),
-            Err(Refused::Fatal(reason)) => {
-                let id = l.id.clone();
-                drop(l);
-                if let Err(e) = self.state.store.fail_live(&id, &reason).await {
-                    tracing::error!(session = %id, "recording a failed live walk: {e}");
-                }
-                self.state.hub.remove(&id);
-                let detail = format!("the walk cannot go on: {reason}");
-                self.send(ServerMsg::Error { detail: &detail }).await;
-                Ok(Next::Close(close::WALK_FAILED, truncate(&detail)))
-            }
+            Err(Refused::Fatal(reason)) => Ok(self.fatal(reason).await),
         }
+    }
+
+    /// The filter gave up (the runner has failed the session): say why and close.
+    async fn fatal(&mut self, reason: String) -> Next {
+        if let Some(w) = self.walk.take() {
+            let id = w.live.lock().await.id.clone();
+            self.state.hub.remove(&id);
+        }
+        let detail = format!("the walk cannot go on: {reason}");
+        self.send(ServerMsg::Error { detail: &detail }).await;
+        Next::Close(close::WALK_FAILED, truncate(&detail))
+    }
+
+    /// Acknowledge batch `seq`, read at `read`.
+    async fn ack(&mut self, seq: i64, read: Instant) {
+        self.send(ServerMsg::Ack { seq }).await;
+        self.state.telemetry.live_ack(read.elapsed());
     }
 
     async fn end(&mut self) -> Result<Next, String> {
@@ -298,13 +374,46 @@ impl Device {
         if l.last_seq == 0 {
             return Err("no samples yet: nothing to end".into());
         }
+        match l.flush().await {
+            Ok(()) => {}
+            Err(Refused::Fatal(reason)) => {
+                drop(l);
+                return Ok(self.fatal(reason).await);
+            }
+            Err(Refused::Bad(e)) => return Err(e),
+            Err(Refused::Store(e)) => return Err(internal(e)),
+        }
+        // Every position is on the track now: pass on what this connection has not yet, so
+        // that `ended` comes after the last of them.
+        let mut pending = Vec::new();
+        if let Some(w) = self.walk.as_mut() {
+            loop {
+                match w.positions.try_recv() {
+                    Ok(text) => pending.push(text),
+                    Err(TryRecvError::Lagged(_)) => continue,
+                    Err(_) => break,
+                }
+            }
+        }
+        for text in pending {
+            if self
+                .socket
+                .send(Message::Text(Utf8Bytes::from(&*text)))
+                .await
+                .is_err()
+            {
+                break;
+            }
+        }
         let store = &self.state.store;
-        let body = l.upload(store).await.map_err(internal)?;
+        let body = l
+            .upload(store, &self.state.hub.ctx)
+            .await
+            .map_err(internal)?;
         store.end_live(&l.id, body).await.map_err(internal)?;
         self.state.queue.notify();
         let id = l.id.clone();
-        let _ =
-            l.tx.send(ServerMsg::Ended { session_id: &id }.text().into());
+        l.track.ended(&id);
         drop(l);
         self.state.hub.remove(&id);
         self.walk = None;
@@ -312,30 +421,33 @@ impl Device {
         Ok(Next::Go)
     }
 
-    async fn resume(&mut self, id: String) -> Result<Next, String> {
+    async fn resume(&mut self, id: String, after_t: Option<f64>) -> Result<Next, String> {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
         let live = open(&self.state, self.owner, &id).await?;
-        let (holder_no, last_seq, rx) = {
+        let (holder_no, last_seq) = {
             let l = live.lock().await;
+            if let Some(reason) = l.track.failed() {
+                return Err(format!("the walk cannot go on: {reason}"));
+            }
             let holder_no = *l.holder.borrow() + 1;
             // The connection that had the walk sees this and closes.
             l.holder.send_replace(holder_no);
-            let mut rx = l.holder.subscribe();
-            rx.mark_unchanged();
-            (holder_no, l.last_seq, rx)
+            (holder_no, l.last_seq)
         };
-        self.walk = Some(Walk {
-            live,
-            mine: holder_no,
-            rx,
-        });
+        let (walk, history) = Walk::new(live, holder_no, after_t.unwrap_or(f64::INFINITY)).await;
+        self.walk = Some(walk);
         self.send(ServerMsg::Resumed {
             session_id: &id,
             last_seq,
         })
         .await;
+        for p in history {
+            if !self.send(ServerMsg::Position(p)).await {
+                break;
+            }
+        }
         Ok(Next::Go)
     }
 }
@@ -355,7 +467,7 @@ pub async fn open(state: &AppState, owner: i64, id: &str) -> Result<Arc<Mutex<Li
         Err(StoreError::NotFound) => return Err(no_walk(id)),
         Err(e) => return Err(internal(e)),
     };
-    let live = Live::rebuild(&row, owner, &state.store).await?;
+    let live = Live::rebuild(&row, owner, &hub.ctx).await?;
     // Two connections may rebuild at once: the first one kept is the one used.
     Ok(hub.insert(id, Arc::new(Mutex::new(live))))
 }

@@ -40,14 +40,21 @@ pub struct Hub {
     live: Mutex<HashMap<String, Arc<tokio::sync::Mutex<Live>>>>,
     tickets: Mutex<HashMap<String, Ticket>>,
     pub writer: writer::Writer,
+    /// What each walk's runner is started with.
+    pub ctx: session::Ctx,
 }
 
 impl Hub {
-    pub fn new(writer: writer::Writer) -> Self {
+    pub fn new(writer: writer::Writer, store: crate::store::Store) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         Self {
             live: Mutex::default(),
             tickets: Mutex::default(),
             writer,
+            ctx: session::Ctx {
+                store,
+                compute: Arc::new(tokio::sync::Semaphore::new(cores)),
+            },
         }
     }
 

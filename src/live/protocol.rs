@@ -39,8 +39,13 @@ pub enum ClientMsg {
     Samples { seq: i64, samples: Vec<Vec<f64>> },
     /// The walk is over.
     End,
-    /// Take up a walk after a dropped connection.
-    Resume { session_id: String },
+    /// Take up a walk after a dropped connection. With `after_t` (the time of the last
+    /// position the device received), the positions after it are sent again.
+    Resume {
+        session_id: String,
+        #[serde(default)]
+        after_t: Option<f64>,
+    },
 }
 
 /// One position: at every footfall, and ten times a second of walk time while moving.

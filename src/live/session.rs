@@ -1,6 +1,12 @@
-//! One live walk: its pipeline, where it has got to, the positions so far and the channel its
-//! watchers listen on. Socket-free, so the device handler and a rebuild after a restart share
-//! it.
+//! One live walk: where its stream has got to, the positions so far and the channel the
+//! device and the watchers hear them on, and its runner. Socket-free, so the device handler
+//! and a rebuild after a restart share it.
+//!
+//! A batch is checked, stored and acknowledged on the connection's task; the runner (a task
+//! of its own per walk) then runs it through the filter on the blocking pool and puts its
+//! positions on the track. So an ack waits only for the commit, never for a filter: not its
+//! own walk's, nor another's (the batch that ends the standstill's alignment replays the whole
+//! standstill through the filter, and two hundred walks may reach it together).
 
 use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
@@ -9,7 +15,7 @@ use crate::store::{SessionRow, Store, StoreError};
 use nav::imu::ImuSample;
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
 use std::sync::Arc;
-use tokio::sync::{broadcast, watch};
+use tokio::sync::{Semaphore, broadcast, mpsc, oneshot, watch};
 
 /// Messages a watcher may lag behind before it is dropped.
 const WATCH_BUFFER: usize = 1024;
@@ -18,27 +24,22 @@ const MOVING_RATE_HZ: f64 = 10.0;
 
 /// Values per sample row: t, ax, ay, az, gx, gy, gz.
 const ROW: usize = 7;
+/// Batches stored but not yet run that a walk holds at most (3.2 s of walk at 200 Hz in
+/// batches of 20; at most 64,000 samples).
+const FEED: usize = 32;
 
 pub struct Live {
     pub id: String,
     pub owner: i64,
-    pipeline: Pipeline,
-    frame: LocalFrame,
-    /// Factors from the declared units to m/s² and rad/s, as ingest applies them.
-    accel_si: f64,
-    gyro_si: f64,
     /// The last batch stored, and the last sample time in it.
     pub last_seq: i64,
     last_t: Option<f64>,
-    emitter: Emitter,
-    /// Every position sent so far, for a watcher that joins late.
-    pub positions: Vec<Position>,
-    /// To the watchers: JSON text of each position, then `ended`.
-    pub tx: broadcast::Sender<Arc<str>>,
+    /// Stored batches to the walk's runner, in order.
+    feed: mpsc::Sender<Feed>,
+    /// The positions so far and the channel they go out on.
+    pub track: Arc<Track>,
     /// The connection that feeds the walk; a resume bumps it, and the old one closes.
     pub holder: watch::Sender<u64>,
-    /// Why the filter gave up, if it did.
-    pub failed: Option<String>,
 }
 
 impl std::fmt::Debug for Live {
@@ -64,144 +65,113 @@ pub enum Refused {
 /// What a batch did.
 #[derive(Debug)]
 pub enum Taken {
-    /// Stored and run: the positions it gave.
-    New(Vec<Position>),
+    /// Stored now, and handed to the runner.
+    New,
     /// Already stored (a resend after a dropped connection): acknowledged again, not run.
     Repeat,
 }
 
-impl Live {
-    /// `owner`'s walk with `row`'s settings, at its start.
-    pub fn new(row: &SessionRow, owner: i64) -> Result<Self, String> {
+/// What the runner is fed.
+enum Feed {
+    Rows(Vec<[f64; ROW]>),
+    /// Answered once every batch before it has run.
+    Flush(oneshot::Sender<()>),
+}
+
+/// Every position of the walk so far, the channel each new one goes out on to the device and
+/// the watchers, and whether the filter gave up.
+#[derive(Debug)]
+pub struct Track {
+    positions: std::sync::Mutex<Vec<Position>>,
+    tx: broadcast::Sender<Arc<str>>,
+    failed: watch::Sender<Option<String>>,
+}
+
+impl Track {
+    fn new() -> Self {
+        Self {
+            positions: std::sync::Mutex::default(),
+            tx: broadcast::channel(WATCH_BUFFER).0,
+            failed: watch::channel(None).0,
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<Position>> {
+        self.positions.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The positions after time `after` (all with `f64::NEG_INFINITY`), and a subscription
+    /// to the ones to come, under one lock: none falls between them or comes twice.
+    pub fn subscribe(&self, after: f64) -> (Vec<Position>, broadcast::Receiver<Arc<str>>) {
+        let positions = self.lock();
+        let from = positions.partition_point(|p| p.t <= after);
+        (positions[from..].to_vec(), self.tx.subscribe())
+    }
+
+    fn publish(&self, new: &[Position]) {
+        let mut positions = self.lock();
+        positions.extend_from_slice(new);
+        for p in new {
+            let _ = self.tx.send(ServerMsg::Position(*p).text().into());
+        }
+    }
+
+    /// Tell every subscriber the walk has ended.
+    pub fn ended(&self, id: &str) {
+        let _ = self
+            .tx
+            .send(ServerMsg::Ended { session_id: id }.text().into());
+    }
+
+    /// Why the filter gave up, if it did.
+    pub fn failed(&self) -> Option<String> {
+        self.failed.borrow().clone()
+    }
+
+    /// Changes when the filter gives up.
+    pub fn failures(&self) -> watch::Receiver<Option<String>> {
+        self.failed.subscribe()
+    }
+}
+
+/// The walk's filter: the pipeline and what turns its estimates into positions. It runs on
+/// the blocking pool, off the runtime's threads, so that a batch that takes long (the one
+/// that ends the alignment replays the whole standstill through the filter) never holds up
+/// another device's ack.
+struct Engine {
+    pipeline: Pipeline,
+    /// Factors from the declared units to m/s² and rad/s, as ingest applies them.
+    accel_si: f64,
+    gyro_si: f64,
+    emitter: Emitter,
+}
+
+impl Engine {
+    fn new(row: &SessionRow) -> Result<Self, String> {
         let job: JobSettings = serde_json::from_str(&row.settings)
             .map_err(|e| format!("stored settings unreadable: {e}"))?;
         let mut settings = job.walk.to_settings(false);
         // Live positions are the forward filter's; the stored session is smoothed afterwards
         // if its settings say so.
         settings.nav.smoothing = false;
-        let pipeline = Pipeline::new(settings.nav).map_err(|e| e.to_string())?;
-        let (tx, _) = broadcast::channel(WATCH_BUFFER);
-        let (holder, _) = watch::channel(0);
+        let frame = LocalFrame::new(Geodetic {
+            lat_deg: row.latitude_deg,
+            lon_deg: row.longitude_deg,
+            height_m: row.height_m,
+        });
         Ok(Self {
-            id: row.id.clone(),
-            owner,
-            pipeline,
-            frame: LocalFrame::new(Geodetic {
-                lat_deg: row.latitude_deg,
-                lon_deg: row.longitude_deg,
-                height_m: row.height_m,
-            }),
+            pipeline: Pipeline::new(settings.nav).map_err(|e| e.to_string())?,
             accel_si: job.walk.accel_unit.map_or(1.0, |u| u.to_si()),
             gyro_si: job.walk.gyro_unit.map_or(1.0, |u| u.to_si()),
-            last_seq: 0,
-            last_t: None,
-            emitter: Emitter::default(),
-            positions: Vec::new(),
-            tx,
-            holder,
-            failed: None,
+            emitter: Emitter {
+                frame: Some(frame),
+                ..Emitter::default()
+            },
         })
     }
 
-    /// The walk so far, rebuilt from its stored batches (after a restart): every batch run
-    /// again, its positions kept for watchers, nothing sent.
-    pub async fn rebuild(row: &SessionRow, owner: i64, store: &Store) -> Result<Self, String> {
-        let mut live = Self::new(row, owner)?;
-        let batches = store.batches(&row.id).await.map_err(|e| e.to_string())?;
-        for (seq, blob) in batches {
-            let rows = decode(&blob);
-            live.check(&rows)
-                .map_err(|e| format!("stored batch {seq}: {e}"))?;
-            live.last_seq = seq;
-            live.last_t = rows.last().map(|r| r[0]);
-            let positions = live
-                .run(&rows)
-                .map_err(|e| format!("stored batch {seq}: {e}"))?;
-            live.positions.extend(positions);
-        }
-        Ok(live)
-    }
-
-    /// Take batch `seq`: check it, store it (committed before this returns), run it.
-    pub async fn take(
-        &mut self,
-        seq: i64,
-        rows: &[Vec<f64>],
-        writer: &super::writer::Writer,
-    ) -> Result<Taken, Refused> {
-        if let Some(reason) = &self.failed {
-            return Err(Refused::Fatal(reason.clone()));
-        }
-        if seq <= self.last_seq && seq >= 1 {
-            return Ok(Taken::Repeat);
-        }
-        if seq != self.last_seq + 1 {
-            return Err(Refused::Bad(format!(
-                "batch seq {seq} is out of order: the next one is {}",
-                self.last_seq + 1
-            )));
-        }
-        self.check(rows).map_err(Refused::Bad)?;
-        writer
-            .append(&self.id, seq, encode(rows))
-            .await
-            .map_err(Refused::Store)?;
-        self.last_seq = seq;
-        self.last_t = rows.last().map(|r| r[0]);
-        match self.run(rows) {
-            Ok(positions) => {
-                self.positions.extend_from_slice(&positions);
-                for p in &positions {
-                    let _ = self.tx.send(ServerMsg::Position(*p).text().into());
-                }
-                Ok(Taken::New(positions))
-            }
-            Err(e) => {
-                self.failed = Some(e.clone());
-                Err(Refused::Fatal(e))
-            }
-        }
-    }
-
-    /// Rows of seven finite numbers, times increasing from the last batch's: what fails here
-    /// never reaches the filter.
-    fn check(&self, rows: &[Vec<f64>]) -> Result<(), String> {
-        if rows.is_empty() {
-            return Err("the batch has no samples".into());
-        }
-        if rows.len() > MAX_BATCH {
-            return Err(format!(
-                "the batch has {} samples; at most {MAX_BATCH} are taken at once",
-                rows.len()
-            ));
-        }
-        let mut last = self.last_t;
-        for (i, r) in rows.iter().enumerate() {
-            if r.len() != ROW {
-                return Err(format!(
-                    "sample {i}: {} values; each is [t, ax, ay, az, gx, gy, gz]",
-                    r.len()
-                ));
-            }
-            if let Some(j) = r.iter().position(|v| !v.is_finite()) {
-                return Err(format!("sample {i}: value {j} is not a finite number"));
-            }
-            if let Some(prev) = last
-                && r[0] <= prev
-            {
-                return Err(format!(
-                    "sample {i}: t = {} does not come after the previous sample's {prev}",
-                    r[0]
-                ));
-            }
-            last = Some(r[0]);
-        }
-        Ok(())
-    }
-
     /// Run checked rows through the pipeline; the positions they give.
-    fn run(&mut self, rows: &[Vec<f64>]) -> Result<Vec<Position>, String> {
-        self.emitter.frame = Some(self.frame);
+    fn run(&mut self, rows: &[[f64; ROW]]) -> Result<Vec<Position>, String> {
         for r in rows {
             let s = ImuSample::new(
                 r[0],
@@ -222,42 +192,270 @@ impl Live {
         }
         Ok(std::mem::take(&mut self.emitter.out))
     }
+}
+
+/// What a runner needs from the server.
+#[derive(Debug, Clone)]
+pub struct Ctx {
+    pub store: Store,
+    /// Filters running at once at most: one per core, so that they never crowd out the
+    /// threads that answer the sockets.
+    pub compute: Arc<Semaphore>,
+}
+
+impl Live {
+    /// `owner`'s walk with `row`'s settings, at its start, with its runner started.
+    pub fn new(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+        let engine = Engine::new(row)?;
+        Ok(Self::with(row, owner, engine, Arc::new(Track::new()), ctx))
+    }
+
+    fn with(row: &SessionRow, owner: i64, engine: Engine, track: Arc<Track>, ctx: &Ctx) -> Self {
+        let (feed, rx) = mpsc::channel(FEED);
+        tokio::spawn(run(
+            Box::new(engine),
+            rx,
+            track.clone(),
+            ctx.clone(),
+            row.id.clone(),
+        ));
+        Self {
+            id: row.id.clone(),
+            owner,
+            last_seq: 0,
+            last_t: None,
+            feed,
+            track,
+            holder: watch::channel(0).0,
+        }
+    }
+
+    /// The walk so far, rebuilt from its stored batches (after a restart): every batch run
+    /// again, its positions kept for watchers, nothing sent.
+    pub async fn rebuild(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+        let mut engine = Engine::new(row)?;
+        let batches = ctx
+            .store
+            .batches(&row.id)
+            .await
+            .map_err(|e| e.to_string())?;
+        let last = batches.last().map(|(seq, blob)| (*seq, decode(blob)));
+        let (engine, positions) = tokio::task::spawn_blocking(move || {
+            let mut positions = Vec::new();
+            for (seq, blob) in batches {
+                let rows = decode(&blob);
+                let ps = engine
+                    .run(&rows)
+                    .map_err(|e| format!("stored batch {seq}: {e}"))?;
+                positions.extend(ps);
+            }
+            Ok::<_, String>((engine, positions))
+        })
+        .await
+        .map_err(|e| format!("rebuilding the walk: {e}"))??;
+        let track = Arc::new(Track::new());
+        track.publish(&positions);
+        let mut live = Self::with(row, owner, engine, track, ctx);
+        if let Some((seq, rows)) = last {
+            live.last_seq = seq;
+            live.last_t = rows.last().map(|r| r[0]);
+        }
+        Ok(live)
+    }
+
+    /// Take batch `seq`: check it and store it (committed before this returns), then hand it
+    /// to the runner. Its positions follow on the track.
+    pub async fn take(
+        &mut self,
+        seq: i64,
+        rows: &[Vec<f64>],
+        writer: &super::writer::Writer,
+    ) -> Result<Taken, Refused> {
+        if let Some(reason) = self.track.failed() {
+            return Err(Refused::Fatal(reason));
+        }
+        if seq <= self.last_seq && seq >= 1 {
+            return Ok(Taken::Repeat);
+        }
+        if seq != self.last_seq + 1 {
+            return Err(Refused::Bad(format!(
+                "batch seq {seq} is out of order: the next one is {}",
+                self.last_seq + 1
+            )));
+        }
+        let rows = self.check(rows).map_err(Refused::Bad)?;
+        writer
+            .append(&self.id, seq, encode(&rows))
+            .await
+            .map_err(Refused::Store)?;
+        self.last_seq = seq;
+        self.last_t = rows.last().map(|r| r[0]);
+        // A full feed (the filter is FEED batches behind) waits here: memory stays bounded
+        // and the device is slowed, not dropped.
+        if self.feed.send(Feed::Rows(rows)).await.is_err() {
+            return Err(Refused::Fatal("the walk's filter has stopped".into()));
+        }
+        Ok(Taken::New)
+    }
+
+    /// Once every batch taken so far has run (its positions are on the track).
+    pub async fn flush(&self) -> Result<(), Refused> {
+        let (done, wait) = oneshot::channel();
+        let stopped = || Refused::Fatal("the walk's filter has stopped".into());
+        self.feed
+            .send(Feed::Flush(done))
+            .await
+            .map_err(|_| stopped())?;
+        wait.await.map_err(|_| stopped())?;
+        match self.track.failed() {
+            Some(reason) => Err(Refused::Fatal(reason)),
+            None => Ok(()),
+        }
+    }
+
+    /// Rows of seven finite numbers, times increasing from the last batch's: what fails here
+    /// never reaches the filter.
+    fn check(&self, rows: &[Vec<f64>]) -> Result<Vec<[f64; ROW]>, String> {
+        if rows.is_empty() {
+            return Err("the batch has no samples".into());
+        }
+        if rows.len() > MAX_BATCH {
+            return Err(format!(
+                "the batch has {} samples; at most {MAX_BATCH} are taken at once",
+                rows.len()
+            ));
+        }
+        let mut last = self.last_t;
+        let mut out = Vec::with_capacity(rows.len());
+        for (i, r) in rows.iter().enumerate() {
+            let Ok(r) = <[f64; ROW]>::try_from(r.as_slice()) else {
+                return Err(format!(
+                    "sample {i}: {} values; each is [t, ax, ay, az, gx, gy, gz]",
+                    r.len()
+                ));
+            };
+            if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+                return Err(format!("sample {i}: value {j} is not a finite number"));
+            }
+            if let Some(prev) = last
+                && r[0] <= prev
+            {
+                return Err(format!(
+                    "sample {i}: t = {} does not come after the previous sample's {prev}",
+                    r[0]
+                ));
+            }
+            last = Some(r[0]);
+            out.push(r);
+        }
+        Ok(out)
+    }
 
     /// The walk's upload: its batches, read back from the store, as a canonical CSV in the
     /// units `start` declared (numbers written as the shortest text that reads back the same).
-    pub async fn upload(&self, store: &Store) -> Result<Vec<u8>, StoreError> {
-        use std::fmt::Write;
-        let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
-        for (_, blob) in store.batches(&self.id).await? {
-            for r in decode(&blob) {
-                let _ = writeln!(
-                    csv,
-                    "{},{},{},{},{},{},{}",
-                    r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-                );
+    pub async fn upload(&self, store: &Store, ctx: &Ctx) -> Result<Vec<u8>, StoreError> {
+        let batches = store.batches(&self.id).await?;
+        // An hour's walk is 720,000 rows to format: not on the runtime's threads, and no more
+        // at once than there are cores (two hundred walks may end together).
+        let _permit = ctx
+            .compute
+            .acquire()
+            .await
+            .map_err(|e| StoreError::Other(e.to_string().into()))?;
+        tokio::task::spawn_blocking(move || {
+            use std::fmt::Write;
+            let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+            for (_, blob) in batches {
+                for r in decode(&blob) {
+                    let _ = writeln!(
+                        csv,
+                        "{},{},{},{},{},{},{}",
+                        r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+                    );
+                }
             }
-        }
-        Ok(csv.into_bytes())
+            csv.into_bytes()
+        })
+        .await
+        .map_err(|e| StoreError::Other(e.to_string().into()))
     }
 }
 
+/// A walk's runner: runs its batches in order, one at a time, on the blocking pool, and puts
+/// their positions on the track. When the filter gives up, the session is failed and the
+/// rest is dropped; flushes are still answered.
+async fn run(
+    mut engine: Box<Engine>,
+    mut feed: mpsc::Receiver<Feed>,
+    track: Arc<Track>,
+    ctx: Ctx,
+    id: String,
+) {
+    let mut gone = false;
+    while let Some(item) = feed.recv().await {
+        let rows = match item {
+            Feed::Flush(done) => {
+                let _ = done.send(());
+                continue;
+            }
+            Feed::Rows(_) if gone => continue,
+            Feed::Rows(rows) => rows,
+        };
+        let outcome = {
+            let Ok(_permit) = ctx.compute.acquire().await else {
+                return;
+            };
+            tokio::task::spawn_blocking(move || {
+                let r = engine.run(&rows);
+                (engine, r)
+            })
+            .await
+        };
+        let reason = match outcome {
+            Ok((e, Ok(positions))) => {
+                engine = e;
+                track.publish(&positions);
+                continue;
+            }
+            Ok((e, Err(reason))) => {
+                engine = e;
+                reason
+            }
+            Err(join) => {
+                tracing::error!(session = %id, "the live filter panicked: {join}");
+                // The engine went with the panic; nothing more can run.
+                return fail(&ctx, &track, &id, "internal error in the filter".into()).await;
+            }
+        };
+        gone = true;
+        fail(&ctx, &track, &id, reason).await;
+    }
+}
+
+async fn fail(ctx: &Ctx, track: &Track, id: &str, reason: String) {
+    if let Err(e) = ctx.store.fail_live(id, &reason).await {
+        tracing::error!(session = %id, "recording a failed live walk: {e}");
+    }
+    track.failed.send_replace(Some(reason));
+}
+
 /// Rows as little-endian f64 septuples.
-fn encode(rows: &[Vec<f64>]) -> Vec<u8> {
+fn encode(rows: &[[f64; ROW]]) -> Vec<u8> {
     rows.iter()
         .flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()))
         .collect()
 }
 
-fn decode(blob: &[u8]) -> Vec<Vec<f64>> {
+fn decode(blob: &[u8]) -> Vec<[f64; ROW]> {
     blob.chunks_exact(8 * ROW)
         .map(|c| {
-            c.chunks_exact(8)
-                .map(|b| {
-                    let mut a = [0u8; 8];
-                    a.copy_from_slice(b);
-                    f64::from_le_bytes(a)
-                })
-                .collect()
+            let mut row = [0.0; ROW];
+            for (v, b) in row.iter_mut().zip(c.chunks_exact(8)) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(b);
+                *v = f64::from_le_bytes(a);
+            }
+            row
         })
         .collect()
 }

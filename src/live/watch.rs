@@ -74,18 +74,13 @@ async fn watch(state: AppState, owner: i64, id: String, mut socket: WebSocket) {
         let _ = socket.send(Message::Close(None)).await;
         return;
     };
-    // The history and the subscription under one lock: no position falls between them.
-    let (history, mut rx) = {
-        let l = live.lock().await;
-        let history: Vec<String> = l
-            .positions
-            .iter()
-            .map(|p| ServerMsg::Position(*p).text())
-            .collect();
-        (history, l.tx.subscribe())
-    };
+    // The history and the subscription at once: no position falls between them.
+    let track = live.lock().await.track.clone();
     drop(live);
-    for text in history {
+    let (history, mut rx) = track.subscribe(f64::NEG_INFINITY);
+    drop(track);
+    for p in history {
+        let text = ServerMsg::Position(p).text();
         if socket.send(Message::Text(text.into())).await.is_err() {
             return;
         }

@@ -1,14 +1,20 @@
 //! Group commit for live batches. Every acknowledged batch must be on disk first, and with
 //! `synchronous = FULL` each SQLite commit waits for a sync; one commit per batch would cap
 //! the service at the disk's sync rate. So connections hand their batches to one writer task,
-//! which takes all that are waiting, stores them in one transaction, and answers each.
+//! which takes all that are waiting, stores them in one statement on a connection of its own,
+//! and answers each.
 
-use crate::store::{Store, StoreError};
+use crate::store::{BatchSink, Store, StoreError};
+use crate::telemetry::Telemetry;
+use std::sync::Arc;
+use std::time::Instant;
 use tokio::sync::{mpsc, oneshot};
 
 /// Batches waiting at most; a connection that finds the queue full waits for room.
 const QUEUE: usize = 4096;
-/// Batches in one transaction at most.
+/// How often the WAL is checkpointed while the server runs.
+const CHECKPOINT: std::time::Duration = std::time::Duration::from_secs(1);
+/// Batches in one statement at most (three values each, well under SQLite's 32,766).
 const GROUP: usize = 512;
 
 type Job = (
@@ -22,20 +28,41 @@ pub struct Writer {
 }
 
 impl Writer {
-    /// The writer task for `store`; it ends when every `Writer` handle is gone.
-    pub fn start(store: Store) -> Self {
+    /// The writer task for `store`, with its connection; it ends when every `Writer` handle
+    /// is gone.
+    pub async fn start(store: &Store, telemetry: Arc<Telemetry>) -> Result<Self, StoreError> {
+        let mut sink: BatchSink = store.batch_sink().await?;
         let (tx, mut rx) = mpsc::channel::<Job>(QUEUE);
         tokio::spawn(async move {
             let mut jobs: Vec<Job> = Vec::with_capacity(GROUP);
             while rx.recv_many(&mut jobs, GROUP).await > 0 {
                 let (batches, replies): (Vec<_>, Vec<_>) = jobs.drain(..).unzip();
-                let results = store.append_batches(&batches).await;
+                let started = Instant::now();
+                let results = sink.append(&batches).await;
+                telemetry.live_commit(started.elapsed());
                 for (reply, result) in replies.into_iter().zip(results) {
                     let _ = reply.send(result);
                 }
             }
         });
-        Self { tx }
+        // The writer's commits do not checkpoint (`Store::batch_sink`): this does, once a
+        // second, off the path of the acks, until the writer is gone.
+        let weak = tx.downgrade();
+        let store = store.clone();
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(CHECKPOINT);
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                if weak.upgrade().is_none() {
+                    return;
+                }
+                if let Err(e) = store.checkpoint().await {
+                    tracing::warn!("checkpointing the WAL: {e}");
+                }
+            }
+        });
+        Ok(Self { tx })
     }
 
     /// Store batch `seq` of session `id`; returns once it is committed.

@@ -50,6 +50,20 @@ impl Store {
     /// workers cannot take the same job.
     pub async fn claim_job(&self, lease: Duration) -> Result<Option<ClaimedJob>> {
         let now = now_ms();
+        // An idle worker polls every second: look first, so that a poll with nothing to do
+        // reads only and never makes a writer (a live batch's commit) wait.
+        let ready: bool = sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM jobs \
+                            WHERE (state = 'queued' AND run_after <= ?1) \
+                               OR (state = 'running' AND lease_until < ?1))",
+        )
+        .bind(now)
+        .fetch_one(&self.pool)
+        .await?;
+        if !ready {
+            return Ok(None);
+        }
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         let row: Option<(i64, String, i64)> = sqlx::query_as(
             "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease_until = ?1 \
@@ -83,6 +97,7 @@ impl Store {
 
     /// Extend the lease of a running job.
     pub async fn heartbeat_job(&self, job: &ClaimedJob, lease: Duration) -> Result<()> {
+        let _write = self.writing().await;
         sqlx::query("UPDATE jobs SET lease_until = ? WHERE id = ? AND state = 'running'")
             .bind(now_ms().saturating_add(ms(lease)))
             .bind(job.id)
@@ -99,6 +114,7 @@ impl Store {
         points: Vec<u8>,
         footfalls: &str,
     ) -> Result<()> {
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO results (session_id, points, footfalls) VALUES (?1, ?2, ?3) \
@@ -138,6 +154,7 @@ impl Store {
     ) -> Result<bool> {
         let give_up = permanent || job.attempts >= policy.max_attempts;
         let now = now_ms();
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         if give_up {
             sqlx::query(
@@ -177,6 +194,7 @@ impl Store {
     /// Hand a job back to the queue untouched (the server is shutting down): the attempt
     /// does not count.
     pub async fn release_job(&self, job: &ClaimedJob) -> Result<()> {
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         sqlx::query(
             "UPDATE jobs SET state = 'queued', lease_until = NULL, \

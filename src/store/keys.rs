@@ -26,6 +26,7 @@ impl Store {
     pub async fn create_key(&self, name: &str) -> Result<(ApiKey, String)> {
         let key = format!("{KEY_PREFIX}{}", hex(&random_bytes::<32>()?));
         let created_at = rfc3339(now_ms());
+        let _write = self.writing().await;
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO api_keys (name, key_hash, created_at) VALUES (?, ?, ?) RETURNING id",
         )
@@ -73,6 +74,7 @@ impl Store {
                 "key {id} was revoked at {at}"
             ))),
             Some(None) => {
+                let _write = self.writing().await;
                 sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ?")
                     .bind(rfc3339(now_ms()))
                     .bind(id)

@@ -3,6 +3,7 @@
 
 use super::sessions::SessionRow;
 use super::{Result, Store, StoreError, now_ms, rfc3339};
+use sqlx::{ConnectOptions, Connection, QueryBuilder, Sqlite, SqliteConnection};
 
 /// What a live session starts with (as an upload's [`super::NewSession`], without a body).
 #[derive(Debug, Clone)]
@@ -23,6 +24,7 @@ impl Store {
     pub async fn create_live(&self, new: NewLive) -> Result<SessionRow> {
         let id = super::sessions::new_id()?;
         let now = now_ms();
+        let _write = self.writing().await;
         sqlx::query(
             "INSERT INTO sessions (id, owner_key_id, name, device, settings, params, \
              latitude_deg, longitude_deg, height_m, status, created_at, started_at, live) \
@@ -80,6 +82,7 @@ impl Store {
     /// queued, in one transaction.
     pub async fn end_live(&self, id: &str, body: Vec<u8>) -> Result<()> {
         let now = now_ms();
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         sqlx::query("INSERT INTO uploads (session_id, body) VALUES (?, ?)")
             .bind(id.to_string())
@@ -105,6 +108,7 @@ impl Store {
 
     /// Fail live session `id` with `error` (the filter refused its samples).
     pub async fn fail_live(&self, id: &str, error: &str) -> Result<()> {
+        let _write = self.writing().await;
         sqlx::query(
             "UPDATE sessions SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
         )
@@ -117,39 +121,105 @@ impl Store {
     }
 }
 
+/// The live batch writer's own connection. Acks wait for it, so it is kept out of the pool
+/// (no acquire, no health check) and stores a group of batches in one statement: each
+/// round trip to SQLite's thread is a wait for a busy runtime to poll the writer again, and
+/// a group of 200 batches cost 200 of them.
+#[derive(Debug)]
+pub struct BatchSink {
+    conn: SqliteConnection,
+    /// The store's write lock (see `Store::write`).
+    write: std::sync::Arc<tokio::sync::Mutex<()>>,
+}
+
 impl Store {
-    /// Keep several batches (of any sessions) in one transaction: one commit, one sync, for
-    /// however many devices are streaming. Each gets its own result: a batch that breaks a
-    /// constraint (its session deleted, say) fails alone.
-    pub async fn append_batches(&self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
-        let mut results: Vec<Result<()>> = Vec::with_capacity(batches.len());
-        let mut tx = match self.pool.begin().await {
-            Ok(tx) => tx,
+    /// A connection of its own for storing live batches.
+    pub async fn batch_sink(&self) -> Result<BatchSink> {
+        let mut conn = self.options.connect().await?;
+        // Its commits never checkpoint: a checkpoint copies the WAL into the database and
+        // syncs that, tens of milliseconds that every waiting ack would wait for too. The
+        // server checkpoints from another connection instead (`Store::checkpoint`).
+        sqlx::query("PRAGMA wal_autocheckpoint = 0")
+            .execute(&mut conn)
+            .await?;
+        Ok(BatchSink {
+            conn,
+            write: self.write.clone(),
+        })
+    }
+
+    /// Copy what the WAL holds into the database, as far as readers allow, without waiting
+    /// for them or for writers (`PASSIVE`); the next writer then starts the WAL over.
+    pub async fn checkpoint(&self) -> Result<()> {
+        sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+}
+
+impl BatchSink {
+    /// Keep several batches (of any sessions) in one statement: one commit, one sync, for
+    /// however many devices are streaming. Each gets its own result: if the statement fails
+    /// on a constraint (a session deleted mid-walk, say), the batches are tried one by one so
+    /// that only the bad one fails.
+    pub async fn append(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+        if batches.is_empty() {
+            return Vec::new();
+        }
+        let write = self.write.clone();
+        let _write = write.lock().await;
+        let mut insert =
+            QueryBuilder::<Sqlite>::new("INSERT INTO live_batches (session_id, seq, samples) ");
+        insert.push_values(batches, |mut row, (id, seq, samples)| {
+            row.push_bind(id.as_str())
+                .push_bind(*seq)
+                .push_bind(samples.as_slice());
+        });
+        match insert.build().execute(&mut self.conn).await {
+            Ok(_) => batches.iter().map(|_| Ok(())).collect(),
+            Err(e) if is_constraint(&e) => self.one_by_one(batches).await,
             Err(e) => {
                 let msg = e.to_string();
-                return batches
+                batches
                     .iter()
                     .map(|_| Err(StoreError::Other(msg.clone().into())))
-                    .collect();
+                    .collect()
             }
+        }
+    }
+
+    /// The slow path: each batch its own statement, all in one transaction.
+    async fn one_by_one(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+        let all_fail = |e: sqlx::Error| {
+            let msg = e.to_string();
+            batches
+                .iter()
+                .map(|_| Err(StoreError::Other(msg.clone().into())))
+                .collect()
         };
+        let mut tx = match self.conn.begin().await {
+            Ok(tx) => tx,
+            Err(e) => return all_fail(e),
+        };
+        let mut results = Vec::with_capacity(batches.len());
         for (id, seq, samples) in batches {
             let r =
                 sqlx::query("INSERT INTO live_batches (session_id, seq, samples) VALUES (?, ?, ?)")
-                    .bind(id.clone())
+                    .bind(id.as_str())
                     .bind(*seq)
-                    .bind(samples.clone())
+                    .bind(samples.as_slice())
                     .execute(&mut *tx)
                     .await;
             results.push(r.map(|_| ()).map_err(StoreError::from));
         }
-        if let Err(e) = tx.commit().await {
-            let msg = e.to_string();
-            return batches
-                .iter()
-                .map(|_| Err(StoreError::Other(msg.clone().into())))
-                .collect();
+        match tx.commit().await {
+            Ok(()) => results,
+            Err(e) => all_fail(e),
         }
-        results
     }
+}
+
+fn is_constraint(e: &sqlx::Error) -> bool {
+    matches!(e, sqlx::Error::Database(d) if d.kind() != sqlx::error::ErrorKind::Other)
 }

@@ -9,7 +9,7 @@ mod sessions;
 
 pub use jobs::{ClaimedJob, RetryPolicy};
 pub use keys::ApiKey;
-pub use live::NewLive;
+pub use live::{BatchSink, NewLive};
 pub use sessions::{
     Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status,
 };
@@ -17,6 +17,7 @@ pub use sessions::{
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 /// How long a connection waits for another writer before `SQLITE_BUSY`. Uploads and the
@@ -62,6 +63,24 @@ pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// How the pool's connections are opened, for a connection of one's own.
+    options: SqliteConnectOptions,
+    /// One writer at a time in this process. SQLite takes one writer anyway, but a second
+    /// one that finds the lock taken sleeps in SQLite's busy handler, which backs off 1, 2, 5,
+    /// 10, … 100 ms between tries and so waits well past the moment the lock is free. Queued
+    /// here (first come, first served), a writer starts as soon as the one before commits.
+    /// The busy timeout stays for writers in other processes (`pednav keys`).
+    write: Arc<tokio::sync::Mutex<()>>,
+    /// Every writer but the live batch writer queues here first, so that at most one of them
+    /// is ever ahead of the batch writer at `write`: acks wait for one other transaction at
+    /// most, not for a queue of them (two hundred walks ending at once).
+    gate: Arc<tokio::sync::Mutex<()>>,
+}
+
+/// The write lock of an ordinary writer (see `Store::gate`).
+struct Writing<'a> {
+    _write: tokio::sync::MutexGuard<'a, ()>,
+    _gate: tokio::sync::MutexGuard<'a, ()>,
 }
 
 impl Store {
@@ -79,10 +98,24 @@ impl Store {
             .foreign_keys(true);
         let pool = SqlitePoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
-            .connect_with(options)
+            .connect_with(options.clone())
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
-        Ok(Self { pool })
+        Ok(Self {
+            pool,
+            options,
+            write: Arc::new(tokio::sync::Mutex::new(())),
+            gate: Arc::new(tokio::sync::Mutex::new(())),
+        })
+    }
+
+    /// Held from before a write transaction begins until it has committed (see `write`).
+    async fn writing(&self) -> Writing<'_> {
+        let gate = self.gate.lock().await;
+        Writing {
+            _write: self.write.lock().await,
+            _gate: gate,
+        }
     }
 
     /// Is the database answering?

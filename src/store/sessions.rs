@@ -153,6 +153,7 @@ impl Store {
         }
         let id = new_id()?;
         let now = now_ms();
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         let (key, hash) = match &new.idempotency {
             Some(i) => (Some(i.key.clone()), Some(i.request_hash.clone())),
@@ -225,6 +226,7 @@ impl Store {
     /// delete is; one that is still queued just takes the new settings.
     pub async fn reprocess(&self, owner: i64, id: &str, new: Reprocess) -> Result<SessionRow> {
         let now = now_ms();
+        let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         let updated = sqlx::query(
             "UPDATE sessions SET name = ?, device = ?, settings = ?, params = ?, \
@@ -376,6 +378,7 @@ impl Store {
     /// worker would otherwise write results for a session that no longer exists. One statement,
     /// so a worker cannot claim the job between the check and the delete.
     pub async fn delete_session(&self, owner: i64, id: &str) -> Result<()> {
+        let _write = self.writing().await;
         let done = sqlx::query(
             "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? AND status <> 'running'",
         )
