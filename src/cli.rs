@@ -57,6 +57,10 @@ pub struct ServeArgs {
     /// died runs again this long after its last heartbeat.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
     pub job_lease_s: u64,
+    /// How long a live walk whose device has gone waits for a resume [s]; then it is ended
+    /// as if the device had sent `end`, and what was acknowledged becomes the session.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86400))]
+    pub live_abandon_s: u64,
 }
 
 #[derive(Debug, Args)]

@@ -340,6 +340,7 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
         workers: args.workers,
         body_limit: (args.max_upload_mib as usize) << 20,
         lease: std::time::Duration::from_secs(args.job_lease_s),
+        live_abandon: std::time::Duration::from_secs(args.live_abandon_s),
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {

@@ -28,6 +28,9 @@ pub struct Config {
     pub lease: Duration,
     /// Bytes of rendered trajectories kept in memory; 0 streams every one.
     pub trajectory_cache_bytes: usize,
+    /// How long a live walk whose device has gone waits for a resume before it is ended as
+    /// if the device had sent `end`.
+    pub live_abandon: Duration,
 }
 
 impl Config {
@@ -40,6 +43,7 @@ impl Config {
             retry: RetryPolicy::default(),
             lease: crate::jobs::LEASE,
             trajectory_cache_bytes: api::trajectory::CACHE_BYTES,
+            live_abandon: crate::live::ABANDON,
         }
     }
 }
@@ -79,7 +83,7 @@ pub async fn serve(
         })?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let workers = queue.spawn_workers(config.workers, stop_rx);
-    let app = api::router(AppState {
+    let state = AppState {
         store: store.clone(),
         queue,
         body_limit: config.body_limit,
@@ -87,11 +91,18 @@ pub async fn serve(
         trajectories: Arc::new(api::trajectory::BodyCache::new(
             config.trajectory_cache_bytes,
         )),
-        hub: Arc::new(crate::live::Hub::new(writer, store.clone())),
-    });
+        hub: Arc::new(crate::live::Hub::new(
+            writer,
+            store.clone(),
+            config.live_abandon,
+        )),
+    };
+    // Walks left under way by the last run wait for their devices as dropped ones do.
+    tokio::spawn(crate::live::device::abandon_all(state.clone()));
+    let app = api::router(state);
     // Without TCP_NODELAY a small message written while the previous one is still unacked
-    // (a live ack after a position) waits for the peer's delayed ACK, up to 40–200 ms on
-    // Linux: the live stream's ack latency tail was that wait.
+    // (a live ack after a position) may wait for the peer's delayed ACK, 40 ms or more on
+    // Linux. (The live load's tail did not change with it; it is there for any peer.)
     let listener = listener.tap_io(|tcp| {
         if let Err(e) = tcp.set_nodelay(true) {
             tracing::debug!("TCP_NODELAY on an incoming connection: {e}");

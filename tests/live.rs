@@ -625,6 +625,59 @@ async fn a_walk_resumes_across_a_server_restart() {
     server.stop().await;
 }
 
+/// A device that goes and does not come back: after the server's `live_abandon` its walk is
+/// ended as `end` would, and everything acknowledged becomes the session, also for a walk
+/// left under way by a server that stopped. A walk without a sample fails.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_abandoned_walk_is_ended_with_what_was_acknowledged() {
+    let short = |c: &mut pednav::Config| c.live_abandon = Duration::from_secs(1);
+    let server = Server::start_in(tempfile::tempdir().unwrap(), short).await;
+    let key = server.key("alice");
+    let rows = walk();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    let cut = chunks.len() / 2;
+
+    // Dropped mid-walk, never resumed.
+    let (mut dev, id) = start(&server, &key).await;
+    stream(&mut dev, &chunks, 0..cut, &mut Vec::new()).await;
+    drop(dev);
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["metrics"]["samples"], cut * BATCH);
+    // Its walk is over: a resume now is refused.
+    let mut late = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut late, json!({"type": "resume", "session_id": id})).await;
+    let e = expect(&mut late, "error").await;
+    assert!(
+        e["detail"].as_str().unwrap().contains("no live walk"),
+        "{e}"
+    );
+
+    // Started, then gone before a sample: failed, saying so.
+    let (dev, empty) = start(&server, &key).await;
+    drop(dev);
+    let failed = server.wait(&key, &empty).await;
+    assert_eq!(failed["status"], "failed", "{failed}");
+    assert!(
+        failed["error"]
+            .as_str()
+            .unwrap()
+            .contains("before sending a sample"),
+        "{failed}"
+    );
+
+    // Left under way by a server that stopped: the next one ends it after the same wait.
+    let (mut dev, id) = start(&server, &key).await;
+    stream(&mut dev, &chunks, 0..cut, &mut Vec::new()).await;
+    let dir = server.stop().await;
+    drop(dev);
+    let server = Server::start_in(dir, short).await;
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["status"], "done", "{done}");
+    assert_eq!(done["metrics"]["samples"], cut * BATCH);
+    server.stop().await;
+}
+
 /// `pednav replay` streams a recorded walk as a device would and prints the positions.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_streams_a_file_and_prints_its_positions() {

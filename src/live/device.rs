@@ -223,6 +223,11 @@ impl Device {
                 break;
             }
         }
+        // Gone without `end`: the walk waits for a resume, and is ended if none comes.
+        if let Some(w) = self.walk.take() {
+            let wait = self.state.hub.abandon_after;
+            tokio::spawn(abandon(self.state.clone(), w.live, Some(w.mine), wait));
+        }
     }
 
     async fn send(&mut self, msg: ServerMsg<'_>) -> bool {
@@ -370,7 +375,7 @@ impl Device {
         let Some(live) = self.walk.as_ref().map(|w| w.live.clone()) else {
             return Err("end before start: there is no walk on this connection".into());
         };
-        let l = live.lock().await;
+        let mut l = live.lock().await;
         if l.last_seq == 0 {
             return Err("no samples yet: nothing to end".into());
         }
@@ -405,17 +410,8 @@ impl Device {
                 break;
             }
         }
-        let store = &self.state.store;
-        let body = l
-            .upload(store, &self.state.hub.ctx)
-            .await
-            .map_err(internal)?;
-        store.end_live(&l.id, body).await.map_err(internal)?;
-        self.state.queue.notify();
-        let id = l.id.clone();
-        l.track.ended(&id);
+        let id = finish(&self.state, &mut l).await.map_err(internal)?;
         drop(l);
-        self.state.hub.remove(&id);
         self.walk = None;
         self.send(ServerMsg::Ended { session_id: &id }).await;
         Ok(Next::Go)
@@ -430,6 +426,9 @@ impl Device {
             let l = live.lock().await;
             if let Some(reason) = l.track.failed() {
                 return Err(format!("the walk cannot go on: {reason}"));
+            }
+            if l.ended {
+                return Err(no_walk(&id));
             }
             let holder_no = *l.holder.borrow() + 1;
             // The connection that had the walk sees this and closes.
@@ -449,6 +448,78 @@ impl Device {
             }
         }
         Ok(Next::Go)
+    }
+}
+
+/// End `l`, whose batches have all run: they become the session's upload and its job is
+/// queued; the watchers hear `ended`. The session's id.
+async fn finish(state: &AppState, l: &mut Live) -> Result<String, StoreError> {
+    let store = &state.store;
+    let body = l.upload(store, &state.hub.ctx).await?;
+    store.end_live(&l.id, body).await?;
+    state.queue.notify();
+    l.ended = true;
+    l.track.ended(&l.id);
+    state.hub.remove(&l.id);
+    Ok(l.id.clone())
+}
+
+/// A walk whose device has gone (connection `holder`; `None` for one rebuilt after a restart,
+/// which no connection has held): if no resume takes it up within `wait`, it is ended as
+/// `end` would, so that what was acknowledged becomes a session. One without a sample fails.
+async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, wait: Duration) {
+    tokio::time::sleep(wait).await;
+    let mut l = live.lock().await;
+    let now = *l.holder.borrow();
+    if now != holder.unwrap_or(0) || l.ended || l.track.failed().is_some() {
+        return;
+    }
+    let id = l.id.clone();
+    let after = state.hub.abandon_after.as_secs();
+    if l.last_seq == 0 {
+        let why =
+            format!("the device left before sending a sample and did not resume within {after} s");
+        if let Err(e) = state.store.fail_live(&id, &why).await {
+            tracing::error!(session = %id, "failing an abandoned live walk: {e}");
+        }
+        l.ended = true;
+        state.hub.remove(&id);
+        return;
+    }
+    if let Err(e) = l.flush().await {
+        // The filter gave up: the runner has failed the session already.
+        tracing::warn!(session = %id, "abandoned live walk: {e:?}");
+        state.hub.remove(&id);
+        return;
+    }
+    match finish(&state, &mut l).await {
+        Ok(_) => tracing::info!(session = %id, "live walk ended: no resume within {after} s"),
+        Err(e) => tracing::error!(session = %id, "ending an abandoned live walk: {e}"),
+    }
+}
+
+/// After a restart: each walk left under way waits for its device as a dropped one does.
+pub async fn abandon_all(state: AppState) {
+    let open_walks = match state.store.live_under_way().await {
+        Ok(w) => w,
+        Err(e) => {
+            tracing::error!("listing the live walks under way: {e}");
+            return;
+        }
+    };
+    for (owner, id) in open_walks {
+        let state = state.clone();
+        tokio::spawn(async move {
+            tokio::time::sleep(state.hub.abandon_after).await;
+            // Taken up since (a resume rebuilt it): that connection sees to it.
+            if state.hub.get(&id).is_some() {
+                return;
+            }
+            match open(&state, owner, &id).await {
+                Ok(live) => abandon(state, live, None, Duration::ZERO).await,
+                Err(e) => tracing::warn!(session = %id, "abandoned live walk: {e}"),
+            }
+        });
     }
 }
 

@@ -20,6 +20,10 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// How long a walk whose device has gone waits for a resume, by default: ten minutes, for a
+/// phone that lost its signal in a lift or a tunnel.
+pub const ABANDON: Duration = Duration::from_secs(600);
+
 /// How long a watch ticket is good for.
 pub const TICKET_LIFETIME: Duration = Duration::from_secs(60);
 /// Tickets kept at most (unused ones expire; beyond this the oldest go).
@@ -42,10 +46,16 @@ pub struct Hub {
     pub writer: writer::Writer,
     /// What each walk's runner is started with.
     pub ctx: session::Ctx,
+    /// How long a walk whose device has gone waits for a resume before it is ended.
+    pub abandon_after: Duration,
 }
 
 impl Hub {
-    pub fn new(writer: writer::Writer, store: crate::store::Store) -> Self {
+    pub fn new(
+        writer: writer::Writer,
+        store: crate::store::Store,
+        abandon_after: Duration,
+    ) -> Self {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         Self {
             live: Mutex::default(),
@@ -55,6 +65,7 @@ impl Hub {
                 store,
                 compute: Arc::new(tokio::sync::Semaphore::new(cores)),
             },
+            abandon_after,
         }
     }
 

@@ -40,6 +40,8 @@ pub struct Live {
     pub track: Arc<Track>,
     /// The connection that feeds the walk; a resume bumps it, and the old one closes.
     pub holder: watch::Sender<u64>,
+    /// Its batches have become the session's upload: nothing more is taken.
+    pub ended: bool,
 }
 
 impl std::fmt::Debug for Live {
@@ -227,6 +229,7 @@ impl Live {
             feed,
             track,
             holder: watch::channel(0).0,
+            ended: false,
         }
     }
 
@@ -273,6 +276,9 @@ impl Live {
     ) -> Result<Taken, Refused> {
         if let Some(reason) = self.track.failed() {
             return Err(Refused::Fatal(reason));
+        }
+        if self.ended {
+            return Err(Refused::Fatal("the walk has ended".into()));
         }
         if seq <= self.last_seq && seq >= 1 {
             return Ok(Taken::Repeat);

@@ -60,6 +60,16 @@ impl Store {
         }
     }
 
+    /// The live walks under way (not ended, not failed): (owner, id) of each.
+    pub async fn live_under_way(&self) -> Result<Vec<(i64, String)>> {
+        Ok(sqlx::query_as(
+            "SELECT owner_key_id, id FROM sessions s WHERE live = 1 AND status = 'running' \
+             AND NOT EXISTS (SELECT 1 FROM uploads u WHERE u.session_id = s.id)",
+        )
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
     async fn has_upload(&self, id: &str) -> Result<bool> {
         let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM uploads WHERE session_id = ?")
             .bind(id.to_string())
