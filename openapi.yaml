@@ -340,7 +340,8 @@ paths:
         with a `type`. Device → server: `start` {settings: the upload's settings as JSON,
         `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
         {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
-        2000)}; `end`; `resume` {session_id, after_t (optional: the time of the last
+        2000)}, or the same batch as a binary frame (seq as a little-endian i64, then each
+        sample as seven little-endian f64); `end`; `resume` {session_id, after_t (optional: the time of the last
         position the device heard)} after a dropped connection. Server → device: `started`
         {session_id}; `ack` {seq} once the batch is stored on disk (a batch resent after a
         drop is acknowledged again and not counted twice); `position` {t, north, east, down,

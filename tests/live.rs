@@ -485,7 +485,14 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
             bad(r#"{"type":"start","settings":{"format":"xio"}}"#),
             "start setting format",
         ),
-        (Message::Binary(vec![1u8, 2, 3].into()), "binary frames"),
+        (
+            Message::Binary(vec![1u8, 2, 3].into()),
+            "binary batch of 3 bytes",
+        ),
+        (
+            Message::Binary(frame(1, &walk()[..2])),
+            "samples before start",
+        ),
     ];
     for (msg, says) in before_start {
         dev.send(msg).await.unwrap();
@@ -622,6 +629,69 @@ async fn a_walk_resumes_across_a_server_restart() {
     check_against_batch(&all, &forward_track(SHORT_WALK));
     let done = server.wait(&key, &id).await;
     assert_eq!(done["metrics"]["samples"], rows.len());
+    server.stop().await;
+}
+
+/// A batch as a binary frame: seq (little-endian i64), then seven little-endian f64 a sample.
+fn frame(seq: i64, rows: &[[f64; 7]]) -> tokio_tungstenite::tungstenite::Bytes {
+    let mut b = seq.to_le_bytes().to_vec();
+    for r in rows {
+        for v in r {
+            b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    b.into()
+}
+
+/// The same walk in binary frames: the same positions, session and metrics as in JSON; a bad
+/// frame gets its error and the stream goes on.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn binary_batches_are_the_json_ones() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    let (mut dev, id) = start(&server, &key).await;
+    let mut positions = Vec::new();
+    let bad: Vec<(tokio_tungstenite::tungstenite::Bytes, &str)> = vec![
+        (vec![0u8; 8 + 55].into(), "binary batch of 63 bytes"),
+        (frame(2, chunks[0]), "out of order"),
+        (
+            frame(1, &[[0.0, 1.0, f64::NAN, 0.0, 0.0, 0.0, 0.0]]),
+            "not a finite number",
+        ),
+    ];
+    for (b, says) in bad {
+        dev.send(Message::Binary(b)).await.unwrap();
+        let e = expect(&mut dev, "error").await;
+        assert!(
+            e["detail"].as_str().unwrap().contains(says),
+            "{says:?}: {e}"
+        );
+    }
+    for (i, c) in chunks.iter().enumerate() {
+        dev.send(Message::Binary(frame(i as i64 + 1, c)))
+            .await
+            .unwrap();
+        loop {
+            let v = recv(&mut dev).await.expect("ack");
+            match v["type"].as_str() {
+                Some("ack") => {
+                    assert_eq!(v["seq"], i + 1);
+                    break;
+                }
+                Some("position") => positions.push(v),
+                _ => panic!("unexpected {v}"),
+            }
+        }
+    }
+    send(&mut dev, json!({"type": "end"})).await;
+    until_ended(&mut dev, &mut positions).await;
+    check_against_batch(&positions, &forward_track(SHORT_WALK));
+    let done = server.wait(&key, &id).await;
+    assert_eq!(done["metrics"]["samples"], rows.len());
+    let xio = common::cli_json(SHORT_WALK, &["--latitude-deg", "51.5"]);
+    assert_eq!(done["metrics"]["rpe_m"], xio["rpe_m"]);
     server.stop().await;
 }
 

@@ -1,7 +1,9 @@
 //! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
 //! a dropped connection a new one resumes the walk where the store says it stopped.
 
-use super::protocol::{ClientMsg, MAX_MESSAGE, Position, SUBPROTOCOL, ServerMsg, close};
+use super::protocol::{
+    ClientMsg, MAX_MESSAGE, Position, SUBPROTOCOL, ServerMsg, binary_batch, close,
+};
 use super::session::{Live, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
@@ -179,9 +181,7 @@ impl Device {
                     match msg {
                         None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
                         Some(Ok(Message::Text(t))) => self.text(t.as_str()).await,
-                        Some(Ok(Message::Binary(_))) => {
-                            self.error("binary frames are not taken: send JSON text messages").await
-                        }
+                        Some(Ok(Message::Binary(b))) => self.binary(&b).await,
                         Some(Ok(_)) => Next::Go,
                     }
                 }
@@ -271,6 +271,22 @@ impl Device {
                 session_id,
                 after_t,
             } => self.resume(session_id, after_t).await,
+        };
+        match next {
+            Ok(n) => {
+                self.errors = 0;
+                n
+            }
+            Err(detail) => self.error(&detail).await,
+        }
+    }
+
+    /// A batch as a binary frame (`protocol::binary_batch`).
+    async fn binary(&mut self, frame: &[u8]) -> Next {
+        let read = Instant::now();
+        let next = match binary_batch(frame) {
+            Ok((seq, rows)) => self.samples(seq, rows, read).await,
+            Err(e) => Err(e),
         };
         match next {
             Ok(n) => {

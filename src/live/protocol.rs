@@ -48,6 +48,39 @@ pub enum ClientMsg {
     },
 }
 
+/// Bytes of a binary batch's header (its seq) and of each of its samples.
+pub const BINARY_SEQ: usize = 8;
+pub const BINARY_SAMPLE: usize = 7 * 8;
+
+/// A batch as a binary frame: `seq` as a little-endian i64, then each sample as seven
+/// little-endian f64 (t, ax, ay, az, gx, gy, gz). A third of the JSON's size, and no text to
+/// parse into numbers.
+pub fn binary_batch(frame: &[u8]) -> Result<(i64, Vec<Vec<f64>>), String> {
+    let len = frame.len();
+    if len <= BINARY_SEQ || (len - BINARY_SEQ) % BINARY_SAMPLE != 0 {
+        return Err(format!(
+            "binary batch of {len} bytes: a batch is its seq (8 bytes, little-endian i64) and \
+             then 56 bytes a sample (seven little-endian f64: t, ax, ay, az, gx, gy, gz)"
+        ));
+    }
+    let (head, body) = frame.split_at(BINARY_SEQ);
+    let mut seq = [0u8; 8];
+    seq.copy_from_slice(head);
+    let rows = body
+        .chunks_exact(BINARY_SAMPLE)
+        .map(|c| {
+            c.chunks_exact(8)
+                .map(|b| {
+                    let mut v = [0u8; 8];
+                    v.copy_from_slice(b);
+                    f64::from_le_bytes(v)
+                })
+                .collect()
+        })
+        .collect();
+    Ok((i64::from_le_bytes(seq), rows))
+}
+
 /// One position: at every footfall, and ten times a second of walk time while moving.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Position {
