@@ -57,7 +57,7 @@ pub const BINARY_SAMPLE: usize = 7 * 8;
 /// parse into numbers.
 pub fn binary_batch(frame: &[u8]) -> Result<(i64, Vec<Vec<f64>>), String> {
     let len = frame.len();
-    if len <= BINARY_SEQ || (len - BINARY_SEQ) % BINARY_SAMPLE != 0 {
+    if len <= BINARY_SEQ || !(len - BINARY_SEQ).is_multiple_of(BINARY_SAMPLE) {
         return Err(format!(
             "binary batch of {len} bytes: a batch is its seq (8 bytes, little-endian i64) and \
              then 56 bytes a sample (seven little-endian f64: t, ax, ay, az, gx, gy, gz)"
