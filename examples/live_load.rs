@@ -239,17 +239,27 @@ async fn device(
         }
         Err("connection ended".to_string())
     });
+    let binary = std::env::var("BINARY").is_ok_and(|v| v == "1");
     let mut tick = tokio::time::interval(period);
     for b in 0..batches {
         tick.tick().await;
         let chunk = &rows[b * batch..(b + 1) * batch];
-        let msg = json!({"type": "samples", "seq": b + 1, "samples": chunk}).to_string();
+        // BINARY=1: the binary frame form of the same batch.
+        let msg = if binary {
+            let mut f = ((b + 1) as i64).to_le_bytes().to_vec();
+            f.extend(chunk.iter().flatten().flat_map(|v| v.to_le_bytes()));
+            Message::Binary(f.into())
+        } else {
+            Message::Text(
+                json!({"type": "samples", "seq": b + 1, "samples": chunk})
+                    .to_string()
+                    .into(),
+            )
+        };
         if let Ok(mut s) = sent.lock() {
             s[b + 1] = Some(Instant::now());
         }
-        tx.send(Message::Text(msg.into()))
-            .await
-            .map_err(|e| e.to_string())?;
+        tx.send(msg).await.map_err(|e| e.to_string())?;
     }
     tx.send(Message::Text(json!({"type": "end"}).to_string().into()))
         .await

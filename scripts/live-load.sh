@@ -4,7 +4,7 @@
 # 30): how many batches are acknowledged, the time from sending a batch to its ack (p50, p99,
 # max) and to each position it gave, the server's own ack and commit times from /metrics, and
 # its CPU use over the run. FLOOR=1 adds the same load against null endpoints (below).
-# LIVE_LOAD_DUMP=FILE keeps every batch's figures. Prints figures; asserts nothing.
+# LIVE_LOAD_DUMP=FILE keeps every batch's figures; BINARY=1 sends binary frames, not JSON. Prints figures; asserts nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet --bin pednav --example live_load
