@@ -180,8 +180,15 @@ fn ttc(last_out: Option<f64>, end: f64) -> Option<f64> {
 
 /// Runs one stationary case with one seed.
 pub fn run_case(setup: &Setup, rotation: Rotation, seed: u64) -> Result<Convergence, Error> {
-    let sim = simulation(setup, rotation, seed);
-    let cfg = at_site(&sim, filter(rotation));
+    run_with(setup, &simulation(setup, rotation, seed), filter(rotation))
+}
+
+/// Runs one stationary recording through the filter `cfg` (told the site by [`at_site`]):
+/// [`run_case`] with the recording and the filter given, so that a study can vary the
+/// settings the paper does not publish (`nav/examples/ttc_sweep.rs`).
+pub fn run_with(setup: &Setup, sim: &SimConfig, cfg: Config) -> Result<Convergence, Error> {
+    let (rotation, seed) = (sim.rotation, sim.seed);
+    let cfg = at_site(sim, cfg);
     let mut tracker = Tracker {
         step: setup.series_step_s,
         next_t: f64::NEG_INFINITY,
@@ -192,7 +199,7 @@ pub fn run_case(setup: &Setup, rotation: Rotation, seed: u64) -> Result<Converge
         last_sigma: f64::NAN,
         series: Vec::new(),
     };
-    run(&sim, cfg, &mut tracker, &mut ())?;
+    run(sim, cfg, &mut tracker, &mut ())?;
     let end = tracker.last_t;
     Ok(Convergence {
         rotation,

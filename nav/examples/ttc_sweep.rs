@@ -1,0 +1,219 @@
+//! Sensitivity of the stationary TTCs (paper §3.2–3.3, Figs. 4–5) to one setting the paper
+//! does not publish: the filter's noise and priors, or the simulated sensor's errors.
+//!
+//! ```text
+//! cargo run --release -p nav --example ttc_sweep -- PARAM V1,V2,… [SEEDS] [DURATION_S] [CASES]
+//! ```
+//!
+//! `PARAM` is one of the names matched in `set` below, each with what it changes: a
+//! `FilterConfig` field (`zupt_sigma`, `accel_noise`, `gyro_noise`, `accel_bias_walk`,
+//! `gyro_bias_walk`, `accel_bias_prior`, `gyro_bias_prior`, `tilt_prior`, in SI units but
+//! °/√s and °/s where the field is an angle), `max_alignment_s`, an `ImuErrorModel` figure
+//! multiplied by the value (`sim.accel_noise_density`, …, `sim.random` for all the random
+//! errors at once), a true bias axis (`sim.gyro_bias_z`), the filter told the simulated
+//! sensor's own figures (`matched`), any of these on a simulation with the turn-on biases
+//! alone (`noise_free.PARAM`), or `none` for the experiment's own settings. `CASES` is a
+//! comma list of `s1`…`s5` (schemes at 6 °/s) and `r0.6`, `r1`, `r6` (scheme 1 at that
+//! rate); default all schemes. Each line: the median TTC over the seeds to 0.1 and 0.01 °/s
+//! (and the range over the seeds), then the first time the filter's own 1σ of the z bias is
+//! below 0.033, 0.01 and 0.0033 °/s on seed 1 (at rest the covariance hardly depends on the
+//! seed: a noise-free measure of how fast the filter gains information), and the largest
+//! final 1σ over the seeds. `docs/paper-reproduction.md` reports the sweep.
+
+use nav::experiment::convergence::{self, Convergence, median_ttc};
+use nav::rotation::Rotation;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+fn case(name: &str) -> Rotation {
+    if let Some(n) = name.strip_prefix('s') {
+        Rotation::scheme(n.parse().expect("scheme"), 6.0 * DEG).expect("scheme 1-5")
+    } else if let Some(r) = name.strip_prefix('r') {
+        Rotation::Continuous {
+            rate_rad_s: r.parse::<f64>().expect("rate") * DEG,
+        }
+    } else {
+        panic!("unknown case {name}")
+    }
+}
+
+fn set(param: &str, v: f64, cfg: &mut nav::config::Config, sim: &mut nav::sim::SimConfig) {
+    // `noise_free.PARAM`: PARAM on a simulation without noise, bias walks or scale factors,
+    // the deterministic transient alone.
+    if let Some(inner) = param.strip_prefix("noise_free.") {
+        sim.errors = nav::sim::ImuErrorModel {
+            accel_bias_sigma: sim.errors.accel_bias_sigma,
+            gyro_bias_sigma: sim.errors.gyro_bias_sigma,
+            accel_bias: sim.errors.accel_bias,
+            gyro_bias: sim.errors.gyro_bias,
+            ..nav::sim::ImuErrorModel::perfect()
+        };
+        return set(inner, v, cfg, sim);
+    }
+    let f = &mut cfg.filter;
+    let e = &mut sim.errors;
+    match param {
+        "none" => {}
+        "zupt_sigma" => f.zupt_sigma = v,
+        "accel_noise" => f.accel_noise = v,
+        "gyro_noise" => f.gyro_noise = v * DEG,
+        "accel_bias_walk" => f.accel_bias_walk = v,
+        "gyro_bias_walk" => f.gyro_bias_walk = v * DEG,
+        "accel_bias_prior" => f.accel_bias_prior = v,
+        // The start of a zeroed bias uses `gyro_bias_calibrated` on x and z and
+        // `gyro_bias_prior` on the platform axis y.
+        "gyro_bias_prior" => {
+            f.gyro_bias_prior = v * DEG;
+            f.gyro_bias_calibrated = v * DEG;
+        }
+        // The filter told the simulated sensor's own noise figures (the value is ignored).
+        "matched" => {
+            f.accel_noise = e.accel_noise_density;
+            f.gyro_noise = e.gyro_noise_density;
+            f.accel_bias_walk = e.accel_bias_random_walk;
+            f.gyro_bias_walk = e.gyro_bias_random_walk;
+        }
+        "sim.accel_scale_factor_sigma" => e.accel_scale_factor_sigma *= v,
+        "sim.gyro_scale_factor_sigma" => e.gyro_scale_factor_sigma *= v,
+        "sim.scale_factor_sigma" => {
+            e.accel_scale_factor_sigma *= v;
+            e.gyro_scale_factor_sigma *= v;
+        }
+        // `matched` with the scale factors times the value.
+        "matched.scale_factor_sigma" => {
+            f.accel_noise = e.accel_noise_density;
+            f.gyro_noise = e.gyro_noise_density;
+            f.accel_bias_walk = e.accel_bias_random_walk;
+            f.gyro_bias_walk = e.gyro_bias_random_walk;
+            e.accel_scale_factor_sigma *= v;
+            e.gyro_scale_factor_sigma *= v;
+        }
+        // The simulated sensor's noise, bias walks and scale factors times the value (0: the
+        // turn-on biases alone).
+        "sim.random" => {
+            e.accel_noise_density *= v;
+            e.gyro_noise_density *= v;
+            e.accel_bias_random_walk *= v;
+            e.gyro_bias_random_walk *= v;
+            e.accel_scale_factor_sigma *= v;
+            e.gyro_scale_factor_sigma *= v;
+        }
+        // One axis of the true turn-on gyro bias [°/s] (the experiment's: 0.1, −0.1, 0.15).
+        "sim.gyro_bias_x" | "sim.gyro_bias_z" => {
+            let mut b = e.gyro_bias.expect("the experiment gives the bias");
+            b[if param.ends_with('x') { 0 } else { 2 }] = v * DEG;
+            e.gyro_bias = Some(b);
+        }
+        // A consistent filter: the simulated gyro noise raised to the filter's 0.05 °/√s,
+        // the filter's gyro bias walk the value [°/s/√s].
+        "consistent.gyro_bias_walk" => {
+            e.gyro_noise_density = f.gyro_noise;
+            f.gyro_bias_walk = v * DEG;
+        }
+        "max_alignment_s" => cfg.max_alignment_s = v,
+        "tilt_prior" => f.tilt_prior = v * DEG,
+        "sim.accel_noise_density" => e.accel_noise_density *= v,
+        "sim.gyro_noise_density" => e.gyro_noise_density *= v,
+        "sim.accel_bias_random_walk" => e.accel_bias_random_walk *= v,
+        "sim.gyro_bias_random_walk" => e.gyro_bias_random_walk *= v,
+        _ => panic!("unknown parameter {param}"),
+    }
+}
+
+/// First time the z-bias 1σ is below `level` [s].
+fn sigma_time(run: &Convergence, level: f64) -> Option<f64> {
+    run.series.iter().find(|p| p.sigma < level).map(|p| p.t)
+}
+
+fn show(t: Option<f64>) -> String {
+    t.map_or("never".into(), |t| format!("{t:.0}"))
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let param = args.first().map_or("none", String::as_str).to_string();
+    let values: Vec<f64> = args
+        .get(1)
+        .map_or("0".into(), String::clone)
+        .split(',')
+        .map(|v| v.parse().expect("value"))
+        .collect();
+    let seeds: u64 = args.get(2).map_or(8, |s| s.parse().expect("seeds"));
+    let duration_s: f64 = args.get(3).map_or(1800.0, |s| s.parse().expect("duration"));
+    let cases: Vec<String> = args
+        .get(4)
+        .map_or("s1,s2,s3,s4,s5".into(), String::clone)
+        .split(',')
+        .map(String::from)
+        .collect();
+    let setup = convergence::Setup {
+        duration_s,
+        seeds: seeds as u32,
+        ..convergence::Setup::default()
+    };
+    let jobs: Vec<(usize, usize, u64)> = (0..values.len())
+        .flat_map(|v| (0..cases.len()).flat_map(move |c| (1..=seeds).map(move |s| (v, c, s))))
+        .collect();
+    let next = AtomicUsize::new(0);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut done: Vec<(usize, Convergence)> = std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&(v, c, seed)) = jobs.get(i) else {
+                            break;
+                        };
+                        let rotation = case(&cases[c]);
+                        let mut sim = convergence::simulation(&setup, rotation, seed);
+                        let mut cfg = convergence::filter(rotation);
+                        set(&param, values[v], &mut cfg, &mut sim);
+                        let run = convergence::run_with(&setup, &sim, cfg).expect("run");
+                        mine.push((i, run));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().expect("worker"))
+            .collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    println!(
+        "| {param} | case | TTC 0.1 °/s [s] | TTC 0.01 °/s [s] (min–max) | 1σ < 0.033 °/s [s] | 1σ < 0.01 °/s [s] | 1σ < 0.0033 °/s [s] | final 1σ [°/s] |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for (v, value) in values.iter().enumerate() {
+        for (c, name) in cases.iter().enumerate() {
+            let runs: Vec<&Convergence> = done
+                .iter()
+                .filter(|(i, _)| jobs[*i].0 == v && jobs[*i].1 == c)
+                .map(|(_, r)| r)
+                .collect();
+            let ttc = |k: usize| median_ttc(&runs.iter().map(|r| r.ttc_s[k]).collect::<Vec<_>>());
+            let all: Vec<f64> = runs
+                .iter()
+                .map(|r| r.ttc_s[1].unwrap_or(f64::INFINITY))
+                .collect();
+            let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = all.iter().copied().fold(0.0, f64::max);
+            let final_sigma = runs.iter().map(|r| r.final_sigma_rad_s).fold(0.0, f64::max);
+            println!(
+                "| {value} | {name} | {} | {} ({}–{}) | {} | {} | {} | {:.4} |",
+                show(ttc(0)),
+                show(ttc(1)),
+                show(lo.is_finite().then_some(lo)),
+                show(hi.is_finite().then_some(hi)),
+                show(sigma_time(runs[0], 0.1 * DEG / 3.0)),
+                show(sigma_time(runs[0], 0.01 * DEG)),
+                show(sigma_time(runs[0], 0.01 * DEG / 3.0)),
+                final_sigma / DEG
+            );
+        }
+    }
+}
