@@ -221,7 +221,9 @@ fn rates_and_schemes_json_and_figures() {
     assert_eq!(got, [1, 2, 3, 4, 5]);
     for r in rows {
         assert!(
-            r.get("ttc_0_1_s").is_some() && r.get("ttc_0_01_s").is_some(),
+            r.get("ttc_0_1_s").is_some()
+                && r.get("ttc_0_01_s").is_some()
+                && r.get("sigma_below_0_01_s").is_some(),
             "{r}"
         );
     }

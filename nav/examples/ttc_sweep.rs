@@ -111,6 +111,9 @@ fn set(param: &str, v: f64, cfg: &mut nav::config::Config, sim: &mut nav::sim::S
             e.gyro_noise_density = f.gyro_noise;
             f.gyro_bias_walk = v * DEG;
         }
+        // The true turn-on gyro bias drawn per seed from the GX3-25's ±0.2 °/s (§3.1) as 1σ
+        // instead of the experiment's fixed one (the value is ignored).
+        "sim.drawn_gyro_bias" => e.gyro_bias = None,
         "max_alignment_s" => cfg.max_alignment_s = v,
         "tilt_prior" => f.tilt_prior = v * DEG,
         "sim.accel_noise_density" => e.accel_noise_density *= v,

@@ -162,8 +162,10 @@ fn schemes_1_to_3_are_close_and_scheme_5_is_slowest() {
 }
 
 /// Does not hold in our simulation (medians 28, 28, 26 s for schemes 1–3 and 22 s for
-/// scheme 4; docs/paper-reproduction.md): kept, ignored, so that a change that makes it hold,
-/// or the reason it does not, is one `cargo test -- --ignored` away.
+/// scheme 4), nor under any single setting of the filter or the simulated sensor swept in
+/// docs/paper-reproduction.md ("Scheme 4: what sets the time scale"; the filter's 1σ shows the
+/// ordering, checked below): kept, ignored, so that a change that makes it hold, or the reason
+/// it does not, is one `cargo test -- --ignored` away.
 #[test]
 #[ignore = "the paper's scheme 4 ordering does not hold here; see docs/paper-reproduction.md"]
 fn scheme_4_is_slower_than_schemes_1_to_3() {
@@ -174,6 +176,57 @@ fn scheme_4_is_slower_than_schemes_1_to_3() {
 #[should_panic(expected = "not faster than scheme 4")]
 fn the_scheme_4_check_fails_when_scheme_4_is_fast() {
     assert_scheme_4_slower_than_1_to_3([Some(30.0), Some(30.0), Some(26.0), Some(22.0), None]);
+}
+
+/// Where the paper's Fig. 5 ordering does show here: in the filter's own 1σ of the z bias,
+/// the time from which it stays below 0.01 °/s. Schemes 1–3 alike (their spread under a
+/// quarter of the gap to scheme 4), each faster than scheme 4, and 4 faster than 5. `t` is that
+/// time for schemes 1 to 5. This is not the paper's TTC, which the ignored test above checks:
+/// the estimate beats its 1σ (docs/paper-reproduction.md, the scheme-4 study).
+fn assert_sigma_orders_the_schemes(t: [Option<f64>; 5]) {
+    let t = t.map(time);
+    let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+    assert!(
+        hi < t[3] && hi - lo < 0.25 * (t[3] - hi),
+        "1σ: schemes 1–3 ({lo}–{hi} s) not close and faster than scheme 4 ({} s)",
+        t[3]
+    );
+    assert!(
+        t[3] < t[4],
+        "1σ: scheme 4 ({} s) not faster than scheme 5 ({} s)",
+        t[3],
+        t[4]
+    );
+}
+
+#[test]
+#[should_panic(expected = "not close and faster than scheme 4")]
+fn the_sigma_check_fails_when_scheme_4_is_as_fast() {
+    assert_sigma_orders_the_schemes([Some(60.0), Some(60.0), Some(58.0), Some(62.0), None]);
+}
+
+#[test]
+#[should_panic(expected = "not faster than scheme 5")]
+fn the_sigma_check_fails_when_scheme_5_is_faster() {
+    assert_sigma_orders_the_schemes([Some(60.0), Some(60.0), Some(58.0), Some(140.0), Some(100.0)]);
+}
+
+/// §3.3, Fig. 5's ordering in the filter's 1σ. One seed suffices (at rest the covariance
+/// hardly depends on the noise: of seeds 1–8, 39 of the 40 runs are within a second of their
+/// scheme's median, one 6 s off), and 600 s runs hold every time seen (at most 140 s;
+/// scheme 5 never gets below 0.01 °/s).
+#[test]
+fn the_filter_sigma_orders_the_schemes_as_the_paper() {
+    let setup = convergence::Setup {
+        seeds: 1,
+        ..short()
+    };
+    let rotations: Vec<Rotation> = convergence::scheme_cases()
+        .into_iter()
+        .map(|(_, r)| r)
+        .collect();
+    let runs = run_all(&setup, &rotations);
+    assert_sigma_orders_the_schemes([0, 1, 2, 3, 4].map(|c| runs[c][0].sigma_below_s[1]));
 }
 
 /// Table 1's claim (§4): the RIMU's max HPE is smaller in every trial and its mean is at least

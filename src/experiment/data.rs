@@ -34,6 +34,10 @@ pub struct TtcOut {
     pub ttc_0_01_s: Option<f64>,
     pub ttc_0_1_s_per_seed: Vec<Option<f64>>,
     pub ttc_0_01_s_per_seed: Vec<Option<f64>>,
+    /// From when the filter's own 1σ of the z bias stays below each tolerance (median over
+    /// the seeds; it hardly depends on them).
+    pub sigma_below_0_1_s: Option<f64>,
+    pub sigma_below_0_01_s: Option<f64>,
     pub final_error_deg_s_per_seed: Vec<f64>,
     pub final_sigma_deg_s_per_seed: Vec<f64>,
 }
@@ -70,6 +74,7 @@ fn convergence_setup(s: &convergence::Setup) -> ConvergenceSetupOut {
 
 fn ttc_out(runs: &[Convergence], scheme: Option<u8>) -> TtcOut {
     let per = |k: usize| runs.iter().map(|r| r.ttc_s[k]).collect::<Vec<_>>();
+    let sigma = |k: usize| median_ttc(&runs.iter().map(|r| r.sigma_below_s[k]).collect::<Vec<_>>());
     let rotation = runs.first().map_or(Rotation::None, |r| r.rotation);
     let span = match rotation {
         Rotation::BackAndForth { span_rad, .. } => Some(span_rad.to_degrees()),
@@ -84,6 +89,8 @@ fn ttc_out(runs: &[Convergence], scheme: Option<u8>) -> TtcOut {
         ttc_0_01_s: median_ttc(&per(1)),
         ttc_0_1_s_per_seed: per(0),
         ttc_0_01_s_per_seed: per(1),
+        sigma_below_0_1_s: sigma(0),
+        sigma_below_0_01_s: sigma(1),
         final_error_deg_s_per_seed: runs
             .iter()
             .map(|r| r.final_error_rad_s.to_degrees())

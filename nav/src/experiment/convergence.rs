@@ -78,6 +78,11 @@ pub struct Convergence {
     /// Time to converge to each of [`TOLERANCES_RAD_S`] and stay there [s], counted from the
     /// first sample; `None` if the estimate never did (within the run, held `MIN_HOLD_S`).
     pub ttc_s: [Option<f64>; 2],
+    /// The same for the filter's own 1σ of the z bias: from when it stays below each
+    /// tolerance. At rest the covariance hardly depends on the noise drawn, so this is how
+    /// fast the rotation lets the filter gain information, free of the chance that decides
+    /// a TTC to 0.01 °/s (docs/paper-reproduction.md, the scheme-4 study).
+    pub sigma_below_s: [Option<f64>; 2],
     /// The estimate's error and 1σ at the end of the run [rad/s].
     pub final_error_rad_s: f64,
     pub final_sigma_rad_s: f64,
@@ -139,6 +144,7 @@ struct Tracker {
     t0: Option<f64>,
     last_t: f64,
     last_out: [Option<f64>; 2],
+    last_sigma_out: [Option<f64>; 2],
     last_error: f64,
     last_sigma: f64,
     series: Vec<BiasPoint>,
@@ -148,9 +154,12 @@ impl TruthSink for Tracker {
     fn estimate(&mut self, e: &Estimate, truth: &SimSample) {
         let t0 = *self.t0.get_or_insert(e.t);
         let error = e.gyro_bias.z - truth.gyro_bias.z;
-        for (out, tol) in self.last_out.iter_mut().zip(TOLERANCES_RAD_S) {
+        for (k, tol) in TOLERANCES_RAD_S.into_iter().enumerate() {
             if error.abs() > tol {
-                *out = Some(e.t - t0);
+                self.last_out[k] = Some(e.t - t0);
+            }
+            if e.gyro_bias_sigma.z >= tol {
+                self.last_sigma_out[k] = Some(e.t - t0);
             }
         }
         self.last_t = e.t - t0;
@@ -195,6 +204,7 @@ pub fn run_with(setup: &Setup, sim: &SimConfig, cfg: Config) -> Result<Convergen
         t0: None,
         last_t: 0.0,
         last_out: [None; 2],
+        last_sigma_out: [None; 2],
         last_error: f64::NAN,
         last_sigma: f64::NAN,
         series: Vec::new(),
@@ -205,6 +215,7 @@ pub fn run_with(setup: &Setup, sim: &SimConfig, cfg: Config) -> Result<Convergen
         rotation,
         seed,
         ttc_s: tracker.last_out.map(|out| ttc(out, end)),
+        sigma_below_s: tracker.last_sigma_out.map(|out| ttc(out, end)),
         final_error_rad_s: tracker.last_error,
         final_sigma_rad_s: tracker.last_sigma,
         duration_s: end,

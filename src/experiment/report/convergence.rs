@@ -41,8 +41,8 @@ pub fn rates_markdown(out: &RatesOut) -> String {
         out.setup.seeds, out.setup.duration_s
     );
     md += &setup_text(&out.setup);
-    md += "| rate [°/s] | TTC 0.1 °/s, ours [s] | paper [s] | TTC 0.01 °/s, ours [s] | per seed, 0.1 °/s | per seed, 0.01 °/s | max final 1σ [°/s] |\n";
-    md += "|---|---|---|---|---|---|---|\n";
+    md += "| rate [°/s] | TTC 0.1 °/s, ours [s] | paper [s] | TTC 0.01 °/s, ours [s] | per seed, 0.1 °/s | per seed, 0.01 °/s | 1σ below 0.1 / 0.01 °/s [s] | max final 1σ [°/s] |\n";
+    md += "|---|---|---|---|---|---|---|---|\n";
     for r in &out.rates {
         let paper = PAPER_RATE_TTC_0_1
             .iter()
@@ -50,12 +50,14 @@ pub fn rates_markdown(out: &RatesOut) -> String {
             .map_or("–".into(), |(_, t)| format!("≈ {t:.0}"));
         let _ = writeln!(
             md,
-            "| {} | {} | {paper} | {} | {} | {} | {:.4} |",
+            "| {} | {} | {paper} | {} | {} | {} | {} / {} | {:.4} |",
             r.rate_deg_s,
             secs(r.ttc_0_1_s),
             secs(r.ttc_0_01_s),
             list(&r.ttc_0_1_s_per_seed),
             list(&r.ttc_0_01_s_per_seed),
+            secs(r.sigma_below_0_1_s),
+            secs(r.sigma_below_0_01_s),
             max_f(&r.final_sigma_deg_s_per_seed)
         );
     }
@@ -91,8 +93,8 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
         out.setup.seeds, out.setup.duration_s
     );
     md += &setup_text(&out.setup);
-    md += "| scheme | rotation | TTC 0.01 °/s, ours [s] | paper [s] | TTC 0.1 °/s, ours [s] | per seed, 0.01 °/s | per seed, 0.1 °/s | max final 1σ [°/s] |\n";
-    md += "|---|---|---|---|---|---|---|---|\n";
+    md += "| scheme | rotation | TTC 0.01 °/s, ours [s] | paper [s] | TTC 0.1 °/s, ours [s] | per seed, 0.01 °/s | per seed, 0.1 °/s | 1σ below 0.01 °/s [s] | max final 1σ [°/s] |\n";
+    md += "|---|---|---|---|---|---|---|---|---|\n";
     for s in &out.schemes {
         let n = s.scheme.unwrap_or(0);
         let paper = PAPER_SCHEME_TTC_0_01
@@ -105,11 +107,12 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
         };
         let _ = writeln!(
             md,
-            "| {n} | {rotation} | {} | {paper} | {} | {} | {} | {:.4} |",
+            "| {n} | {rotation} | {} | {paper} | {} | {} | {} | {} | {:.4} |",
             secs(s.ttc_0_01_s),
             secs(s.ttc_0_1_s),
             list(&s.ttc_0_01_s_per_seed),
             list(&s.ttc_0_1_s_per_seed),
+            secs(s.sigma_below_0_01_s),
             max_f(&s.final_sigma_deg_s_per_seed)
         );
     }
@@ -128,6 +131,21 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
         verdict(all_faster(&t123, t4)),
         verdict(faster(t4, t5)),
         verdict(all_faster(&t123, t5)),
+    );
+    let sigma = |n: u8| {
+        out.schemes
+            .iter()
+            .find(|s| s.scheme == Some(n))
+            .and_then(|s| s.sigma_below_0_01_s)
+    };
+    let (s123, s4, s5) = ([sigma(1), sigma(2), sigma(3)], sigma(4), sigma(5));
+    let _ = write!(
+        md,
+        "\nThe same ordering on when the filter's own 1σ stays below 0.01 °/s (the information \
+         the rotation gives, whatever the noise drawn; not the paper's measure): schemes 1, 2 \
+         and 3 faster than 4 {}; 4 faster than 5 {}.\n",
+        verdict(all_faster(&s123, s4)),
+        verdict(faster(s4, s5)),
     );
     let _ = write!(
         md,
