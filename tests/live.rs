@@ -589,6 +589,28 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
         .await;
     assert_eq!(s["status"], "failed", "{s}");
     assert!(s["error"].as_str().unwrap().contains("t = "), "{s}");
+    // What was accepted is kept: the three stored batches are the failed session's upload.
+    let raw = server
+        .get(&format!("/v1/sessions/{id}/raw"), Some(&key))
+        .await
+        .unwrap();
+    assert_eq!(raw.status(), StatusCode::OK);
+    let text = raw.text().await.unwrap();
+    let kept: Vec<&str> = text.lines().skip(1).collect();
+    assert_eq!(kept.len(), 3 * BATCH, "{text}");
+    assert_eq!(
+        kept[0].split(',').next().unwrap().parse::<f64>().unwrap(),
+        rows[0][0]
+    );
+    assert_eq!(
+        kept[3 * BATCH - 1]
+            .split(',')
+            .next()
+            .unwrap()
+            .parse::<f64>()
+            .unwrap(),
+        late[BATCH - 1][0]
+    );
     server.stop().await;
 }
 

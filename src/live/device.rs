@@ -495,7 +495,7 @@ async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, w
     if l.last_seq == 0 {
         let why =
             format!("the device left before sending a sample and did not resume within {after} s");
-        if let Err(e) = state.store.fail_live(&id, &why).await {
+        if let Err(e) = state.store.fail_live(&id, &why, None).await {
             tracing::error!(session = %id, "failing an abandoned live walk: {e}");
         }
         l.ended = true;

@@ -360,31 +360,39 @@ impl Live {
     /// The walk's upload: its batches, read back from the store, as a canonical CSV in the
     /// units `start` declared (numbers written as the shortest text that reads back the same).
     pub async fn upload(&self, store: &Store, ctx: &Ctx) -> Result<Vec<u8>, StoreError> {
-        let batches = store.batches(&self.id).await?;
-        // An hour's walk is 720,000 rows to format: not on the runtime's threads, and no more
-        // at once than there are cores (two hundred walks may end together).
-        let _permit = ctx
-            .compute
-            .acquire()
-            .await
-            .map_err(|e| StoreError::Other(e.to_string().into()))?;
-        tokio::task::spawn_blocking(move || {
-            use std::fmt::Write;
-            let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
-            for (_, blob) in batches {
-                for r in decode(&blob) {
-                    let _ = writeln!(
-                        csv,
-                        "{},{},{},{},{},{},{}",
-                        r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-                    );
-                }
-            }
-            csv.into_bytes()
-        })
-        .await
-        .map_err(|e| StoreError::Other(e.to_string().into()))
+        Ok(upload(store, ctx, &self.id).await?.0)
     }
+}
+
+/// Session `id`'s stored batches as a canonical CSV in the units `start` declared (numbers
+/// written as the shortest text that reads back the same), and the last batch's seq.
+async fn upload(store: &Store, ctx: &Ctx, id: &str) -> Result<(Vec<u8>, i64), StoreError> {
+    let batches = store.batches(id).await?;
+    let last = batches.last().map_or(0, |b| b.0);
+    // An hour's walk is 720,000 rows to format: not on the runtime's threads, and no more at
+    // once than there are cores (two hundred walks may end together).
+    let _permit = ctx
+        .compute
+        .acquire()
+        .await
+        .map_err(|e| StoreError::Other(e.to_string().into()))?;
+    let csv = tokio::task::spawn_blocking(move || {
+        use std::fmt::Write;
+        let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+        for (_, blob) in batches {
+            for r in decode(&blob) {
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{},{},{},{}",
+                    r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+                );
+            }
+        }
+        csv.into_bytes()
+    })
+    .await
+    .map_err(|e| StoreError::Other(e.to_string().into()))?;
+    Ok((csv, last))
 }
 
 /// A walk's runner: runs its batches in order, one at a time, on the blocking pool, and puts
@@ -438,8 +446,17 @@ async fn run(
     }
 }
 
+/// Fail the session, keeping what was accepted as its upload, then tell the walk's device.
 async fn fail(ctx: &Ctx, track: &Track, id: &str, reason: String) {
-    if let Err(e) = ctx.store.fail_live(id, &reason).await {
+    let kept = match upload(&ctx.store, ctx, id).await {
+        Ok(u) if u.1 > 0 => Some(u),
+        Ok(_) => None,
+        Err(e) => {
+            tracing::error!(session = %id, "keeping a failed live walk's samples: {e}");
+            None
+        }
+    };
+    if let Err(e) = ctx.store.fail_live(id, &reason, kept).await {
         tracing::error!(session = %id, "recording a failed live walk: {e}");
     }
     track.failed.send_replace(Some(reason));

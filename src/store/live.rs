@@ -116,17 +116,38 @@ impl Store {
         Ok(())
     }
 
-    /// Fail live session `id` with `error` (the filter refused its samples).
-    pub async fn fail_live(&self, id: &str, error: &str) -> Result<()> {
+    /// Fail live session `id` with `error` (the filter refused its samples). With `upload`
+    /// (its batches up to `seq` as a CSV), that becomes the session's upload, as at an end,
+    /// so that `/raw` gives what was accepted; those batches go.
+    pub async fn fail_live(
+        &self,
+        id: &str,
+        error: &str,
+        upload: Option<(Vec<u8>, i64)>,
+    ) -> Result<()> {
         let _write = self.writing().await;
+        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "UPDATE sessions SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
         )
         .bind(error.to_string())
         .bind(rfc3339(now_ms()))
         .bind(id.to_string())
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
+        if let Some((body, seq)) = upload {
+            sqlx::query("INSERT INTO uploads (session_id, body) VALUES (?, ?)")
+                .bind(id.to_string())
+                .bind(body)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("DELETE FROM live_batches WHERE session_id = ? AND seq <= ?")
+                .bind(id.to_string())
+                .bind(seq)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
         Ok(())
     }
 }
