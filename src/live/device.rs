@@ -467,12 +467,10 @@ impl Device {
     }
 }
 
-/// End `l`, whose batches have all run: they become the session's upload and its job is
-/// queued; the watchers hear `ended`. The session's id.
+/// End `l`, whose batches have all run: its job is queued (its batches are its upload) and
+/// the watchers hear `ended`. The session's id.
 async fn finish(state: &AppState, l: &mut Live) -> Result<String, StoreError> {
-    let store = &state.store;
-    let body = l.upload(store, &state.hub.ctx).await?;
-    store.end_live(&l.id, body).await?;
+    state.store.end_live(&l.id).await?;
     state.queue.notify();
     l.ended = true;
     l.track.ended(&l.id);
@@ -495,7 +493,7 @@ async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, w
     if l.last_seq == 0 {
         let why =
             format!("the device left before sending a sample and did not resume within {after} s");
-        if let Err(e) = state.store.fail_live(&id, &why, None).await {
+        if let Err(e) = state.store.fail_live(&id, &why).await {
             tracing::error!(session = %id, "failing an abandoned live walk: {e}");
         }
         l.ended = true;

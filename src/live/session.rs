@@ -11,7 +11,7 @@
 use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::jobs::run::JobSettings;
-use crate::store::{SessionRow, Store, StoreError};
+use crate::store::{SessionRow, Store, StoreError, decode_batch as decode, encode_batch as encode};
 use nav::imu::ImuSample;
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
 use std::sync::Arc;
@@ -356,43 +356,6 @@ impl Live {
         }
         Ok(out)
     }
-
-    /// The walk's upload: its batches, read back from the store, as a canonical CSV in the
-    /// units `start` declared (numbers written as the shortest text that reads back the same).
-    pub async fn upload(&self, store: &Store, ctx: &Ctx) -> Result<Vec<u8>, StoreError> {
-        Ok(upload(store, ctx, &self.id).await?.0)
-    }
-}
-
-/// Session `id`'s stored batches as a canonical CSV in the units `start` declared (numbers
-/// written as the shortest text that reads back the same), and the last batch's seq.
-async fn upload(store: &Store, ctx: &Ctx, id: &str) -> Result<(Vec<u8>, i64), StoreError> {
-    let batches = store.batches(id).await?;
-    let last = batches.last().map_or(0, |b| b.0);
-    // An hour's walk is 720,000 rows to format: not on the runtime's threads, and no more at
-    // once than there are cores (two hundred walks may end together).
-    let _permit = ctx
-        .compute
-        .acquire()
-        .await
-        .map_err(|e| StoreError::Other(e.to_string().into()))?;
-    let csv = tokio::task::spawn_blocking(move || {
-        use std::fmt::Write;
-        let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
-        for (_, blob) in batches {
-            for r in decode(&blob) {
-                let _ = writeln!(
-                    csv,
-                    "{},{},{},{},{},{},{}",
-                    r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-                );
-            }
-        }
-        csv.into_bytes()
-    })
-    .await
-    .map_err(|e| StoreError::Other(e.to_string().into()))?;
-    Ok((csv, last))
 }
 
 /// A walk's runner: runs its batches in order, one at a time, on the blocking pool, and puts
@@ -446,41 +409,12 @@ async fn run(
     }
 }
 
-/// Fail the session, keeping what was accepted as its upload, then tell the walk's device.
+/// Fail the session (its batches stay, and are what `/raw` gives), then tell its device.
 async fn fail(ctx: &Ctx, track: &Track, id: &str, reason: String) {
-    let kept = match upload(&ctx.store, ctx, id).await {
-        Ok(u) if u.1 > 0 => Some(u),
-        Ok(_) => None,
-        Err(e) => {
-            tracing::error!(session = %id, "keeping a failed live walk's samples: {e}");
-            None
-        }
-    };
-    if let Err(e) = ctx.store.fail_live(id, &reason, kept).await {
+    if let Err(e) = ctx.store.fail_live(id, &reason).await {
         tracing::error!(session = %id, "recording a failed live walk: {e}");
     }
     track.failed.send_replace(Some(reason));
-}
-
-/// Rows as little-endian f64 septuples.
-fn encode(rows: &[[f64; ROW]]) -> Vec<u8> {
-    rows.iter()
-        .flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()))
-        .collect()
-}
-
-fn decode(blob: &[u8]) -> Vec<[f64; ROW]> {
-    blob.chunks_exact(8 * ROW)
-        .map(|c| {
-            let mut row = [0.0; ROW];
-            for (v, b) in row.iter_mut().zip(c.chunks_exact(8)) {
-                let mut a = [0u8; 8];
-                a.copy_from_slice(b);
-                *v = f64::from_le_bytes(a);
-            }
-            row
-        })
-        .collect()
 }
 
 /// Picks the positions to send from the pipeline's estimates: the first, one after each

@@ -1,5 +1,8 @@
-//! Live sessions: created by a device's `start`, fed batch by batch, ended into an upload and
-//! a job like any other session. A batch is acknowledged only once its insert has committed.
+//! Live sessions: created by a device's `start`, fed batch by batch, ended with a job like
+//! any other session. A batch is acknowledged only once its insert has committed. The batches
+//! stay: they are the session's upload (`Store::upload` and `/raw` read them as a CSV), so
+//! ending a walk writes no sample again. (Walks ended before this kept a copy in `uploads`,
+//! which is read first.)
 
 use super::sessions::SessionRow;
 use super::{Result, Store, StoreError, now_ms, rfc3339};
@@ -53,7 +56,7 @@ impl Store {
             .bind(id.to_string())
             .fetch_one(&self.pool)
             .await?;
-        if live == 1 && row.status == "running" && !self.has_upload(id).await? {
+        if live == 1 && row.status == "running" && !self.has_job(id).await? {
             Ok(row)
         } else {
             Err(StoreError::NotFound)
@@ -64,18 +67,47 @@ impl Store {
     pub async fn live_under_way(&self) -> Result<Vec<(i64, String)>> {
         Ok(sqlx::query_as(
             "SELECT owner_key_id, id FROM sessions s WHERE live = 1 AND status = 'running' \
-             AND NOT EXISTS (SELECT 1 FROM uploads u WHERE u.session_id = s.id)",
+             AND NOT EXISTS (SELECT 1 FROM jobs j WHERE j.session_id = s.id)",
         )
         .fetch_all(&self.pool)
         .await?)
     }
 
-    async fn has_upload(&self, id: &str) -> Result<bool> {
-        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM uploads WHERE session_id = ?")
+    /// Has live session `id` ended (its job is queued, or has run)?
+    async fn has_job(&self, id: &str) -> Result<bool> {
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE session_id = ?")
             .bind(id.to_string())
             .fetch_one(&self.pool)
             .await?;
         Ok(n > 0)
+    }
+
+    /// A live session's upload: its stored batches as a canonical CSV in the units `start`
+    /// declared (numbers written as the shortest text that reads back the same); `None` for
+    /// a session without batches (an upload's, or a walk that got none).
+    pub(super) async fn live_upload(&self, id: &str) -> Result<Option<Vec<u8>>> {
+        let batches = self.batches(id).await?;
+        if batches.is_empty() {
+            return Ok(None);
+        }
+        // An hour's walk is 720,000 rows to format: not on the runtime's threads.
+        let csv = tokio::task::spawn_blocking(move || {
+            use std::fmt::Write;
+            let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+            for (_, blob) in batches {
+                for r in decode(&blob) {
+                    let _ = writeln!(
+                        csv,
+                        "{},{},{},{},{},{},{}",
+                        r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+                    );
+                }
+            }
+            csv.into_bytes()
+        })
+        .await
+        .map_err(|e| StoreError::Other(e.to_string().into()))?;
+        Ok(Some(csv))
     }
 
     /// Every batch of live session `id`, in order.
@@ -88,21 +120,13 @@ impl Store {
         .await?)
     }
 
-    /// End live session `id`: its batches become the upload `body` (they go), and its job is
-    /// queued, in one transaction.
-    pub async fn end_live(&self, id: &str, body: Vec<u8>) -> Result<()> {
+    /// End live session `id`: its job is queued. Its batches stay and are its upload (read
+    /// as a CSV by `Store::upload`), so that ending two hundred walks at once writes two
+    /// hundred small rows, not every sample again.
+    pub async fn end_live(&self, id: &str) -> Result<()> {
         let now = now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
-        sqlx::query("INSERT INTO uploads (session_id, body) VALUES (?, ?)")
-            .bind(id.to_string())
-            .bind(body)
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("DELETE FROM live_batches WHERE session_id = ?")
-            .bind(id.to_string())
-            .execute(&mut *tx)
-            .await?;
         sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?)")
             .bind(id.to_string())
             .bind(now)
@@ -116,38 +140,18 @@ impl Store {
         Ok(())
     }
 
-    /// Fail live session `id` with `error` (the filter refused its samples). With `upload`
-    /// (its batches up to `seq` as a CSV), that becomes the session's upload, as at an end,
-    /// so that `/raw` gives what was accepted; those batches go.
-    pub async fn fail_live(
-        &self,
-        id: &str,
-        error: &str,
-        upload: Option<(Vec<u8>, i64)>,
-    ) -> Result<()> {
+    /// Fail live session `id` with `error` (the filter refused its samples). Its batches
+    /// stay: `/raw` gives what was accepted.
+    pub async fn fail_live(&self, id: &str, error: &str) -> Result<()> {
         let _write = self.writing().await;
-        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "UPDATE sessions SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
         )
         .bind(error.to_string())
         .bind(rfc3339(now_ms()))
         .bind(id.to_string())
-        .execute(&mut *tx)
+        .execute(&self.pool)
         .await?;
-        if let Some((body, seq)) = upload {
-            sqlx::query("INSERT INTO uploads (session_id, body) VALUES (?, ?)")
-                .bind(id.to_string())
-                .bind(body)
-                .execute(&mut *tx)
-                .await?;
-            sqlx::query("DELETE FROM live_batches WHERE session_id = ? AND seq <= ?")
-                .bind(id.to_string())
-                .bind(seq)
-                .execute(&mut *tx)
-                .await?;
-        }
-        tx.commit().await?;
         Ok(())
     }
 }
@@ -253,4 +257,28 @@ impl BatchSink {
 
 fn is_constraint(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.kind() != sqlx::error::ErrorKind::Other)
+}
+
+/// Values per stored sample: t, ax, ay, az, gx, gy, gz.
+const ROW: usize = 7;
+
+/// Rows as little-endian f64 septuples, as `live_batches.samples` holds them.
+pub fn encode(rows: &[[f64; ROW]]) -> Vec<u8> {
+    rows.iter()
+        .flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()))
+        .collect()
+}
+
+pub fn decode(blob: &[u8]) -> Vec<[f64; ROW]> {
+    blob.chunks_exact(8 * ROW)
+        .map(|c| {
+            let mut row = [0.0; ROW];
+            for (v, b) in row.iter_mut().zip(c.chunks_exact(8)) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(b);
+                *v = f64::from_le_bytes(a);
+            }
+            row
+        })
+        .collect()
 }

@@ -9,7 +9,7 @@ mod sessions;
 
 pub use jobs::{ClaimedJob, RetryPolicy};
 pub use keys::ApiKey;
-pub use live::{BatchSink, NewLive};
+pub use live::{BatchSink, NewLive, decode as decode_batch, encode as encode_batch};
 pub use sessions::{
     Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status,
 };

@@ -341,12 +341,19 @@ impl Store {
     /// The raw upload of session `id` and its reference track (for the worker: no owner
     /// check).
     pub async fn upload(&self, id: &str) -> Result<(Vec<u8>, Option<Vec<u8>>)> {
-        Ok(
+        let row: Option<(Vec<u8>, Option<Vec<u8>>)> =
             sqlx::query_as("SELECT body, reference FROM uploads WHERE session_id = ?")
                 .bind(id.to_string())
-                .fetch_one(&self.pool)
-                .await?,
-        )
+                .fetch_optional(&self.pool)
+                .await?;
+        match row {
+            Some(row) => Ok(row),
+            // A live walk's upload is its batches.
+            None => Ok((
+                self.live_upload(id).await?.ok_or(StoreError::NotFound)?,
+                None,
+            )),
+        }
     }
 
     /// Was a reference track uploaded with session `id`?
@@ -370,7 +377,12 @@ impl Store {
         .bind(owner)
         .fetch_optional(&self.pool)
         .await?;
-        row.ok_or(StoreError::NotFound)
+        if let Some(body) = row {
+            return Ok(body);
+        }
+        // A live walk's upload is its batches (the owner checked first).
+        self.session(owner, id).await?;
+        self.live_upload(id).await?.ok_or(StoreError::NotFound)
     }
 
     /// Delete `owner`'s session `id` and everything stored for it (upload, results and job go
