@@ -21,8 +21,8 @@
 //! final 1σ over the seeds. `docs/paper-reproduction.md` reports the sweep.
 
 use nav::experiment::convergence::{self, Convergence, median_ttc};
+use nav::experiment::parallel;
 use nav::rotation::Rotation;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
@@ -158,35 +158,14 @@ fn main() {
     let jobs: Vec<(usize, usize, u64)> = (0..values.len())
         .flat_map(|v| (0..cases.len()).flat_map(move |c| (1..=seeds).map(move |s| (v, c, s))))
         .collect();
-    let next = AtomicUsize::new(0);
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let mut done: Vec<(usize, Convergence)> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(&(v, c, seed)) = jobs.get(i) else {
-                            break;
-                        };
-                        let rotation = case(&cases[c]);
-                        let mut sim = convergence::simulation(&setup, rotation, seed);
-                        let mut cfg = convergence::filter(rotation);
-                        set(&param, values[v], &mut cfg, &mut sim);
-                        let run = convergence::run_with(&setup, &sim, cfg).expect("run");
-                        mine.push((i, run));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| w.join().expect("worker"))
-            .collect()
+    let runs: Vec<Convergence> = parallel(&jobs, |&(v, c, seed)| {
+        let rotation = case(&cases[c]);
+        let mut sim = convergence::simulation(&setup, rotation, seed);
+        let mut cfg = convergence::filter(rotation);
+        set(&param, values[v], &mut cfg, &mut sim);
+        convergence::run_with(&setup, &sim, cfg).expect("run")
     });
-    done.sort_by_key(|(i, _)| *i);
+    let done: Vec<(usize, Convergence)> = runs.into_iter().enumerate().collect();
     println!(
         "| {param} | case | TTC 0.1 °/s [s] | TTC 0.01 °/s [s] (min–max) | 1σ < 0.033 °/s [s] | 1σ < 0.01 °/s [s] | 1σ < 0.0033 °/s [s] | final 1σ [°/s] |"
     );

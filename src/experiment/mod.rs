@@ -13,44 +13,9 @@ pub use data::{HeadingOut, RatesOut, SchemesOut, WalksOut};
 
 use crate::cli::{ExperimentArgs, ExperimentKind, ExperimentOutput, ExperimentRuns};
 use anyhow::{Context, Result};
-use nav::experiment::{convergence, heading, walks};
+use nav::experiment::{convergence, heading, parallel, walks};
 use std::io::Write;
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-/// Runs `f` on every job, on as many threads as there are cores, and returns the results in
-/// the jobs' order. Jobs are handed out one at a time, so long and short ones balance.
-pub fn parallel<J: Sync, R: Send>(jobs: &[J], f: impl Fn(&J) -> R + Sync) -> Vec<R> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(jobs.len())
-        .max(1);
-    let next = AtomicUsize::new(0);
-    let mut done: Vec<(usize, R)> = std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(job) = jobs.get(i) else { break };
-                        mine.push((i, f(job)));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        workers
-            .into_iter()
-            .flat_map(|w| match w.join() {
-                Ok(v) => v,
-                Err(panic) => std::panic::resume_unwind(panic),
-            })
-            .collect()
-    });
-    done.sort_by_key(|(i, _)| *i);
-    done.into_iter().map(|(_, r)| r).collect()
-}
 
 /// Every run of the stationary experiment: each case with each seed.
 fn convergence_runs(
@@ -213,18 +178,5 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
             };
             emit(&w.output, out)
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn parallel_keeps_the_order() {
-        let jobs: Vec<u64> = (0..50).collect();
-        let out = parallel(&jobs, |&j| j * j);
-        assert_eq!(out, jobs.iter().map(|j| j * j).collect::<Vec<_>>());
-        assert!(parallel(&[] as &[u8], |_| 0).is_empty());
     }
 }
