@@ -117,7 +117,7 @@ impl Telemetry {
         let live_commit_seconds = live_histogram();
         registry.register(
             "live_commit_seconds",
-            "Time one group commit of live batches took, from the write lock to the sync",
+            "Time one group commit of live batches took, waiting for the write lock included",
             live_commit_seconds.clone(),
         );
         Self {

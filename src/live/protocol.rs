@@ -66,17 +66,10 @@ pub fn binary_batch(frame: &[u8]) -> Result<(i64, Vec<Vec<f64>>), String> {
     let (head, body) = frame.split_at(BINARY_SEQ);
     let mut seq = [0u8; 8];
     seq.copy_from_slice(head);
-    let rows = body
-        .chunks_exact(BINARY_SAMPLE)
-        .map(|c| {
-            c.chunks_exact(8)
-                .map(|b| {
-                    let mut v = [0u8; 8];
-                    v.copy_from_slice(b);
-                    f64::from_le_bytes(v)
-                })
-                .collect()
-        })
+    // The samples are laid out as a stored batch is.
+    let rows = crate::store::decode_batch(body)
+        .iter()
+        .map(|r| r.to_vec())
         .collect();
     Ok((i64::from_le_bytes(seq), rows))
 }

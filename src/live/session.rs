@@ -242,26 +242,28 @@ impl Live {
             .batches(&row.id)
             .await
             .map_err(|e| e.to_string())?;
-        let last = batches.last().map(|(seq, blob)| (*seq, decode(blob)));
-        let (engine, positions) = tokio::task::spawn_blocking(move || {
+        let (engine, positions, last) = tokio::task::spawn_blocking(move || {
             let mut positions = Vec::new();
+            // The last batch's seq and its last sample time: where the stream goes on.
+            let mut last = None;
             for (seq, blob) in batches {
                 let rows = decode(&blob);
                 let ps = engine
                     .run(&rows)
                     .map_err(|e| format!("stored batch {seq}: {e}"))?;
                 positions.extend(ps);
+                last = Some((seq, rows.last().map(|r| r[0])));
             }
-            Ok::<_, String>((engine, positions))
+            Ok::<_, String>((engine, positions, last))
         })
         .await
         .map_err(|e| format!("rebuilding the walk: {e}"))??;
         let track = Arc::new(Track::new());
         track.publish(&positions);
         let mut live = Self::with(row, owner, engine, track, ctx);
-        if let Some((seq, rows)) = last {
+        if let Some((seq, last_t)) = last {
             live.last_seq = seq;
-            live.last_t = rows.last().map(|r| r[0]);
+            live.last_t = last_t;
         }
         Ok(live)
     }

@@ -116,12 +116,11 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
             max_f(&s.final_sigma_deg_s_per_seed)
         );
     }
-    let ttc = |n: u8| {
-        out.schemes
-            .iter()
-            .find(|s| s.scheme == Some(n))
-            .and_then(|s| s.ttc_0_01_s)
+    // A figure of scheme `n`'s medians.
+    let of = |n: u8, f: fn(&TtcOut) -> Option<f64>| {
+        out.schemes.iter().find(|s| s.scheme == Some(n)).and_then(f)
     };
+    let ttc = |n: u8| of(n, |s| s.ttc_0_01_s);
     let (t123, t4, t5) = ([ttc(1), ttc(2), ttc(3)], ttc(4), ttc(5));
     let all_faster = |a: &[Option<f64>], b: Option<f64>| a.iter().all(|x| faster(*x, b));
     let _ = write!(
@@ -132,12 +131,7 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
         verdict(faster(t4, t5)),
         verdict(all_faster(&t123, t5)),
     );
-    let sigma = |n: u8| {
-        out.schemes
-            .iter()
-            .find(|s| s.scheme == Some(n))
-            .and_then(|s| s.sigma_below_0_01_s)
-    };
+    let sigma = |n: u8| of(n, |s| s.sigma_below_0_01_s);
     let (s123, s4, s5) = ([sigma(1), sigma(2), sigma(3)], sigma(4), sigma(5));
     let _ = write!(
         md,
