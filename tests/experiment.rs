@@ -204,6 +204,8 @@ fn rates_and_schemes_json_and_figures() {
         out,
     ];
     let rates = json(&pednav(&[&["experiment", "rates"][..], &short].concat()));
+    // The experiment's own gyro noise, fitted to the paper's time scale (§3.3).
+    assert_eq!(num(&rates["setup"], "gyro_noise_deg_rt_s"), 0.06, "{rates}");
     let rows = rates["rates"].as_array().expect("rates");
     let got: Vec<f64> = rows.iter().map(|r| num(r, "rate_deg_s")).collect();
     assert_eq!(got, [0.6, 1.0, 6.0]);
@@ -239,12 +241,36 @@ fn rates_and_schemes_json_and_figures() {
     assert!(String::from_utf8_lossy(&text.stdout).contains("| rate [°/s] |"));
 }
 
-/// A bad setting is refused before anything runs.
+/// A bad setting is refused before anything runs, and the gyro noise given is the one run.
 #[test]
-fn a_bad_duration_is_refused() {
-    let out = pednav(&["experiment", "rates", "--duration-s", "0"]);
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--duration-s"));
+fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
+    for (flag, value) in [
+        ("--duration-s", "0"),
+        ("--gyro-noise-deg-rt-s", "0"),
+        ("--gyro-noise-deg-rt-s", "0.08"),
+        ("--gyro-noise-deg-rt-s", "NaN"),
+    ] {
+        let out = pednav(&["experiment", "rates", flag, value]);
+        assert!(!out.status.success(), "{flag} {value}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(flag),
+            "{flag} {value}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let rates = json(&pednav(&[
+        "experiment",
+        "rates",
+        "--seeds",
+        "1",
+        "--duration-s",
+        "150",
+        "--gyro-noise-deg-rt-s",
+        "0.03",
+        "--json",
+    ]));
+    assert_eq!(num(&rates["setup"], "gyro_noise_deg_rt_s"), 0.03, "{rates}");
+    assert_eq!(num(&rates["setup"], "sample_rate_hz"), 100.0, "{rates}");
 }
 
 /// The experiment runs walks in-process; `pednav simulate` then `pednav process` on the same

@@ -11,15 +11,19 @@
 //! °/√s and °/s where the field is an angle), `max_alignment_s`, an `ImuErrorModel` figure
 //! multiplied by the value (`sim.accel_noise_density`, …, `sim.random` for all the random
 //! errors at once), a true bias axis (`sim.gyro_bias_z`), the filter told the simulated
-//! sensor's own figures (`matched`), any of these on a simulation with the turn-on biases
-//! alone (`noise_free.PARAM`), or `none` for the experiment's own settings. `CASES` is a
+//! sensor's own figures (`matched`), the sensor made exactly the filter's model
+//! (`consistent_constant`, `.gyro_noise`, `.rate_hz`), any of these on a simulation with the
+//! turn-on biases alone (`noise_free.PARAM`) or on the experiment's earlier settings, the data
+//! sheet's full error model at 200 Hz and `pednav process`'s filter (`datasheet.PARAM`), or
+//! `none` for the experiment's own settings. `CASES` is a
 //! comma list of `s1`…`s5` (schemes at 6 °/s) and `r0.6`, `r1`, `r6` (scheme 1 at that
 //! rate); default all schemes. Each line: the median TTC over the seeds to 0.1 and 0.01 °/s
 //! (and the range over the seeds), then the first time the filter's own 1σ of the z bias is
 //! below 0.033, 0.01 and 0.0033 °/s on seed 1 (at rest the covariance hardly depends on the
 //! seed: a noise-free measure of how fast the filter gains information), and the largest
 //! final 1σ over the seeds. With `NEES=1` set, also the RMS over the seeds of the estimate's
-//! error and of its 1σ at fixed times, for the first value (is the filter consistent?).
+//! error and of its 1σ at fixed times, for the first value (is the filter consistent?); with
+//! `PER_SEED=1`, each case's TTCs to 0.1 and 0.01 °/s seed by seed.
 //! `docs/paper-reproduction.md` reports the sweep.
 
 use nav::experiment::convergence::{self, Convergence, median_ttc};
@@ -41,6 +45,22 @@ fn case(name: &str) -> Rotation {
 }
 
 fn set(param: &str, v: f64, cfg: &mut nav::config::Config, sim: &mut nav::sim::SimConfig) {
+    // `datasheet.PARAM`: PARAM on the experiment's settings before it was made consistent (the
+    // data sheet's sensor with its bias walks and scale factors at 200 Hz, `pednav process`'s
+    // filter), on which the study of docs/paper-reproduction.md was run.
+    if let Some(inner) = param.strip_prefix("datasheet.") {
+        sim.errors = nav::sim::ImuErrorModel {
+            gyro_bias: sim.errors.gyro_bias,
+            ..nav::sim::ImuErrorModel::default()
+        };
+        sim.rate_hz = 200.0;
+        cfg.filter = nav::config::FilterConfig {
+            gyro_bias_init: cfg.filter.gyro_bias_init,
+            gyro_bias_calibrated: cfg.filter.gyro_bias_calibrated,
+            ..nav::config::FilterConfig::default()
+        };
+        return set(inner, v, cfg, sim);
+    }
     // `noise_free.PARAM`: PARAM on a simulation without noise, bias walks or scale factors,
     // the deterministic transient alone.
     if let Some(inner) = param.strip_prefix("noise_free.") {
@@ -134,6 +154,12 @@ fn set(param: &str, v: f64, cfg: &mut nav::config::Config, sim: &mut nav::sim::S
         // instead of the experiment's fixed one (the value is ignored).
         "sim.drawn_gyro_bias" => e.gyro_bias = None,
         "max_alignment_s" => cfg.max_alignment_s = v,
+        "sim.rate_hz" => sim.rate_hz = v,
+        // `consistent_constant.gyro_noise` 0.06 °/√s at the sample rate the value [Hz].
+        "consistent_constant.rate_hz" => {
+            set("consistent_constant.gyro_noise", 0.06, cfg, sim);
+            sim.rate_hz = v;
+        }
         "tilt_prior" => f.tilt_prior = v * DEG,
         "sim.accel_noise_density" => e.accel_noise_density *= v,
         "sim.gyro_noise_density" => e.gyro_noise_density *= v,
@@ -180,7 +206,7 @@ fn main() {
     let runs: Vec<Convergence> = parallel(&jobs, |&(v, c, seed)| {
         let rotation = case(&cases[c]);
         let mut sim = convergence::simulation(&setup, rotation, seed);
-        let mut cfg = convergence::filter(rotation);
+        let mut cfg = convergence::filter(&setup, rotation);
         set(&param, values[v], &mut cfg, &mut sim);
         convergence::run_with(&setup, &sim, cfg).expect("run")
     });
@@ -210,6 +236,22 @@ fn main() {
                 );
             }
             println!("{line}");
+        }
+    }
+    // `PER_SEED=1`: each case's TTCs to 0.1 and 0.01 °/s seed by seed (-1 for never), so that the
+    // medians of disjoint blocks of seeds can be compared (is an ordering robust to the seeds?).
+    if std::env::var_os("PER_SEED").is_some() {
+        for (v, value) in values.iter().enumerate() {
+            for (c, name) in cases.iter().enumerate() {
+                for (k, tol) in ["0.1", "0.01"].iter().enumerate() {
+                    let ttcs: Vec<String> = done
+                        .iter()
+                        .filter(|(i, _)| jobs[*i].0 == v && jobs[*i].1 == c)
+                        .map(|(_, r)| r.ttc_s[k].map_or("-1".into(), |t| format!("{t:.1}")))
+                        .collect();
+                    println!("per-seed{tol} {value} {name} {}", ttcs.join(","));
+                }
+            }
         }
     }
     println!(

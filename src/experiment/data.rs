@@ -14,6 +14,10 @@ pub struct ConvergenceSetupOut {
     pub duration_s: f64,
     pub seeds: u32,
     pub gyro_bias_deg_s: [f64; 3],
+    /// The gyro white noise of the simulated sensor and the filter alike [°/√s].
+    pub gyro_noise_deg_rt_s: f64,
+    /// The accelerometer white noise, likewise [m/s/√s].
+    pub accel_noise_m_s_rt_s: f64,
     pub tolerances_deg_s: [f64; 2],
     pub min_hold_s: f64,
     pub gyro_bias_start: &'static str,
@@ -59,11 +63,14 @@ fn deg3(v: [f64; 3]) -> [f64; 3] {
 }
 
 fn convergence_setup(s: &convergence::Setup) -> ConvergenceSetupOut {
-    let f = convergence::filter(Rotation::None);
+    let f = convergence::filter(s, Rotation::None);
     ConvergenceSetupOut {
         duration_s: s.duration_s,
         seeds: s.seeds,
         gyro_bias_deg_s: deg3(s.gyro_bias_rad_s),
+        // Degrees from radians from degrees: round off the last bits, as `rate_deg_s`.
+        gyro_noise_deg_rt_s: (f.filter.gyro_noise.to_degrees() * 1e9).round() / 1e9,
+        accel_noise_m_s_rt_s: f.filter.accel_noise,
         tolerances_deg_s: TOLERANCES_RAD_S.map(f64::to_degrees),
         min_hold_s: MIN_HOLD_S,
         gyro_bias_start: "zero",

@@ -120,9 +120,17 @@ fn convergence_setup(r: &ExperimentRuns) -> Result<convergence::Setup> {
     if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
         anyhow::bail!("--duration-s must be a positive number of seconds");
     }
+    // Above about 0.07 °/√s the aligner starts to take the noise for motion (no standstill).
+    if !(r.gyro_noise_deg_rt_s.is_finite()
+        && r.gyro_noise_deg_rt_s > 0.0
+        && r.gyro_noise_deg_rt_s <= 0.07)
+    {
+        anyhow::bail!("--gyro-noise-deg-rt-s must be above 0 and at most 0.07 °/√s");
+    }
     Ok(convergence::Setup {
         seeds: r.seeds,
         duration_s: r.duration_s,
+        gyro_noise_rad_rt_s: r.gyro_noise_deg_rt_s.to_radians(),
         ..convergence::Setup::default()
     })
 }

@@ -6,6 +6,12 @@
 //! filter is told the scheme (the paper's simulation knew it) and starts its gyro bias
 //! estimate at zero with the GX3-25's ±0.2 °/s (§3.1) as its 1σ: the z bias is unknown to it,
 //! as the figures' estimates, which start far from the true bias, show.
+//!
+//! The simulation is consistent: the simulated sensor is exactly the filter's model (white
+//! noise and constant turn-on biases, "the true simulated bias" of §3.2) and the filter is told
+//! its figures, so that the estimate's error follows the filter's 1σ and a TTC measures the
+//! information the rotation gives. The gyro white noise, which sets the time scale, is the one
+//! figure fitted to the paper: see [`Setup::gyro_noise_rad_rt_s`].
 
 use super::{DEG, TruthSink, at_site, run};
 use crate::config::{Config, GyroBiasInit};
@@ -13,6 +19,12 @@ use crate::error::Error;
 use crate::pipeline::Estimate;
 use crate::rotation::Rotation;
 use crate::sim::{ImuErrorModel, SimConfig, SimSample};
+
+/// The filter's bias random walks in the stationary runs [m/s²/√s, rad/s/√s]: the simulated
+/// biases are constant, so the filter's walks are a floor that keeps its covariance from
+/// collapsing, far below the sensor's in-run stability (`ImuErrorModel::default`).
+pub const ACCEL_BIAS_WALK: f64 = 1e-6;
+pub const GYRO_BIAS_WALK: f64 = 1e-6 * DEG;
 
 /// The two tolerances the paper reports TTCs for: 0.1 °/s for the rates (§3.2) and 0.01 °/s
 /// for the schemes (§3.3). Both are reported for every case.
@@ -39,9 +51,22 @@ pub struct Setup {
     pub duration_s: f64,
     /// Runs per case, seeds 1 to `seeds`: the same unit (the biases below) with different
     /// noise. One run's TTC is the last time a noisy estimate left a narrow band, and at
-    /// 0.01 °/s it varies tenfold from seed to seed (11–109 s at 6 °/s): one run cannot order
-    /// cases closer than that, so each case reports the median over the seeds, and each seed.
+    /// 0.01 °/s it varies thirtyfold from seed to seed (16–500 s, scheme 1): one run cannot
+    /// order cases closer than that, so each case reports the median over the seeds, and each
+    /// seed. Over 16 seeds the median of scheme 4 was not the slowest of schemes 1–4 in one
+    /// of eight disjoint blocks of seeds 1–128; over 32 seeds it was in all four
+    /// (docs/paper-reproduction.md).
     pub seeds: u32,
+    /// The gyro white noise [rad/s/√Hz], of the simulated sensor and the filter alike. It sets
+    /// how long convergence takes, and the paper publishes neither. 0.06 °/√s makes schemes
+    /// 1–3 converge to 0.01 °/s in about the paper's 100 s (§3.3). The data sheet's 0.03 °/√s
+    /// makes them converge in about 20 s, inside scheme 4's first two 90° sweeps, where
+    /// whether scheme 4 comes out slower depends on the sample rate (docs/paper-reproduction.md).
+    pub gyro_noise_rad_rt_s: f64,
+    /// Sample rate [Hz]. At rest the information about the biases is set by the noise
+    /// densities, not the rate: the 1σ curves at 100 and 200 Hz agree to the second, the
+    /// TTCs at 0.06 °/√s within the seeds' spread, and the runs take half the time.
+    pub rate_hz: f64,
     /// The true turn-on gyro bias [rad/s]. The z bias is inside the GX3-25's ±0.2 °/s (§3.1)
     /// and outside the 0.1 °/s tolerance, so that a start at zero has to converge to meet
     /// even the loose one; the x and y biases make the filter separate three unknowns.
@@ -54,7 +79,9 @@ impl Default for Setup {
     fn default() -> Self {
         Self {
             duration_s: 1800.0,
-            seeds: 8,
+            seeds: 32,
+            gyro_noise_rad_rt_s: 0.06 * DEG,
+            rate_hz: 100.0,
             gyro_bias_rad_s: [0.1 * DEG, -0.1 * DEG, 0.15 * DEG],
             series_step_s: 1.0,
         }
@@ -108,6 +135,21 @@ pub fn scheme_cases() -> Vec<(u8, Rotation)> {
         .collect()
 }
 
+/// The simulated sensor of the stationary runs: the GX3-25's turn-on biases (the setup's gyro
+/// bias, accelerometer biases drawn per seed) and accelerometer noise, the setup's gyro noise,
+/// and nothing the filter does not model: no bias walk, no scale-factor error.
+pub fn sensor(setup: &Setup) -> ImuErrorModel {
+    ImuErrorModel {
+        gyro_bias: Some(setup.gyro_bias_rad_s),
+        gyro_noise_density: setup.gyro_noise_rad_rt_s,
+        accel_bias_random_walk: 0.0,
+        gyro_bias_random_walk: 0.0,
+        accel_scale_factor_sigma: 0.0,
+        gyro_scale_factor_sigma: 0.0,
+        ..ImuErrorModel::default()
+    }
+}
+
 /// The simulated recording of one case.
 pub fn simulation(setup: &Setup, rotation: Rotation, seed: u64) -> SimConfig {
     SimConfig {
@@ -116,22 +158,26 @@ pub fn simulation(setup: &Setup, rotation: Rotation, seed: u64) -> SimConfig {
         initial_standstill_s: setup.duration_s,
         final_standstill_s: 0.0,
         rotation,
-        errors: ImuErrorModel {
-            gyro_bias: Some(setup.gyro_bias_rad_s),
-            ..ImuErrorModel::default()
-        },
+        rate_hz: setup.rate_hz,
+        errors: sensor(setup),
         ..SimConfig::default()
     }
 }
 
-/// The filter of one case: told the scheme, its gyro bias started at zero with the sensor's
-/// specification as the spread, forward filter only (the figures show a filter's estimate).
-pub fn filter(rotation: Rotation) -> Config {
+/// The filter of one case: told the scheme and the [`sensor`]'s noise, its bias walks the
+/// floor above, its gyro bias started at zero with the sensor's specification as the spread,
+/// forward filter only (the figures show a filter's estimate).
+pub fn filter(setup: &Setup, rotation: Rotation) -> Config {
     let mut cfg = Config {
         rotation,
         smoothing: false,
         ..Config::default()
     };
+    let sensor = sensor(setup);
+    cfg.filter.accel_noise = sensor.accel_noise_density;
+    cfg.filter.gyro_noise = sensor.gyro_noise_density;
+    cfg.filter.accel_bias_walk = ACCEL_BIAS_WALK;
+    cfg.filter.gyro_bias_walk = GYRO_BIAS_WALK;
     cfg.filter.gyro_bias_init = GyroBiasInit::Zero;
     cfg.filter.gyro_bias_calibrated = 0.2 * DEG;
     cfg
@@ -189,7 +235,11 @@ fn ttc(last_out: Option<f64>, end: f64) -> Option<f64> {
 
 /// Runs one stationary case with one seed.
 pub fn run_case(setup: &Setup, rotation: Rotation, seed: u64) -> Result<Convergence, Error> {
-    run_with(setup, &simulation(setup, rotation, seed), filter(rotation))
+    run_with(
+        setup,
+        &simulation(setup, rotation, seed),
+        filter(setup, rotation),
+    )
 }
 
 /// Runs one stationary recording through the filter `cfg` (told the site by [`at_site`]):

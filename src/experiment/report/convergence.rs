@@ -13,16 +13,20 @@ const PAPER_SCHEME_TTC_0_01: [(u8, f64); 5] =
 
 fn setup_text(out: &ConvergenceSetupOut) -> String {
     format!(
-        "A stationary IMU (the 3DM-GX3-25 error model, true gyro bias [{:.2}, {:.2}, {:.2}] °/s) \
-         on a platform turning from the first sample, {:.0} s at {:.0} Hz, corrected by \
-         zero-velocity updates alone; the filter knows the scheme and starts its gyro bias at \
-         {} with 1σ = {:.1} °/s. TTC: from the first sample until the z-bias estimate is within \
-         the tolerance of the true (wandering) bias and stays there to the end, held at least \
-         {:.0} s. Each case is run with seeds 1–{} (the same biases, different noise); the table \
-         gives the median and each seed.\n\n",
+        "A stationary IMU (the 3DM-GX3-25's turn-on biases, true gyro bias [{:.2}, {:.2}, {:.2}] \
+         °/s, held constant; white noise {} °/√s on the gyros and {:.1e} m/s/√s on the \
+         accelerometers, no bias walk or scale factor: the filter's own model, and the filter \
+         is told it) on a platform turning from the first sample, {:.0} s at {:.0} Hz, \
+         corrected by zero-velocity updates alone; the filter knows the scheme and starts its \
+         gyro bias at {} with 1σ = {:.1} °/s. TTC: from the first sample until the z-bias \
+         estimate is within the tolerance of the true bias and stays there to the end, held at \
+         least {:.0} s. Each case is run with seeds 1–{} (the same biases, different noise); \
+         the table gives the median and each seed.\n\n",
         out.gyro_bias_deg_s[0],
         out.gyro_bias_deg_s[1],
         out.gyro_bias_deg_s[2],
+        out.gyro_noise_deg_rt_s,
+        out.accel_noise_m_s_rt_s,
         out.duration_s,
         out.sample_rate_hz,
         out.gyro_bias_start,
@@ -37,8 +41,9 @@ pub fn rates_markdown(out: &RatesOut) -> String {
         String::from("# Rotation rate and the z-gyro bias at rest (paper §3.2, Fig. 4)\n\n");
     let _ = write!(
         md,
-        "Made by `pednav experiment rates --seeds {} --duration-s {} --out DIR`.\n\n",
-        out.setup.seeds, out.setup.duration_s
+        "Made by `pednav experiment rates --seeds {} --duration-s {} --gyro-noise-deg-rt-s {} \
+         --out DIR`.\n\n",
+        out.setup.seeds, out.setup.duration_s, out.setup.gyro_noise_deg_rt_s
     );
     md += &setup_text(&out.setup);
     md += "| rate [°/s] | TTC 0.1 °/s, ours [s] | paper [s] | TTC 0.01 °/s, ours [s] | per seed, 0.1 °/s | per seed, 0.01 °/s | 1σ below 0.1 / 0.01 °/s [s] | max final 1σ [°/s] |\n";
@@ -89,8 +94,9 @@ pub fn schemes_markdown(out: &SchemesOut) -> String {
         String::from("# Rotation scheme and the z-gyro bias at rest (paper §3.3, Fig. 5)\n\n");
     let _ = write!(
         md,
-        "Made by `pednav experiment schemes --seeds {} --duration-s {} --out DIR`.\n\n",
-        out.setup.seeds, out.setup.duration_s
+        "Made by `pednav experiment schemes --seeds {} --duration-s {} --gyro-noise-deg-rt-s {} \
+         --out DIR`.\n\n",
+        out.setup.seeds, out.setup.duration_s, out.setup.gyro_noise_deg_rt_s
     );
     md += &setup_text(&out.setup);
     md += "| scheme | rotation | TTC 0.01 °/s, ours [s] | paper [s] | TTC 0.1 °/s, ours [s] | per seed, 0.01 °/s | per seed, 0.1 °/s | 1σ below 0.01 °/s [s] | max final 1σ [°/s] |\n";
