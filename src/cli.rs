@@ -450,7 +450,7 @@ pub struct ExperimentRuns {
     pub duration_s: f64,
     /// Gyro white noise of the simulated sensor and the filter alike [°/√s]; it sets how long
     /// convergence takes (the default is fitted to the paper's ≈ 100 s for schemes 1–3; the
-    /// GX3-25's data sheet gives 0.03).
+    /// GX3-25's data sheet gives 0.03; from about 0.5 the aligner takes the noise for motion).
     #[arg(long, default_value_t = 0.06)]
     pub gyro_noise_deg_rt_s: f64,
     #[command(flatten)]

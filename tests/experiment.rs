@@ -247,10 +247,11 @@ fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
     for (flag, value) in [
         ("--duration-s", "0"),
         ("--gyro-noise-deg-rt-s", "0"),
-        ("--gyro-noise-deg-rt-s", "0.08"),
+        ("--gyro-noise-deg-rt-s", "-0.01"),
         ("--gyro-noise-deg-rt-s", "NaN"),
     ] {
-        let out = pednav(&["experiment", "rates", flag, value]);
+        // `--flag=value`, so that a negative value is not read as a flag.
+        let out = pednav(&["experiment", "rates", &format!("{flag}={value}")]);
         assert!(!out.status.success(), "{flag} {value}");
         assert!(
             String::from_utf8_lossy(&out.stderr).contains(flag),
@@ -271,6 +272,23 @@ fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
     ]));
     assert_eq!(num(&rates["setup"], "gyro_noise_deg_rt_s"), 0.03, "{rates}");
     assert_eq!(num(&rates["setup"], "sample_rate_hz"), 100.0, "{rates}");
+    // So much noise that the aligner finds no standstill: the run and the reason are named.
+    let out = pednav(&[
+        "experiment",
+        "rates",
+        "--seeds",
+        "1",
+        "--duration-s",
+        "60",
+        "--gyro-noise-deg-rt-s",
+        "0.5",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("seed 1") && err.contains("standstill"),
+        "{err}"
+    );
 }
 
 /// The experiment runs walks in-process; `pednav simulate` then `pednav process` on the same

@@ -29,10 +29,37 @@ fn convergence_runs(
         convergence::run_case(setup, rotations[c], seed)
     });
     let mut by_case: Vec<Vec<convergence::Convergence>> = vec![Vec::new(); rotations.len()];
-    for (&(c, _), run) in jobs.iter().zip(runs) {
-        by_case[c].push(run.context("a stationary run failed")?);
+    for (&(c, seed), run) in jobs.iter().zip(runs) {
+        // Too much gyro noise (about 0.5 °/√s at 100 Hz) makes the aligner take it for motion.
+        let run = run.with_context(|| {
+            format!(
+                "the stationary run of {} with seed {seed} failed",
+                describe(&rotations[c])
+            )
+        })?;
+        by_case[c].push(run);
     }
     Ok(by_case)
+}
+
+/// A stationary case in words, for an error message.
+fn describe(rotation: &nav::Rotation) -> String {
+    // Degrees from radians from degrees: round off the last bits (6.000000000000001).
+    let deg = |rad: f64| (rad.to_degrees() * 1e6).round() / 1e6;
+    match *rotation {
+        nav::Rotation::Continuous { rate_rad_s } => {
+            format!("continuous rotation at {} °/s", deg(rate_rad_s))
+        }
+        nav::Rotation::BackAndForth {
+            rate_rad_s,
+            span_rad,
+        } => format!(
+            "{}° back and forth at {} °/s",
+            deg(span_rad),
+            deg(rate_rad_s)
+        ),
+        nav::Rotation::None | nav::Rotation::Auto => "a fixed IMU".into(),
+    }
 }
 
 /// Fig. 4: scheme 1 at 0.6, 1 and 6 °/s.
@@ -120,12 +147,8 @@ fn convergence_setup(r: &ExperimentRuns) -> Result<convergence::Setup> {
     if !(r.duration_s.is_finite() && r.duration_s > 0.0) {
         anyhow::bail!("--duration-s must be a positive number of seconds");
     }
-    // Above about 0.07 °/√s the aligner starts to take the noise for motion (no standstill).
-    if !(r.gyro_noise_deg_rt_s.is_finite()
-        && r.gyro_noise_deg_rt_s > 0.0
-        && r.gyro_noise_deg_rt_s <= 0.07)
-    {
-        anyhow::bail!("--gyro-noise-deg-rt-s must be above 0 and at most 0.07 °/√s");
+    if !(r.gyro_noise_deg_rt_s.is_finite() && r.gyro_noise_deg_rt_s > 0.0) {
+        anyhow::bail!("--gyro-noise-deg-rt-s must be a positive number of °/√s");
     }
     Ok(convergence::Setup {
         seeds: r.seeds,
