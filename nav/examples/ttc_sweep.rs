@@ -12,7 +12,7 @@
 //! multiplied by the value (`sim.accel_noise_density`, …, `sim.random` for all the random
 //! errors at once), a true bias axis (`sim.gyro_bias_z`), the filter told the simulated
 //! sensor's own figures (`matched`), the sensor made exactly the filter's model
-//! (`consistent_constant`, `.gyro_noise`, `.rate_hz`), any of these on a simulation with the
+//! (`consistent_constant`, `.gyro_noise`), the sample rate (`sim.rate_hz`), any of these on a simulation with the
 //! turn-on biases alone (`noise_free.PARAM`) or on the experiment's earlier settings, the data
 //! sheet's full error model at 200 Hz and `pednav process`'s filter (`datasheet.PARAM`), or
 //! `none` for the experiment's own settings. `CASES` is a
@@ -155,11 +155,6 @@ fn set(param: &str, v: f64, cfg: &mut nav::config::Config, sim: &mut nav::sim::S
         "sim.drawn_gyro_bias" => e.gyro_bias = None,
         "max_alignment_s" => cfg.max_alignment_s = v,
         "sim.rate_hz" => sim.rate_hz = v,
-        // `consistent_constant.gyro_noise` 0.06 °/√s at the sample rate the value [Hz].
-        "consistent_constant.rate_hz" => {
-            set("consistent_constant.gyro_noise", 0.06, cfg, sim);
-            sim.rate_hz = v;
-        }
         "tilt_prior" => f.tilt_prior = v * DEG,
         "sim.accel_noise_density" => e.accel_noise_density *= v,
         "sim.gyro_noise_density" => e.gyro_noise_density *= v,

@@ -77,8 +77,25 @@ fn the_rate_ordering_check_fails_when_the_order_breaks() {
     assert_faster_rates_converge_sooner("broken", [Some(20.0), Some(10.0), Some(30.0)]);
 }
 
+/// What holds of the rates to 0.01 °/s: 0.6 °/s is the slowest (6 and 1 °/s tie within the
+/// seeds' spread, docs/paper-reproduction.md). `ttc` is for 6, 1 and 0.6 °/s.
+fn assert_slowest_rate_converges_last(ttc: [Option<f64>; 3]) {
+    let [fast, mid, slow] = ttc.map(time);
+    assert!(
+        fast < slow && mid < slow,
+        "0.01 °/s: TTC(0.6 °/s) {slow} s not after TTC(6 °/s) {fast} s and TTC(1 °/s) {mid} s"
+    );
+}
+
+#[test]
+#[should_panic(expected = "not after")]
+fn the_slowest_rate_check_fails_when_0_6_is_not_last() {
+    assert_slowest_rate_converges_last([Some(120.0), Some(160.0), Some(150.0)]);
+}
+
 /// §3.2, Fig. 4: the faster the platform turns, the sooner the z bias converges to 0.1 °/s
-/// (the paper's tolerance for the rates), on the medians of the experiment's seeds.
+/// (the paper's tolerance for the rates), on the medians of the experiment's seeds; to
+/// 0.01 °/s the slowest rate is the last.
 #[test]
 fn faster_rotation_converges_sooner() {
     let setup = experiment();
@@ -88,6 +105,7 @@ fn faster_rotation_converges_sooner() {
     assert_eq!(runs[0].len(), setup.seeds as usize);
     let med = [0, 1, 2].map(|c| medians(&runs[c])[0]);
     assert_faster_rates_converge_sooner("0.1 °/s, median", med);
+    assert_slowest_rate_converges_last([0, 1, 2].map(|c| medians(&runs[c])[1]));
 }
 
 /// Fig. 5's other orderings: schemes 1, 2 and 3 close to each other, and the 45°
