@@ -2,7 +2,7 @@
 //! failures wait their backoff and give up at the limit; a job handed back at shutdown keeps
 //! its attempt.
 
-mod common;
+use crate::common;
 
 use common::{Server, short_walk};
 use pednav::store::{ApiKey, Created, NewSession, RetryPolicy, SessionRow, Store};

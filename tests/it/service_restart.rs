@@ -2,7 +2,7 @@
 //! database: every upload answered 202 is still there, the killed job runs again once its
 //! lease has passed, and every session ends `done` with the CLI's metrics.
 
-mod common;
+use crate::common;
 
 use common::{BIN, JOB_DEADLINE, cli_json, keys_create};
 use pednav::store::Store;

@@ -1,6 +1,6 @@
 //! Each bad input gets its status code and a problem+json detail a user can act on.
 
-mod common;
+use crate::common;
 
 use common::{Server, problem, short_walk};
 use reqwest::StatusCode;

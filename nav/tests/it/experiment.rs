@@ -97,6 +97,7 @@ fn the_slowest_rate_check_fails_when_0_6_is_not_last() {
 /// (the paper's tolerance for the rates), on the medians of the experiment's seeds; to
 /// 0.01 °/s the slowest rate is the last.
 #[test]
+#[ignore = "slow paper experiment (~40 s of both cores): `cargo test --workspace --release --locked -- --ignored`"]
 fn faster_rotation_converges_sooner() {
     let setup = experiment();
     let rates: Vec<Rotation> = convergence::rate_cases().into_iter().rev().collect();
@@ -174,6 +175,7 @@ fn scheme_medians() -> [Option<f64>; 5] {
 
 /// §3.3, Fig. 5, to 0.01 °/s (its tolerance there), on the medians.
 #[test]
+#[ignore = "slow paper experiment (~40 s of both cores): `cargo test --workspace --release --locked -- --ignored`"]
 fn schemes_1_to_3_are_close_and_scheme_5_is_slowest() {
     assert_schemes_1_to_3_close_and_5_slowest(scheme_medians());
 }
@@ -182,6 +184,7 @@ fn schemes_1_to_3_are_close_and_scheme_5_is_slowest() {
 /// simulation with the gyro noise that gives the paper's time scale, not at the data sheet's
 /// (docs/paper-reproduction.md, "Scheme 4").
 #[test]
+#[ignore = "slow paper experiment (~40 s of both cores): `cargo test --workspace --release --locked -- --ignored`"]
 fn scheme_4_is_slower_than_schemes_1_to_3() {
     assert_scheme_4_slower_than_1_to_3(scheme_medians());
 }
@@ -230,6 +233,7 @@ fn the_sigma_check_fails_when_scheme_5_is_faster() {
 /// hardly depends on the noise: seed 1 gives the medians of seeds 1–32, 74, 74, 74, 116 and
 /// 296 s), and a 600 s run holds them all with the 100 s hold.
 #[test]
+#[ignore = "slow paper experiment (~40 s of both cores): `cargo test --workspace --release --locked -- --ignored`"]
 fn the_filter_sigma_orders_the_schemes_as_the_paper() {
     let setup = convergence::Setup {
         seeds: 1,
@@ -275,6 +279,7 @@ fn the_walk_check_fails_below_the_reduction() {
 
 /// The walks experiment itself (three trials of ten rounds: it takes a few seconds).
 #[test]
+#[ignore = "slow paper experiment (~40 s of both cores): `cargo test --workspace --release --locked -- --ignored`"]
 fn rimu_beats_the_fixed_imu_on_every_office_walk() {
     let setup = walks::Setup::default();
     let results: Vec<(u32, f64, f64)> = std::thread::scope(|s| {

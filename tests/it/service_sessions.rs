@@ -1,7 +1,7 @@
 //! Uploads through the real server: the metrics equal the CLI's, the trajectory and its
 //! GeoJSON, one owner's sessions hidden from another, bad walks named by their line.
 
-mod common;
+use crate::common;
 
 use common::{SHORT_WALK, Server, cli_json, problem, short_walk};
 use reqwest::StatusCode;

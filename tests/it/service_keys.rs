@@ -1,6 +1,6 @@
 //! `pednav keys create|list|revoke`, and what the server makes of the keys.
 
-mod common;
+use crate::common;
 
 use common::{BIN, Server, keys_create, problem};
 use reqwest::StatusCode;

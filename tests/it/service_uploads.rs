@@ -2,7 +2,7 @@
 //! with an `Idempotency-Key`, reprocessing with new settings, the time-range filter, and
 //! `/metrics`. All through the real server on a real port with a real HTTP client.
 
-mod common;
+use crate::common;
 
 use common::{SHORT_WALK, Server, accepted, cli_json, problem, short_walk};
 use reqwest::StatusCode;

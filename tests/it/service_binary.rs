@@ -2,7 +2,7 @@
 
 #![cfg(unix)]
 
-mod common;
+use crate::common;
 
 use common::BIN;
 use std::io::{BufRead, BufReader};

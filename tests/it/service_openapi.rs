@@ -11,7 +11,7 @@ use pednav::api::route_table;
 use pednav::cli::WalkSettings;
 use std::collections::BTreeSet;
 
-const SPEC: &str = include_str!("../openapi.yaml");
+const SPEC: &str = include_str!("../../openapi.yaml");
 const METHODS: [&str; 8] = [
     "get", "put", "post", "delete", "options", "head", "patch", "trace",
 ];

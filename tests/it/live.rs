@@ -3,7 +3,7 @@
 //! connection resumes losing and repeating nothing, another owner is refused, and each kind of
 //! bad message gets its error.
 
-mod common;
+use crate::common;
 
 use common::{BIN, SHORT_WALK, Server, problem};
 use futures_util::{SinkExt, StreamExt};

@@ -1,0 +1,18 @@
+//! The integration tests, in one binary: one link instead of one per file (the test build
+//! is most of a fresh clone's test time on two cores).
+
+mod cli;
+mod common;
+mod experiment;
+mod ingest_props;
+mod ingest_real;
+mod live;
+mod real_walks;
+mod service_bad_input;
+mod service_binary;
+mod service_keys;
+mod service_openapi;
+mod service_queue;
+mod service_restart;
+mod service_sessions;
+mod service_uploads;
