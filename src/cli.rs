@@ -37,6 +37,40 @@ pub enum Command {
     /// Stream a recorded walk to the service's live endpoint as a device would, and print the
     /// positions it sends back.
     Replay(ReplayArgs),
+    /// Run walks whose truth is known (closed loops, reference tracks, ground control points)
+    /// and score them: a table per walk and a summary per data source.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = crate::evaluate::METRICS_HELP)]
+pub struct EvaluateArgs {
+    /// Walk files, source directories, or a directory of sources such as ../shared/data; each
+    /// walk's truth is found by the layout described below.
+    pub paths: Vec<PathBuf>,
+    /// A walk that is a closed loop (repeatable).
+    #[arg(long = "loop", value_name = "FILE")]
+    pub loops: Vec<PathBuf>,
+    /// A walk and its reference track (repeatable): REF is a `t,north,east[,down]` CSV or a
+    /// file with `t_s, gt_x_m, gt_y_m` columns, which may be FILE itself.
+    #[arg(long, value_name = "FILE=REF", value_parser = parse_pair)]
+    pub reference: Vec<(PathBuf, PathBuf)>,
+    /// A walk and its ground control points, `stride,x_m,y_m` (repeatable).
+    #[arg(long, value_name = "FILE=GCP", value_parser = parse_pair)]
+    pub gcp: Vec<(PathBuf, PathBuf)>,
+    #[command(flatten)]
+    pub settings: WalkSettings,
+    /// Print one JSON object (`walks`, `sources`, `skipped`) on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `FILE=TRUTH`, split at the first `=`.
+fn parse_pair(s: &str) -> Result<(PathBuf, PathBuf), String> {
+    match s.split_once('=') {
+        Some((a, b)) if !a.is_empty() && !b.is_empty() => Ok((a.into(), b.into())),
+        _ => Err(format!("expected FILE=TRUTH, got {s:?}")),
+    }
 }
 
 #[derive(Debug, Args)]

@@ -4,7 +4,9 @@
 use anyhow::Context;
 use clap::Parser;
 use nav::pipeline::{Estimate, Sink};
-use pednav::cli::{Cli, Command, KeysAction, KeysArgs, ProcessArgs, ServeArgs, SimulateArgs};
+use pednav::cli::{
+    Cli, Command, EvaluateArgs, KeysAction, KeysArgs, ProcessArgs, ServeArgs, SimulateArgs,
+};
 use pednav::ingest::{SampleReader, read_reference};
 use pednav::output::{FullOutput, TrajectoryCsv};
 use pednav::process::{self, ProcessError, Summary};
@@ -27,6 +29,7 @@ fn main() -> ExitCode {
         Command::Serve(args) => run_serve(&args).map_err(Failure::Other),
         Command::Keys(args) => run_keys(&args),
         Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
+        Command::Evaluate(args) => run_evaluate(&args),
         Command::Replay(args) => runtime()
             .and_then(|rt| rt.block_on(pednav::replay::run(&args)))
             .map_err(Failure::Other),
@@ -178,6 +181,32 @@ fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
     }
     print_summary(&args.file, &summary, args.json).map_err(|e| Failure::Other(e.into()))?;
     Ok(())
+}
+
+fn run_evaluate(args: &EvaluateArgs) -> Result<(), Failure> {
+    use pednav::evaluate::{self, discover, report};
+    let settings = args.settings.to_settings(true);
+    settings
+        .nav
+        .validate()
+        .map_err(|e| Failure::Bad(BadInput(e.to_string())))?;
+    let found = discover::from_args(&args.paths, &args.loops, &args.reference, &args.gcp)
+        .map_err(|e| Failure::Bad(BadInput(e)))?;
+    let walks = evaluate::evaluate_all(&found.walks, &settings);
+    let evaluation = report::Evaluation {
+        sources: report::summarise(&walks),
+        walks,
+        skipped: found.skipped,
+    };
+    let mut out = io::stdout().lock();
+    let written = if args.json {
+        serde_json::to_writer(&mut out, &evaluation)
+            .map_err(io::Error::from)
+            .and_then(|()| writeln!(out))
+    } else {
+        report::print_table(&mut out, &evaluation)
+    };
+    written.map_err(|e| Failure::Other(e.into()))
 }
 
 fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {

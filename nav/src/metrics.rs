@@ -108,6 +108,23 @@ pub struct ReferenceMetrics {
     pub heading_fit_deg: f64,
 }
 
+/// The rotation angle θ [rad] that best maps each estimate `e` onto its reference `r` in least
+/// squares, both given relative to the point rotated about (the start):
+/// θ = atan2(Σ e×r, Σ e·r). The heading fit of [`ReferenceComparison`] and of `pednav
+/// evaluate`'s control points; 0 when the pairs carry no direction.
+pub fn fit_rotation(pairs: impl IntoIterator<Item = (Vector2<f64>, Vector2<f64>)>) -> f64 {
+    let (mut cross, mut dot) = (0.0, 0.0);
+    for (e, r) in pairs {
+        cross += e.x * r.y - e.y * r.x;
+        dot += e.dot(&r);
+    }
+    if cross == 0.0 && dot == 0.0 {
+        0.0
+    } else {
+        cross.atan2(dot)
+    }
+}
+
 /// Compares the estimate with a reference track at the reference's times (the estimate is
 /// interpolated linearly between samples). Memory grows with the reference, not the walk.
 #[derive(Debug, Clone)]
@@ -140,20 +157,8 @@ impl ReferenceComparison {
             return None;
         }
         let origin = self.origin.unwrap_or_default();
-        // Least-squares rotation about the start: θ = atan2(Σ e×r, Σ e·r), with e and r taken
-        // relative to the start point.
         let angle = if fit_heading {
-            let (mut cross, mut dot) = (0.0, 0.0);
-            for (e, r) in &self.pairs {
-                let (e, r) = (e - origin, r - origin);
-                cross += e.x * r.y - e.y * r.x;
-                dot += e.dot(&r);
-            }
-            if cross == 0.0 && dot == 0.0 {
-                0.0
-            } else {
-                cross.atan2(dot)
-            }
+            fit_rotation(self.pairs.iter().map(|(e, r)| (e - origin, r - origin)))
         } else {
             0.0
         };

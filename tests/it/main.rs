@@ -3,6 +3,7 @@
 
 mod cli;
 mod common;
+mod evaluate;
 mod experiment;
 mod ingest_props;
 mod ingest_real;
