@@ -432,7 +432,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -484,7 +484,7 @@ components:
         process --fit-heading`; it needs the `reference` part). `null` is "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
         rotation: { enum: [none, auto, continuous, back-and-forth, null] }

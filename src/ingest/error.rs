@@ -71,6 +71,8 @@ impl IngestError {
 pub const ACCEPTED_LAYOUTS: &str = "canonical CSV with header `t,ax,ay,az,gx,gy,gz` (s, m/s², rad/s); \
      x-io export with header `Time (s),Gyroscope X (deg/s),…,Accelerometer Z (g)`; \
      PyShoe CSV with header `t_s,ax_mps2,…,gz_radps[,…]`; \
+     MicroStrain SensorConnect CSV export with header `Time,NODE:scaledAccelX,…,NODE:scaledGyroZ` \
+     or `…:estCompensatedAccelX,…,:estAngularRateZ` (optionally after a `DATA_START` preamble); \
      OpenShoe/MicroStrain text log with a `Header:` line; \
      MicroStrain 3DM-GX3-25 binary stream of 0xC2/0xCB records";
 
@@ -89,9 +91,10 @@ pub enum IngestErrorKind {
     #[error("unrecognised header {header:?}{hint}; accepted layouts: {ACCEPTED_LAYOUTS}")]
     UnknownHeader { header: String, hint: String },
     #[error(
-        "header {header:?} is the {} layout, not {}; pass --format {found} or --format auto",
-        found.describe(),
-        requested.describe()
+        "this is {}; use --format {found} or leave --format auto \
+         (--format {requested} reads {}; the header is {header:?})",
+        found.with_article(),
+        requested.with_article()
     )]
     WrongFormat {
         requested: Format,
@@ -109,6 +112,8 @@ pub enum IngestErrorKind {
     NoRecord { bytes: u64 },
     #[error("{column}: {text:?} is not a number")]
     NotANumber { column: String, text: String },
+    #[error("{column}: the sensor flagged this value invalid ({column}:valid = {text})")]
+    FlaggedInvalid { column: String, text: String },
     #[error("{column}: empty field")]
     EmptyField { column: String },
     #[error("{column}: {text} is not a finite number")]

@@ -42,6 +42,7 @@
 //! | `pyshoe`      | header `t_s,ax_mps2,…,gz_radps[,…]`             | s, m/s², rad/s     |
 //! | `openshoe`    | `Inertial data.` / `Header:` lines, 0xcb rows   | epoch s, g, rad/s  |
 //! | `microstrain` | first byte 0xC2/0xCB with a valid checksum      | 16 µs ticks, g, rad/s |
+//! | `sensorconnect` | `Time,NODE:scaledAccelX,…` or `…:estCompensatedAccelX,…`, optional `DATA_START` preamble | s, g or m/s², rad/s |
 //!
 //! `auto` peeks at the first bytes: a valid binary record means `microstrain`, anything else is
 //! read as text and told apart by its header. [`IngestOptions::accel_unit`] and
@@ -72,6 +73,7 @@ mod options;
 mod peek;
 mod pyshoe;
 mod reference;
+mod sensorconnect;
 mod text;
 mod validate;
 mod xio;
@@ -95,6 +97,10 @@ pub use validate::{
 
 /// Standard gravity, for converting g to m/s².
 pub const G: f64 = 9.80665;
+
+/// Bytes looked at under `--format microstrain` for a text header (SensorConnect's headers
+/// run to a few kilobytes with several nodes).
+const SNIFF_BYTES: usize = 16 * 1024;
 
 /// Warnings stored between calls to [`SampleReader::take_warnings`].
 pub const MAX_STORED_WARNINGS: usize = 100;
@@ -151,7 +157,8 @@ pub(crate) fn find_columns(names: &[&str], wanted: &[&str; 7]) -> Option<[usize;
 }
 
 enum Decoder<R> {
-    Text(text::TextDecoder<R>),
+    // Boxed: the text layout is several times the binary decoder's size.
+    Text(Box<text::TextDecoder<R>>),
     Binary(microstrain::BinaryDecoder<R>),
 }
 
@@ -171,9 +178,28 @@ impl<R: BufRead> SampleReader<R> {
     /// Recognise (or check) the format and read the header. Fails on empty input, an unknown
     /// or mismatched header, or a read error.
     pub fn new(input: R, opts: &IngestOptions) -> Result<Self, IngestError> {
-        // Enough bytes for the longest binary record decide whether the input starts with one.
-        let peeked = Peeked::new(input, microstrain::LONGEST)
+        // Enough bytes for the longest binary record decide whether the input starts with one;
+        // under `--format microstrain`, enough to recognise a text header and say so.
+        let peek = match opts.format {
+            Format::MicroStrain => SNIFF_BYTES,
+            _ => microstrain::LONGEST,
+        };
+        let peeked = Peeked::new(input, peek)
             .map_err(|e| IngestError::new(Location::Start, IngestErrorKind::Io(e)))?;
+        if opts.format == Format::MicroStrain && !microstrain::starts_with_record(&peeked.head) {
+            // Reading the head again (it is a copy) costs nothing if it is not text.
+            if let Ok(d) = text::TextDecoder::open(&peeked.head[..], Format::Auto) {
+                let found = d.layout().format;
+                return Err(IngestError::new(
+                    d.header_location(),
+                    IngestErrorKind::WrongFormat {
+                        requested: Format::MicroStrain,
+                        found,
+                        header: d.header_excerpt(),
+                    },
+                ));
+            }
+        }
         let binary = match opts.format {
             Format::MicroStrain => true,
             Format::Auto => microstrain::starts_with_record(&peeked.head),
@@ -201,7 +227,7 @@ impl<R: BufRead> SampleReader<R> {
             })?;
             let layout = d.layout();
             let (format, native) = (layout.format, (layout.accel_unit, layout.gyro_unit));
-            (Decoder::Text(d), format, native)
+            (Decoder::Text(Box::new(d)), format, native)
         };
         let units = (
             opts.accel_unit.unwrap_or(native.0),

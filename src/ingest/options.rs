@@ -20,16 +20,19 @@ pub enum Format {
     OpenShoe,
     #[serde(rename = "microstrain")]
     MicroStrain,
+    #[serde(rename = "sensorconnect")]
+    SensorConnect,
 }
 
 impl Format {
-    pub const ALL: [Format; 6] = [
+    pub const ALL: [Format; 7] = [
         Format::Auto,
         Format::Csv,
         Format::Xio,
         Format::Pyshoe,
         Format::OpenShoe,
         Format::MicroStrain,
+        Format::SensorConnect,
     ];
 
     /// The name used on the command line and in the API.
@@ -41,6 +44,7 @@ impl Format {
             Format::Pyshoe => "pyshoe",
             Format::OpenShoe => "openshoe",
             Format::MicroStrain => "microstrain",
+            Format::SensorConnect => "sensorconnect",
         }
     }
 
@@ -52,8 +56,16 @@ impl Format {
             Format::Xio => "x-io CSV export",
             Format::Pyshoe => "PyShoe CSV",
             Format::OpenShoe => "OpenShoe/MicroStrain text log",
-            Format::MicroStrain => "MicroStrain 3DM-GX3-25 binary",
+            Format::MicroStrain => "MicroStrain 3DM-GX3-25 binary stream",
+            Format::SensorConnect => "SensorConnect CSV export",
         }
+    }
+
+    /// [`Format::describe`] with its indefinite article, for "this is …" messages.
+    pub fn with_article(self) -> String {
+        let d = self.describe();
+        let vowel = matches!(self, Format::Auto | Format::Xio | Format::OpenShoe);
+        format!("{} {d}", if vowel { "an" } else { "a" })
     }
 }
 
@@ -204,7 +216,7 @@ mod tests {
         }
         assert_eq!(
             "xls".parse::<Format>().unwrap_err().to_string(),
-            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain)"
+            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect)"
         );
         assert_eq!("G".parse::<AccelUnit>(), Ok(AccelUnit::G));
     }

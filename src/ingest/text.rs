@@ -112,6 +112,9 @@ pub(crate) struct TextLayout {
     pub gyro_unit: GyroUnit,
     /// A field that must hold a fixed tag (OpenShoe's record type `0xcb`).
     pub tag: Option<(usize, &'static str)>,
+    /// Empty, or for each field the value whose validity flag it holds (SensorConnect's
+    /// `…:valid` columns): such a field must read `1`.
+    pub flags: Vec<Option<usize>>,
 }
 
 impl TextLayout {
@@ -137,6 +140,7 @@ impl TextLayout {
             accel_unit: units.0,
             gyro_unit: units.1,
             tag: None,
+            flags: Vec::new(),
         }
     }
 }
@@ -225,6 +229,14 @@ pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], Ing
         if let Some(value) = layout.slots[i] {
             values[value] = parse_number(&layout.names[value], field)?;
         }
+        if let Some(&Some(value)) = layout.flags.get(i)
+            && field != "1"
+        {
+            return Err(IngestErrorKind::FlaggedInvalid {
+                column: layout.names[value].clone(),
+                text: excerpt(field, 20),
+            });
+        }
     }
     Ok(values)
 }
@@ -233,6 +245,9 @@ pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], Ing
 pub(crate) struct TextDecoder<R> {
     lines: LineReader<R>,
     layout: TextLayout,
+    /// Where the header line is, and its text cut for quoting.
+    header_at: Location,
+    header: String,
 }
 
 impl<R: BufRead> TextDecoder<R> {
@@ -242,11 +257,11 @@ impl<R: BufRead> TextDecoder<R> {
         let mut lines = LineReader::new(input);
         let (line_no, header) = next_nonblank(&mut lines)?
             .ok_or_else(|| IngestError::new(Location::Start, IngestErrorKind::Empty))?;
-        let header = header
+        let mut header = header
             .strip_prefix('\u{feff}')
             .unwrap_or(&header)
             .to_string();
-        let at = Location::Line(line_no);
+        let mut at = Location::Line(line_no);
         let layout = if super::openshoe::is_preamble(&header) {
             // OpenShoe logs open with a title line; the column names follow on a `Header:` line.
             let (line_no, names) = next_nonblank(&mut lines)?.ok_or_else(|| {
@@ -260,23 +275,49 @@ impl<R: BufRead> TextDecoder<R> {
             super::openshoe::layout(&names)
                 .map_err(|kind| IngestError::new(Location::Line(line_no), kind))?
         } else {
-            recognise(&header).map_err(|kind| IngestError::new(at, kind))?
+            match recognise(&header) {
+                Ok(layout) => layout,
+                // SensorConnect may put metadata before a `DATA_START` line and its header.
+                Err(kind) => match super::sensorconnect::after_preamble(&mut lines, &header) {
+                    Ok((line_no, names, layout)) => {
+                        (at, header) = (Location::Line(line_no), names);
+                        layout
+                    }
+                    Err(Some(e)) => return Err(e),
+                    Err(None) => return Err(IngestError::new(at, kind)),
+                },
+            }
         };
+        let header = excerpt(&header, 120);
         if requested != Format::Auto && requested != layout.format {
             return Err(IngestError::new(
                 at,
                 IngestErrorKind::WrongFormat {
                     requested,
                     found: layout.format,
-                    header: excerpt(&header, 120),
+                    header,
                 },
             ));
         }
-        Ok(Self { lines, layout })
+        Ok(Self {
+            lines,
+            layout,
+            header_at: at,
+            header,
+        })
     }
 
     pub fn layout(&self) -> &TextLayout {
         &self.layout
+    }
+
+    pub fn header_location(&self) -> Location {
+        self.header_at
+    }
+
+    /// The header line, cut to a readable length.
+    pub fn header_excerpt(&self) -> String {
+        self.header.clone()
     }
 
     /// The next data row, in the file's own units.
@@ -303,7 +344,7 @@ impl<R: BufRead> TextDecoder<R> {
     }
 }
 
-fn next_nonblank<R: BufRead>(
+pub(crate) fn next_nonblank<R: BufRead>(
     lines: &mut LineReader<R>,
 ) -> Result<Option<(u64, String)>, IngestError> {
     while let Some(next) = lines.next_line() {
@@ -316,7 +357,7 @@ fn next_nonblank<R: BufRead>(
 }
 
 /// Find the layout of a one-line header (every text format but OpenShoe's).
-fn recognise(header: &str) -> Result<TextLayout, IngestErrorKind> {
+pub(crate) fn recognise(header: &str) -> Result<TextLayout, IngestErrorKind> {
     if super::openshoe::is_header_line(header) {
         return super::openshoe::layout(header);
     }
@@ -324,6 +365,7 @@ fn recognise(header: &str) -> Result<TextLayout, IngestErrorKind> {
     if let Some(layout) = super::csv::recognise(&names)
         .or_else(|| super::xio::recognise(&names))
         .or_else(|| super::pyshoe::recognise(&names))
+        .or_else(|| super::sensorconnect::recognise(&names))
     {
         return Ok(layout);
     }

@@ -6,6 +6,7 @@ mod common;
 mod experiment;
 mod ingest_props;
 mod ingest_real;
+mod ingest_sensorconnect;
 mod live;
 mod real_walks;
 mod service_bad_input;
