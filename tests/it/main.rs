@@ -3,9 +3,11 @@
 
 mod cli;
 mod common;
+mod evaluate;
 mod experiment;
 mod ingest_props;
 mod ingest_real;
+mod ingest_sensorconnect;
 mod live;
 mod real_walks;
 mod service_bad_input;
