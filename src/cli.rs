@@ -8,7 +8,6 @@ use nav::config::{Config, GyroBiasInit};
 use nav::rotation::Rotation;
 use nav::zupt::DetectorKind;
 use serde::{Deserialize, Serialize};
-use std::net::SocketAddr;
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -44,9 +43,10 @@ pub struct ServeArgs {
     /// The SQLite database (created, and its schema applied, at start).
     #[arg(long, default_value = "pednav.db")]
     pub db: PathBuf,
-    /// Address to listen on.
+    /// Address to listen on, `HOST:PORT`; a host name is resolved (`localhost:8080`), port 0
+    /// takes a free one.
     #[arg(long, default_value = "127.0.0.1:8080")]
-    pub listen: SocketAddr,
+    pub listen: String,
     /// Jobs processed at once.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub workers: u32,

@@ -24,7 +24,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Process(args) => run_process(&args),
         Command::Simulate(args) => run_simulate(&args).map_err(Failure::Other),
-        Command::Serve(args) => run_serve(&args).map_err(Failure::Other),
+        Command::Serve(args) => run_serve(&args),
         Command::Keys(args) => run_keys(&args),
         Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
         Command::Replay(args) => runtime()
@@ -38,10 +38,27 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Err(Failure::Other(e)) => {
-            eprintln!("pednav: {e:#}");
+            eprintln!("pednav: {}", causes(&e));
             ExitCode::from(1)
         }
     }
+}
+
+/// The error and its causes as one line, each cause once: many errors print their source in
+/// their own text as well (sqlx, tungstenite), which `{:#}` would then repeat.
+fn causes(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 enum Failure {
@@ -330,7 +347,11 @@ async fn shutdown_signal() {
     tracing::info!("shutting down: finishing requests, handing running jobs back");
 }
 
-fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
+fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
+    // A database that cannot be made is the flag's fault, said before anything else.
+    if let Some(problem) = pednav::store::path_problem(&args.db) {
+        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
+    }
     tracing_subscriber::fmt()
         .with_writer(io::stderr)
         .with_max_level(tracing::Level::INFO)
@@ -344,15 +365,28 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.listen)
+        // The database first: "listening" is said only by a server that can answer.
+        let store = pednav::store::Store::open(&args.db)
             .await
-            .with_context(|| format!("listening on {}", args.listen))?;
+            .with_context(|| format!("{}", args.db.display()))?;
+        let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
+            Ok(l) => l,
+            Err(e) => {
+                store.close().await;
+                return Err(Failure::Bad(BadInput(format!(
+                    "--listen {}: {e}",
+                    args.listen
+                ))));
+            }
+        };
         tracing::info!(
             "pednav listening on http://{}, database {}",
-            listener.local_addr()?,
+            listener.local_addr().context("the listening address")?,
             args.db.display()
         );
-        pednav::serve(config, listener, shutdown_signal()).await?;
+        pednav::server::serve_store(config, store, listener, shutdown_signal())
+            .await
+            .context("serving")?;
         Ok(())
     })
 }
@@ -365,6 +399,9 @@ fn run_keys(args: &KeysArgs) -> Result<(), Failure> {
             "{}: no database there (`pednav keys create` makes one)",
             args.db.display()
         ))));
+    }
+    if let Some(problem) = pednav::store::path_problem(&args.db) {
+        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
     }
     runtime()?.block_on(async {
         let store = pednav::store::Store::open(&args.db)

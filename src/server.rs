@@ -73,6 +73,17 @@ pub async fn serve(
             path: config.db.clone(),
             source,
         })?;
+    serve_store(config, store, listener, shutdown).await
+}
+
+/// [`serve`] on a store already opened (`pednav serve` opens it first, so that a database it
+/// cannot open is an error before it says it is listening).
+pub async fn serve_store(
+    config: Config,
+    store: Store,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
     let telemetry = Arc::new(Telemetry::new());
     let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone());
     let writer = crate::live::writer::Writer::start(&store, telemetry.clone())

@@ -88,7 +88,25 @@ impl Store {
     /// WAL mode lets the API read while a worker writes; `synchronous = FULL` syncs each
     /// commit, so an upload answered 202 survives a power cut, not only a crash (NORMAL would
     /// lose the last commits then); foreign keys are off in SQLite unless asked for.
+    ///
+    /// Two processes may open a new database at once (`serve` and `keys create` started
+    /// together): SQLite cannot wait for the exclusive lock that switching to WAL takes, and
+    /// sqlx's SQLite migrator takes no lock, so both would apply migration 1 and one would
+    /// fail. So opening (creating, WAL, migrations) holds an exclusive lock on a file beside
+    /// the database, `<db>-lock`: the second process waits there and finds the schema applied.
+    /// (Not on the database file itself: closing any descriptor of it drops the POSIX locks
+    /// SQLite holds on it in this process.)
     pub async fn open(path: &Path) -> Result<Self> {
+        if let Some(problem) = path_problem(path) {
+            return Err(StoreError::Other(problem.into()));
+        }
+        let lock = open_lock(path).await?;
+        let result = Self::open_locked(path).await;
+        drop(lock);
+        result
+    }
+
+    async fn open_locked(path: &Path) -> Result<Self> {
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -128,6 +146,56 @@ impl Store {
     pub async fn close(&self) {
         self.pool.close().await;
     }
+}
+
+/// What is wrong with `path` as a database to open or create, if something visibly is: its
+/// directory is missing, or it is a directory itself. (SQLite only says "unable to open
+/// database file".)
+pub fn path_problem(path: &Path) -> Option<String> {
+    if path.is_dir() {
+        return Some(format!(
+            "{} is a directory, not a database file",
+            path.display()
+        ));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    (!dir.is_dir()).then(|| {
+        format!(
+            "{}: there is no directory {} to create the database in",
+            path.display(),
+            dir.display()
+        )
+    })
+}
+
+/// The file whose lock is held while a process opens the database (see `Store::open`).
+fn lock_path(db: &Path) -> std::path::PathBuf {
+    let mut name = db.as_os_str().to_os_string();
+    name.push("-lock");
+    name.into()
+}
+
+/// Take the open lock of database `db`, waiting (off the runtime's threads) while another
+/// process holds it. Released when the file is dropped.
+async fn open_lock(db: &Path) -> Result<std::fs::File> {
+    let path = lock_path(db);
+    tokio::task::spawn_blocking(move || {
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)?;
+        file.lock()?;
+        Ok(file)
+    })
+    .await
+    .map_err(|e| StoreError::Other(e.to_string().into()))?
+    .map_err(|e: std::io::Error| {
+        StoreError::Other(format!("locking {}: {e}", lock_path(db).display()).into())
+    })
 }
 
 /// Milliseconds since the Unix epoch, now.
