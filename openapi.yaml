@@ -169,7 +169,7 @@ paths:
       parameters:
         - name: status
           in: query
-          schema: { enum: [queued, running, done, failed] }
+          schema: { enum: [live, queued, running, done, failed] }
         - name: device
           in: query
           description: Only sessions uploaded with exactly this `device`.
@@ -225,6 +225,9 @@ paths:
     delete:
       operationId: deleteSession
       summary: Delete a session and everything stored for it (upload, results, job).
+      description: |
+        A live walk is deleted at once: its device and watchers hear `cancelled` and their
+        WebSockets close with 1000.
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
@@ -341,15 +344,18 @@ paths:
         `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
         {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
         2000)}, or the same batch as a binary frame (seq as a little-endian i64, then each
-        sample as seven little-endian f64); `end`; `resume` {session_id, after_t (optional: the time of the last
+        sample as seven little-endian f64); `end` (before any sample it cancels the walk);
+        `cancel` (the session fails with "cancelled by its device", nothing is processed);
+        `resume` {session_id, after_t (optional: the time of the last
         position the device heard)} after a dropped connection. Server → device: `started`
         {session_id}; `ack` {seq} once the batch is stored on disk (a batch resent after a
         drop is acknowledged again and not counted twice); `position` {t, north, east, down,
         lat, lon, stationary, steps} at every footfall and at least ten times a second of
         walk time while moving, following the ack of its batch; `resumed` {session_id,
         last_seq}, then with after_t every position after it; `ended` {session_id}, after
-        the last position, and the session is then processed as an upload; `error`
-        {detail}. Where the stream cannot go on the server closes with a code: 4001 the
+        the last position, and the session is then processed as an upload; `cancelled`
+        {session_id, reason} after `cancel` or a DELETE of the session, and the connection
+        closes with 1000; `error` {detail}. Where the stream cannot go on the server closes with a code: 4001 the
         filter refused the walk (the session is failed), 4003 another connection resumed the
         walk, 4008 the device fell more than 1024 positions behind, 4010 nothing heard for
         45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
@@ -455,7 +461,7 @@ components:
         id: { type: string }
         name: { type: [string, "null"] }
         device: { type: [string, "null"] }
-        status: { enum: [queued, running, done, failed] }
+        status: { enum: [live, queued, running, done, failed] }
         error: { type: [string, "null"] }
         runs:
           type: integer

@@ -225,14 +225,10 @@ pub async fn delete(
     Owner(owner): Owner,
     Path(id): Path<String>,
 ) -> ApiResult<axum::http::StatusCode> {
-    state
-        .store
-        .delete_session(owner, &id)
-        .await
-        .map_err(|e| match e {
-            crate::store::StoreError::NotFound => ApiError::no_session(&id),
-            e => e.into(),
-        })?;
+    state.hub.delete(owner, &id).await.map_err(|e| match e {
+        crate::store::StoreError::NotFound => ApiError::no_session(&id),
+        e => e.into(),
+    })?;
     state.trajectories.forget(&id);
     Ok(axum::http::StatusCode::NO_CONTENT)
 }
@@ -273,7 +269,7 @@ pub async fn list(
         None => None,
         Some(s) => Some(Status::parse(s).ok_or_else(|| {
             ApiError::bad_request(format!(
-                "query parameter status: {s:?} is none of queued, running, done, failed"
+                "query parameter status: {s:?} is none of live, queued, running, done, failed"
             ))
         })?),
     };

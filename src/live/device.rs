@@ -4,7 +4,7 @@
 use super::protocol::{
     ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch, close,
 };
-use super::session::{Live, Refused, Taken};
+use super::session::{CANCELLED, Live, Note, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
 use crate::api::error::{ApiError, ApiResult};
@@ -95,8 +95,8 @@ struct Walk {
     /// The holder number this connection was given.
     mine: u64,
     rx: watch::Receiver<u64>,
-    /// The walk's positions as the runner makes them.
-    positions: broadcast::Receiver<Arc<str>>,
+    /// The walk's positions as the runner makes them, and its last message.
+    positions: broadcast::Receiver<Note>,
     /// Changes when the filter gives up.
     failures: watch::Receiver<Option<String>>,
 }
@@ -104,7 +104,7 @@ struct Walk {
 /// What the walk this connection feeds did.
 enum WalkEvent {
     TakenOver,
-    Position(Arc<str>),
+    Position(Note),
     Lagged(u64),
     Failed(String),
 }
@@ -140,7 +140,7 @@ impl Walk {
                     }
                 }
                 p = self.positions.recv() => match p {
-                    Ok(text) => return WalkEvent::Position(text),
+                    Ok(note) => return WalkEvent::Position(note),
                     Err(RecvError::Lagged(n)) => return WalkEvent::Lagged(n),
                     Err(RecvError::Closed) => std::future::pending::<()>().await,
                 },
@@ -156,6 +156,11 @@ impl Walk {
         }
     }
 }
+
+/// RFC 6455 §7.4.1: the purpose of the connection is fulfilled.
+pub(super) const NORMAL: u16 = 1000;
+/// Why a walk cancelled by its device failed.
+const CANCELLED_BY_DEVICE: &str = "cancelled by its device";
 
 /// What the loop does after a message.
 enum Next {
@@ -192,11 +197,18 @@ impl Device {
                         close::TAKEN_OVER,
                         "another connection resumed this walk".into(),
                     ),
-                    WalkEvent::Position(text) => {
-                        if self.socket.send(Message::Text(Utf8Bytes::from(&*text))).await.is_err() {
+                    WalkEvent::Position(note) => {
+                        if self.socket.send(Message::Text(Utf8Bytes::from(&*note.text))).await.is_err() {
                             break;
                         }
-                        Next::Go
+                        match note.last {
+                            // Stopped from elsewhere (its session deleted): nothing to resume.
+                            Some(reason) => {
+                                self.walk = None;
+                                Next::Close(NORMAL, reason.into())
+                            }
+                            None => Next::Go,
+                        }
                     }
                     WalkEvent::Lagged(n) => Next::Close(
                         close::TOO_SLOW,
@@ -260,7 +272,7 @@ impl Device {
                 return self
                     .error(&format!(
                         "message not understood: {e}; each is a JSON object with a type: start, \
-                         samples, end or resume"
+                         samples, end, cancel or resume"
                     ))
                     .await;
             }
@@ -269,6 +281,7 @@ impl Device {
             ClientMsg::Start { settings } => self.start(settings).await,
             ClientMsg::Samples { seq, samples } => self.samples(seq, samples, read).await,
             ClientMsg::End => self.end().await,
+            ClientMsg::Cancel => self.cancel().await,
             ClientMsg::Resume {
                 session_id,
                 after_t,
@@ -395,7 +408,9 @@ impl Device {
         };
         let mut l = live.lock().await;
         if l.last_seq == 0 {
-            return Err("no samples yet: nothing to end".into());
+            // Nothing to process: ending it is cancelling it.
+            drop(l);
+            return self.cancel().await;
         }
         match l.flush().await {
             Ok(()) => {}
@@ -412,7 +427,7 @@ impl Device {
         if let Some(w) = self.walk.as_mut() {
             loop {
                 match w.positions.try_recv() {
-                    Ok(text) => pending.push(text),
+                    Ok(note) => pending.push(note.text),
                     Err(TryRecvError::Lagged(_)) => continue,
                     Err(_) => break,
                 }
@@ -433,6 +448,34 @@ impl Device {
         self.walk = None;
         self.send(ServerMsg::Ended { session_id: &id }).await;
         Ok(Next::Go)
+    }
+
+    /// Drop the walk: its session fails, saying so, and nothing is processed.
+    async fn cancel(&mut self) -> Result<Next, String> {
+        let Some(live) = self.walk.as_ref().map(|w| w.live.clone()) else {
+            return Err("cancel before start: there is no walk on this connection".into());
+        };
+        let mut l = live.lock().await;
+        if let Some(reason) = l.track.failed() {
+            drop(l);
+            return Ok(self.fatal(reason).await);
+        }
+        self.state
+            .store
+            .fail_live(&l.id, CANCELLED_BY_DEVICE)
+            .await
+            .map_err(internal)?;
+        // The device hears it here, not from the track.
+        self.walk = None;
+        self.state.hub.stop(&mut l, CANCELLED_BY_DEVICE);
+        let id = l.id.clone();
+        drop(l);
+        self.send(ServerMsg::Cancelled {
+            session_id: &id,
+            reason: CANCELLED_BY_DEVICE,
+        })
+        .await;
+        Ok(Next::Close(NORMAL, CANCELLED.into()))
     }
 
     async fn resume(&mut self, id: String, after_t: Option<f64>) -> Result<Next, String> {

@@ -89,6 +89,33 @@ impl Hub {
         self.lock_live().remove(id);
     }
 
+    /// Stop live walk `l` for good: nothing more is taken, and its device and watchers hear
+    /// `cancelled` with `reason` and close.
+    pub fn stop(&self, l: &mut Live, reason: &str) {
+        l.ended = true;
+        l.track.cancelled(&l.id, reason);
+        self.remove(&l.id);
+    }
+
+    /// Delete `owner`'s session `id` (`DELETE /v1/sessions/{id}`). A live walk under way is
+    /// held while its rows go, so no batch is stored after them, and then stopped: its
+    /// sockets close.
+    pub async fn delete(&self, owner: i64, id: &str) -> crate::store::Result<()> {
+        let live = self.get(id);
+        let mut held = match &live {
+            Some(l) => Some(l.lock().await),
+            None => None,
+        };
+        if held.as_ref().is_some_and(|l| l.owner != owner) {
+            held = None;
+        }
+        self.ctx.store.delete_session(owner, id).await?;
+        if let Some(l) = held.as_deref_mut() {
+            self.stop(l, "its session was deleted");
+        }
+        Ok(())
+    }
+
     fn lock_live(
         &self,
     ) -> std::sync::MutexGuard<'_, HashMap<String, Arc<tokio::sync::Mutex<Live>>>> {

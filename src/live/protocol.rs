@@ -42,8 +42,12 @@ pub enum ClientMsg {
     },
     /// One batch: `[t, ax, ay, az, gx, gy, gz]` rows in the units `start` declared.
     Samples { seq: i64, samples: Vec<Vec<f64>> },
-    /// The walk is over.
+    /// The walk is over. Before any sample it cancels the walk, as `cancel` does (there is
+    /// nothing to process).
     End,
+    /// Drop the walk: the session fails with "cancelled by its device" (its batches stay, as
+    /// `/raw`), nothing is processed, and the connection closes with 1000.
+    Cancel,
     /// Take up a walk after a dropped connection. With `after_t` (the time of the last
     /// position the device received), the positions after it are sent again.
     Resume {
@@ -96,12 +100,28 @@ pub struct Position {
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ServerMsg<'a> {
-    Started { session_id: &'a str },
-    Ack { seq: i64 },
+    Started {
+        session_id: &'a str,
+    },
+    Ack {
+        seq: i64,
+    },
     Position(Position),
-    Ended { session_id: &'a str },
-    Resumed { session_id: &'a str, last_seq: i64 },
-    Error { detail: &'a str },
+    Ended {
+        session_id: &'a str,
+    },
+    /// The walk was cancelled by its device, or its session deleted: nothing more comes.
+    Cancelled {
+        session_id: &'a str,
+        reason: &'a str,
+    },
+    Resumed {
+        session_id: &'a str,
+        last_seq: i64,
+    },
+    Error {
+        detail: &'a str,
+    },
 }
 
 impl ServerMsg<'_> {

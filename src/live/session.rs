@@ -18,6 +18,10 @@ use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
 use std::sync::Arc;
 use tokio::sync::{Semaphore, broadcast, mpsc, oneshot, watch};
 
+/// Close reasons (with 1000) after a walk's last message.
+pub const ENDED: &str = "the walk has ended";
+pub const CANCELLED: &str = "the walk was cancelled";
+
 /// Messages a watcher may lag behind before it is dropped.
 const WATCH_BUFFER: usize = 1024;
 /// Positions per second of walk time while the foot moves, at least.
@@ -81,12 +85,21 @@ enum Feed {
     Flush(oneshot::Sender<()>),
 }
 
+/// One message to a walk's device and watchers, as JSON text.
+#[derive(Debug, Clone)]
+pub struct Note {
+    pub text: Arc<str>,
+    /// The walk's last message (`ended`, `cancelled`): a socket closes after it with 1000 and
+    /// this reason.
+    pub last: Option<&'static str>,
+}
+
 /// Every position of the walk so far, the channel each new one goes out on to the device and
 /// the watchers, and whether the filter gave up.
 #[derive(Debug)]
 pub struct Track {
     positions: std::sync::Mutex<Vec<Position>>,
-    tx: broadcast::Sender<Arc<str>>,
+    tx: broadcast::Sender<Note>,
     failed: watch::Sender<Option<String>>,
 }
 
@@ -105,7 +118,7 @@ impl Track {
 
     /// The positions after time `after` (all with `f64::NEG_INFINITY`), and a subscription
     /// to the ones to come, under one lock: none falls between them or comes twice.
-    pub fn subscribe(&self, after: f64) -> (Vec<Position>, broadcast::Receiver<Arc<str>>) {
+    pub fn subscribe(&self, after: f64) -> (Vec<Position>, broadcast::Receiver<Note>) {
         let positions = self.lock();
         let from = positions.partition_point(|p| p.t <= after);
         (positions[from..].to_vec(), self.tx.subscribe())
@@ -115,15 +128,32 @@ impl Track {
         let mut positions = self.lock();
         positions.extend_from_slice(new);
         for p in new {
-            let _ = self.tx.send(ServerMsg::Position(*p).text().into());
+            let _ = self.tx.send(Note {
+                text: ServerMsg::Position(*p).text().into(),
+                last: None,
+            });
         }
     }
 
     /// Tell every subscriber the walk has ended.
     pub fn ended(&self, id: &str) {
-        let _ = self
-            .tx
-            .send(ServerMsg::Ended { session_id: id }.text().into());
+        let _ = self.tx.send(Note {
+            text: ServerMsg::Ended { session_id: id }.text().into(),
+            last: Some(ENDED),
+        });
+    }
+
+    /// Tell every subscriber the walk was cancelled (or its session deleted), and why.
+    pub fn cancelled(&self, id: &str, reason: &str) {
+        let _ = self.tx.send(Note {
+            text: ServerMsg::Cancelled {
+                session_id: id,
+                reason,
+            }
+            .text()
+            .into(),
+            last: Some(CANCELLED),
+        });
     }
 
     /// Why the filter gave up, if it did.
@@ -281,7 +311,10 @@ impl Live {
             return Err(Refused::Fatal(reason));
         }
         if self.ended {
-            return Err(Refused::Fatal("the walk has ended".into()));
+            // Cancelled or deleted while this batch waited: the `cancelled` note follows.
+            return Err(Refused::Bad(
+                "the walk was cancelled: it takes no more".into(),
+            ));
         }
         if seq <= self.last_seq && seq >= 1 {
             return Ok(Taken::Repeat);

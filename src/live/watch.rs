@@ -3,7 +3,7 @@
 //! watchers (a walk standing still sends nothing) are kept open with pings.
 
 use super::TICKET_LIFETIME;
-use super::device::{IDLE, PING, open, upgrade};
+use super::device::{IDLE, NORMAL, PING, open, upgrade};
 use super::protocol::{ServerMsg, TICKET_PARAM, close};
 use crate::api::AppState;
 use crate::api::auth::{Owner, owner_of};
@@ -97,8 +97,13 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
     loop {
         tokio::select! {
             msg = rx.recv() => match msg {
-                Ok(text) => {
-                    if !w.send(Message::Text(Utf8Bytes::from(&*text))).await {
+                Ok(note) => {
+                    if !w.send(Message::Text(Utf8Bytes::from(&*note.text))).await {
+                        return;
+                    }
+                    if let Some(reason) = note.last {
+                        // `ended` or `cancelled`: nothing more will come.
+                        w.close(NORMAL, reason.into()).await;
                         return;
                     }
                 }

@@ -22,8 +22,8 @@ pub struct NewLive {
 }
 
 impl Store {
-    /// A new live session, `running` (the walk is being processed as it comes) with no job:
-    /// the job is queued when the walk ends.
+    /// A new live session, stored as `running` with no job, which the API shows as `live`
+    /// (see `sessions::STATUS`): the job is queued when the walk ends.
     pub async fn create_live(&self, new: NewLive) -> Result<SessionRow> {
         let id = super::sessions::new_id()?;
         let now = now_ms();
@@ -52,11 +52,7 @@ impl Store {
     /// `owner`'s live session `id` that has not ended yet; `NotFound` otherwise.
     pub async fn open_live(&self, owner: i64, id: &str) -> Result<SessionRow> {
         let row = self.session(owner, id).await?;
-        let live: i64 = sqlx::query_scalar("SELECT live FROM sessions WHERE id = ?")
-            .bind(id.to_string())
-            .fetch_one(&self.pool)
-            .await?;
-        if live == 1 && row.status == "running" && !self.has_job(id).await? {
+        if row.status == "live" {
             Ok(row)
         } else {
             Err(StoreError::NotFound)
@@ -71,15 +67,6 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?)
-    }
-
-    /// Has live session `id` ended (its job is queued, or has run)?
-    async fn has_job(&self, id: &str) -> Result<bool> {
-        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE session_id = ?")
-            .bind(id.to_string())
-            .fetch_one(&self.pool)
-            .await?;
-        Ok(n > 0)
     }
 
     /// A live session's upload: its stored batches as a canonical CSV in the units `start`

@@ -5,6 +5,8 @@ use super::{Result, Store, StoreError, hex, now_ms, random_bytes, rfc3339};
 /// Where a session is in its life.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Status {
+    /// A live walk under way: its device is streaming it (no job yet).
+    Live,
     Queued,
     Running,
     Done,
@@ -12,7 +14,15 @@ pub enum Status {
 }
 
 impl Status {
-    pub const ALL: [Status; 4] = [
+    pub const ALL: [Status; 5] = [
+        Status::Live,
+        Status::Queued,
+        Status::Running,
+        Status::Done,
+        Status::Failed,
+    ];
+    /// The states a job can be in (a live walk has no job).
+    pub const JOB: [Status; 4] = [
         Status::Queued,
         Status::Running,
         Status::Done,
@@ -21,6 +31,7 @@ impl Status {
 
     pub fn as_str(self) -> &'static str {
         match self {
+            Status::Live => "live",
             Status::Queued => "queued",
             Status::Running => "running",
             Status::Done => "done",
@@ -32,6 +43,12 @@ impl Status {
         Status::ALL.into_iter().find(|v| v.as_str() == s)
     }
 }
+
+/// A session's status as the API shows it. The table keeps a live walk under way as
+/// `running` (its CHECK constraint predates live walks); it is `live` until its walk ends and
+/// its job is queued, which is what tells it from a job being run.
+pub(super) const STATUS: &str = "CASE WHEN live = 1 AND status = 'running' AND NOT EXISTS \
+    (SELECT 1 FROM jobs j WHERE j.session_id = sessions.id) THEN 'live' ELSE status END";
 
 /// What an upload brings.
 #[derive(Debug, Clone)]
@@ -137,8 +154,13 @@ fn id_prefix(ms: i64) -> String {
     format!("{:012x}", ms.clamp(0, 0xffff_ffff_ffff))
 }
 
-const COLUMNS: &str = "id, name, device, settings, latitude_deg, longitude_deg, height_m, status, \
-                       error, created_at, started_at, finished_at, metrics, runs, params";
+/// The columns of a [`SessionRow`], `status` as the API shows it ([`STATUS`]).
+static COLUMNS: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+    format!(
+        "id, name, device, settings, latitude_deg, longitude_deg, height_m, {STATUS} AS status, \
+         error, created_at, started_at, finished_at, metrics, runs, params"
+    )
+});
 
 impl Store {
     /// Store the session, its raw upload and its job in one transaction: once this returns,
@@ -248,10 +270,18 @@ impl Store {
         .await?;
         if updated.rows_affected() == 0 {
             drop(tx);
-            self.session(owner, id).await?;
-            return Err(StoreError::Conflict(format!(
-                "session {id} is being processed; reprocess it once its status is done or failed"
-            )));
+            let row = self.session(owner, id).await?;
+            return Err(StoreError::Conflict(if row.status == "live" {
+                format!(
+                    "session {id} is live: its device is still streaming it; reprocess it once \
+                     the walk has ended"
+                )
+            } else {
+                format!(
+                    "session {id} is being processed; reprocess it once its status is done or \
+                     failed"
+                )
+            }));
         }
         sqlx::query("DELETE FROM results WHERE session_id = ?")
             .bind(id.to_string())
@@ -275,7 +305,7 @@ impl Store {
             sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
                 .fetch_all(&self.pool)
                 .await?;
-        Ok(Status::ALL
+        Ok(Status::JOB
             .into_iter()
             .map(|st| {
                 let n = rows
@@ -289,7 +319,8 @@ impl Store {
 
     async fn session_by_id(&self, id: &str) -> Result<SessionRow> {
         Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM sessions WHERE id = ?"
+            "SELECT {} FROM sessions WHERE id = ?",
+            *COLUMNS
         )))
         .bind(id.to_string())
         .fetch_one(&self.pool)
@@ -299,7 +330,8 @@ impl Store {
     /// Session `id` of `owner`: `NotFound` for another owner's, exactly as for a missing one.
     pub async fn session(&self, owner: i64, id: &str) -> Result<SessionRow> {
         Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM sessions WHERE id = ? AND owner_key_id = ?"
+            "SELECT {} FROM sessions WHERE id = ? AND owner_key_id = ?",
+            *COLUMNS
         )))
         .bind(id.to_string())
         .bind(owner)
@@ -310,11 +342,12 @@ impl Store {
     /// `owner`'s sessions, newest first.
     pub async fn sessions(&self, owner: i64, filter: &SessionFilter) -> Result<Vec<SessionRow>> {
         Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {COLUMNS} FROM sessions WHERE owner_key_id = ? \
-             AND (?2 IS NULL OR status = ?2) AND (?3 IS NULL OR id < ?3) \
+            "SELECT {} FROM sessions WHERE owner_key_id = ? \
+             AND (?2 IS NULL OR {STATUS} = ?2) AND (?3 IS NULL OR id < ?3) \
              AND (?5 IS NULL OR device = ?5) AND (?6 IS NULL OR name = ?6) \
              AND (?7 IS NULL OR id >= ?7) AND (?8 IS NULL OR id < ?8) \
-             ORDER BY id DESC LIMIT ?4"
+             ORDER BY id DESC LIMIT ?4",
+            *COLUMNS
         )))
         .bind(owner)
         .bind(filter.status.map(Status::as_str))
@@ -385,15 +418,17 @@ impl Store {
         self.live_upload(id).await?.ok_or(StoreError::NotFound)
     }
 
-    /// Delete `owner`'s session `id` and everything stored for it (upload, results and job go
-    /// with it: `ON DELETE CASCADE`). A session being processed is refused with `Conflict`: its
-    /// worker would otherwise write results for a session that no longer exists. One statement,
-    /// so a worker cannot claim the job between the check and the delete.
+    /// Delete `owner`'s session `id` and everything stored for it (upload, results, job and
+    /// live batches go with it: `ON DELETE CASCADE`). A session being processed is refused
+    /// with `Conflict`: its worker would otherwise write results for a session that no longer
+    /// exists. A live walk is deleted (its caller closes its sockets first). One statement, so
+    /// a worker cannot claim the job between the check and the delete.
     pub async fn delete_session(&self, owner: i64, id: &str) -> Result<()> {
         let _write = self.writing().await;
-        let done = sqlx::query(
-            "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? AND status <> 'running'",
-        )
+        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? \
+             AND {STATUS} <> 'running'"
+        )))
         .bind(id.to_string())
         .bind(owner)
         .execute(&self.pool)

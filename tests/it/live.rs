@@ -18,14 +18,14 @@ use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
-type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
+pub(crate) type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
-const BATCH: usize = 20;
+pub(crate) const BATCH: usize = 20;
 /// How long a test waits for one message.
 const WAIT: Duration = Duration::from_secs(30);
 
 /// The x-io walk as rows of SI numbers, as a device that converts its own units would send.
-fn walk() -> Vec<[f64; 7]> {
+pub(crate) fn walk() -> Vec<[f64; 7]> {
     let bytes = std::fs::read(SHORT_WALK).expect("the x-io walk");
     SampleReader::new(&bytes[..], &IngestOptions::default())
         .expect("reader")
@@ -38,12 +38,12 @@ fn walk() -> Vec<[f64; 7]> {
         .collect()
 }
 
-fn settings() -> Value {
+pub(crate) fn settings() -> Value {
     json!({"latitude_deg": 51.5, "longitude_deg": -0.12, "accel_unit": "mps2", "gyro_unit": "rad",
            "name": "live loop"})
 }
 
-async fn connect(server: &Server, path: &str, key: Option<&str>) -> Ws {
+pub(crate) async fn connect(server: &Server, path: &str, key: Option<&str>) -> Ws {
     let url = server.url(path).replacen("http", "ws", 1);
     let mut req = url.into_client_request().expect("request");
     req.headers_mut()
@@ -63,14 +63,14 @@ async fn connect(server: &Server, path: &str, key: Option<&str>) -> Ws {
     ws
 }
 
-async fn send(ws: &mut Ws, v: Value) {
+pub(crate) async fn send(ws: &mut Ws, v: Value) {
     ws.send(Message::Text(v.to_string().into()))
         .await
         .expect("send");
 }
 
 /// The next JSON message (pings skipped); `None` when the server closed, with its code.
-async fn recv(ws: &mut Ws) -> Result<Value, Option<u16>> {
+pub(crate) async fn recv(ws: &mut Ws) -> Result<Value, Option<u16>> {
     loop {
         let msg = tokio::time::timeout(WAIT, ws.next())
             .await
@@ -84,7 +84,7 @@ async fn recv(ws: &mut Ws) -> Result<Value, Option<u16>> {
     }
 }
 
-async fn expect(ws: &mut Ws, kind: &str) -> Value {
+pub(crate) async fn expect(ws: &mut Ws, kind: &str) -> Value {
     let v = recv(ws)
         .await
         .unwrap_or_else(|c| panic!("closed ({c:?}) waiting for {kind}"));
@@ -93,7 +93,7 @@ async fn expect(ws: &mut Ws, kind: &str) -> Value {
 }
 
 /// Send batch `seq` and read up to its ack; positions before and after it are collected.
-async fn batch(ws: &mut Ws, seq: usize, rows: &[[f64; 7]], positions: &mut Vec<Value>) {
+pub(crate) async fn batch(ws: &mut Ws, seq: usize, rows: &[[f64; 7]], positions: &mut Vec<Value>) {
     send(ws, json!({"type": "samples", "seq": seq, "samples": rows})).await;
     loop {
         let v = recv(ws).await.expect("ack");
@@ -109,7 +109,7 @@ async fn batch(ws: &mut Ws, seq: usize, rows: &[[f64; 7]], positions: &mut Vec<V
 }
 
 /// Read positions until `ended`.
-async fn until_ended(ws: &mut Ws, positions: &mut Vec<Value>) -> Value {
+pub(crate) async fn until_ended(ws: &mut Ws, positions: &mut Vec<Value>) -> Value {
     loop {
         let v = recv(ws).await.expect("ended");
         match v["type"].as_str() {
@@ -121,7 +121,7 @@ async fn until_ended(ws: &mut Ws, positions: &mut Vec<Value>) -> Value {
 }
 
 /// A device connection with a walk started: the socket and the session id.
-async fn start(server: &Server, key: &str) -> (Ws, String) {
+pub(crate) async fn start(server: &Server, key: &str) -> (Ws, String) {
     let mut dev = connect(server, "/v1/live", Some(key)).await;
     send(&mut dev, json!({"type": "start", "settings": settings()})).await;
     let id = expect(&mut dev, "started").await["session_id"]

@@ -8,6 +8,7 @@ mod first_hour;
 mod ingest_props;
 mod ingest_real;
 mod live;
+mod live_end;
 mod real_walks;
 mod service_bad_input;
 mod service_binary;

@@ -1,0 +1,123 @@
+//! How a live walk stops: a device cancels it (also by `end` before any sample), `DELETE`
+//! removes one under way and closes its sockets, and the session says it is `live` meanwhile.
+
+use crate::common::Server;
+use crate::live::{BATCH, Ws, batch, connect, expect, recv, send, start, walk};
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+/// The rest of a walk's messages up to the server's close: the messages and the close code.
+async fn until_closed(ws: &mut Ws) -> (Vec<Value>, Option<u16>) {
+    let mut seen = Vec::new();
+    loop {
+        match recv(ws).await {
+            Ok(v) => seen.push(v),
+            Err(code) => return (seen, code),
+        }
+    }
+}
+
+async fn session(server: &Server, key: &str, id: &str) -> Value {
+    server
+        .get_json(&format!("/v1/sessions/{id}"), key, StatusCode::OK)
+        .await
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_device_cancels_its_walk_with_or_without_samples() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+
+    // Under way, before any sample: `live`, not a job being run, and listed as such.
+    let (mut dev, id) = start(&server, &key).await;
+    assert_eq!(session(&server, &key, &id).await["status"], "live");
+    let listed = server
+        .get_json("/v1/sessions?status=live", &key, StatusCode::OK)
+        .await;
+    assert_eq!(listed["sessions"][0]["id"], id, "{listed}");
+    send(&mut dev, json!({"type": "cancel"})).await;
+    let (seen, code) = until_closed(&mut dev).await;
+    assert_eq!(seen.len(), 1, "{seen:?}");
+    assert_eq!(seen[0]["type"], "cancelled");
+    assert_eq!(seen[0]["session_id"], id);
+    assert_eq!(code, Some(1000));
+    let s = session(&server, &key, &id).await;
+    assert_eq!(s["status"], "failed", "{s}");
+    assert_eq!(s["error"], "cancelled by its device");
+
+    // `end` before any sample means the same.
+    let (mut dev, id) = start(&server, &key).await;
+    send(&mut dev, json!({"type": "end"})).await;
+    let (seen, code) = until_closed(&mut dev).await;
+    assert_eq!(seen[0]["type"], "cancelled", "{seen:?}");
+    assert_eq!(code, Some(1000));
+    assert_eq!(session(&server, &key, &id).await["status"], "failed");
+
+    // With samples: a watcher hears it too, and nothing is processed.
+    let (mut dev, id) = start(&server, &key).await;
+    let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    batch(&mut dev, 1, &rows[..BATCH], &mut Vec::new()).await;
+    send(&mut dev, json!({"type": "cancel"})).await;
+    let (seen, code) = until_closed(&mut dev).await;
+    assert_eq!(seen.last().unwrap()["type"], "cancelled", "{seen:?}");
+    assert_eq!(code, Some(1000));
+    let (seen, code) = until_closed(&mut watcher).await;
+    assert_eq!(seen.last().unwrap()["type"], "cancelled", "{seen:?}");
+    assert_eq!(code, Some(1000));
+    let s = session(&server, &key, &id).await;
+    assert_eq!(s["status"], "failed", "{s}");
+    assert_eq!(s["metrics"], Value::Null);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn delete_removes_a_live_walk_and_closes_its_sockets() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+    let (mut dev, id) = start(&server, &key).await;
+    let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    batch(&mut dev, 1, &rows[..BATCH], &mut Vec::new()).await;
+
+    // Another key's DELETE finds nothing and stops nothing.
+    let other = server.key("bob");
+    let path = format!("/v1/sessions/{id}");
+    let resp = server.delete(&path, &other).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::NOT_FOUND);
+    // Reprocessing a walk under way is refused, saying why.
+    let resp = server
+        .client
+        .post(server.url(&format!("{path}/reprocess")))
+        .bearer_auth(&key)
+        .send()
+        .await
+        .unwrap();
+    let p = crate::common::problem(resp, StatusCode::CONFLICT).await;
+    assert!(p["detail"].as_str().unwrap().contains("live"), "{p}");
+    batch(&mut dev, 2, &rows[BATCH..2 * BATCH], &mut Vec::new()).await;
+
+    let resp = server.delete(&path, &key).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::NO_CONTENT);
+    for ws in [&mut dev, &mut watcher] {
+        let (seen, code) = until_closed(ws).await;
+        let last = seen.last().expect("a message");
+        assert_eq!(last["type"], "cancelled", "{seen:?}");
+        assert!(
+            last["reason"].as_str().unwrap().contains("deleted"),
+            "{last}"
+        );
+        assert_eq!(code, Some(1000));
+    }
+    let resp = server.get(&path, Some(&key)).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::NOT_FOUND);
+    // Nor can it be resumed.
+    let mut again = connect(&server, "/v1/live", Some(&key)).await;
+    send(&mut again, json!({"type": "resume", "session_id": id})).await;
+    let e = expect(&mut again, "error").await;
+    assert!(
+        e["detail"].as_str().unwrap().contains("no live walk"),
+        "{e}"
+    );
+    server.stop().await;
+}
