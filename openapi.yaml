@@ -31,6 +31,7 @@ paths:
                 properties:
                   status: { const: ok }
         "503": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /metrics:
     get:
       operationId: metrics
@@ -39,8 +40,10 @@ paths:
         `pednav_http_requests_total` by method, route and status;
         `pednav_http_request_duration_seconds` by method and route;
         `pednav_job_duration_seconds` by outcome (`done`, `failed`, `retried`);
-        `pednav_queue_jobs` by state, read from the database at each scrape. Counts and
-        durations only, nothing of any session, so no key is needed.
+        `pednav_queue_jobs` by state, read from the database at each scrape;
+        `pednav_live_ack_seconds` (a live batch read to its ack written) and
+        `pednav_live_commit_seconds` (one group commit of live batches). Counts and durations
+        only, nothing of any session, so no key is needed.
       security: []
       responses:
         "200":
@@ -49,6 +52,7 @@ paths:
             application/openmetrics-text:
               schema: { type: string }
         "500": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions:
     post:
       operationId: createSession
@@ -61,7 +65,8 @@ paths:
         file) and `reference` (optional: a CSV track `t,north,east[,down]` that the metrics
         compare against, as `pednav process --reference` does); settings may then come in
         the query too (where both give one, the metadata's wins), and `fit_heading` only in
-        the metadata.
+        the metadata. `fit_heading` needs the `reference` part: without it, 400, as
+        everywhere `fit_heading` is asked for with no reference track.
         The header of the walk and the whole reference are checked at once (422); a bad line
         further into the walk fails the session, and its `error` names the line. The upload
         is stored before the answer. With an `Idempotency-Key`, a retry of the same upload
@@ -163,6 +168,7 @@ paths:
         "413": { $ref: "#/components/responses/Problem" }
         "415": { $ref: "#/components/responses/Problem" }
         "422": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
     get:
       operationId: listSessions
       summary: The caller's sessions, newest first.
@@ -208,6 +214,7 @@ paths:
                   next_cursor: { type: [string, "null"] }
         "400": { $ref: "#/components/responses/Problem" }
         "401": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}:
     get:
       operationId: getSession
@@ -222,6 +229,7 @@ paths:
               schema: { $ref: "#/components/schemas/Session" }
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
     delete:
       operationId: deleteSession
       summary: Delete a session and everything stored for it (upload, results, job).
@@ -240,6 +248,7 @@ paths:
           content:
             application/problem+json:
               schema: { $ref: "#/components/schemas/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/raw:
     get:
       operationId: getRaw
@@ -254,6 +263,7 @@ paths:
               schema: { type: string, format: binary }
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/reprocess:
     post:
       operationId: reprocessSession
@@ -263,7 +273,8 @@ paths:
         upload's query or metadata): a field given replaces it, `null` takes it back to its
         default, the rest stay; `name` and `device` may change too. The session's
         results and metrics go, it is `queued` again and `runs` counts one more. A session
-        being processed answers 409.
+        being processed answers 409; `fit_heading` for a session uploaded without a
+        reference track, 400.
       parameters:
         - { $ref: "#/components/parameters/id" }
       requestBody:
@@ -287,6 +298,7 @@ paths:
         "409": { $ref: "#/components/responses/Problem" }
         "413": { $ref: "#/components/responses/Problem" }
         "415": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/trajectory:
     get:
       operationId: getTrajectory
@@ -314,6 +326,7 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "409": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/trajectory.geojson:
     get:
       operationId: getGeojson
@@ -334,49 +347,50 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "409": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/live:
     get:
       operationId: liveDevice
       summary: Stream a walk live (WebSocket, subprotocol pednav.v1).
       description: |
         A WebSocket (RFC 6455) with the subprotocol `pednav.v1`; JSON text messages, each
-        with a `type`. Device → server: `start` {settings: the upload's settings as JSON,
-        `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
-        {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
-        2000)}, or the same batch as a binary frame (seq as a little-endian i64, then each
-        sample as seven little-endian f64); `end` (before any sample it cancels the walk);
-        `cancel` (the session fails with "cancelled by its device", nothing is processed);
-        `resume` {session_id, after_t (optional: the time of the last
-        position the device heard)} after a dropped connection. Server → device: `started`
-        {session_id}; `ack` {seq} once the batch is stored on disk (a batch resent after a
-        drop is acknowledged again and not counted twice); `position` {t, north, east, down,
-        lat, lon, stationary, steps} at every footfall and at least ten times a second of
-        walk time while moving, following the ack of its batch; `resumed` {session_id,
-        last_seq}, then with after_t every position after it; `ended` {session_id}, after
-        the last position, and the session is then processed as an upload; `cancelled`
-        {session_id, reason} after `cancel` or a DELETE of the session, and the connection
-        closes with 1000; `error` {detail}. Where the stream cannot go on the server closes with a code: 4001 the
-        filter refused the walk (the session is failed), 4003 another connection resumed the
-        walk, 4008 the device fell more than 1024 positions behind, 4010 nothing heard for
-        45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
+        with a `type`, one schema per message under `components/schemas`: the device sends
+        `LiveStart`, then `LiveSamples` batches (or each as a binary frame: seq as a
+        little-endian i64, then each sample as seven little-endian f64), then `LiveEnd` or
+        `LiveCancel`; after a dropped connection `LiveResume`. The server answers with
+        `LiveStarted`, `LiveAck` (once the batch is on disk), `LivePosition` (at every
+        footfall and, while moving, at the first sample of each tenth of a second of walk
+        time, following its batch's ack), `LiveResumed`, `LiveEnded` (the session is then
+        processed as an upload), `LiveCancelled` and `LiveError` (a bad message; the walk
+        goes on). Close codes: 1000 after `ended` or `cancelled`, and the answer to a
+        client's Close frame; 1009 a message over 1 MiB; 4001 the filter refused the walk
+        (the session is failed); 4003 another connection resumed the walk; 4008 fell more
+        than 1,024 messages behind the walk; 4010 nothing heard for 45 s (the server pings
+        every 15 s); 4029 fifty bad messages in a row.
       parameters:
         - { $ref: "#/components/parameters/subprotocol" }
       responses:
         "101": { description: Switching to the WebSocket protocol pednav.v1. }
-        "400": { $ref: "#/components/responses/Problem" }
+        "400":
+          $ref: "#/components/responses/Problem"
+          description: A WebSocket upgrade that does not offer the subprotocol `pednav.v1`.
         "401": { $ref: "#/components/responses/Problem" }
-        "426": { $ref: "#/components/responses/Problem" }
+        "426":
+          $ref: "#/components/responses/Problem"
+          description: Not a WebSocket upgrade (a plain GET, say).
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/live:
     get:
       operationId: liveWatch
       summary: Watch a walk live (WebSocket, subprotocol pednav.v1).
       description: |
-        First the positions so far, then each new one, then `ended` (at once for a walk
-        that is not under way). Only the owner's keys may watch: with `Authorization`, or,
-        from a browser, with a ticket from `POST /v1/sessions/{id}/live/ticket`. A watcher
-        more than 1024 messages behind is closed with 4008; it never slows the walk. The
+        First the positions so far (`LivePosition`), then each new one, then `LiveEnded` or
+        `LiveCancelled` and a close with 1000 (at once for a walk that is not under way).
+        Only the owner's keys may watch: with `Authorization`, or, from a browser, with a
+        ticket from `POST /v1/sessions/{id}/live/ticket`. A watcher that fell more than
+        1,024 messages behind the walk is closed with 4008; it never slows the walk. The
         server pings every 15 s and closes a watcher silent for 45 s with 4010; one whose
-        socket takes nothing for 10 s is dropped.
+        socket takes nothing for 10 s is dropped. A client's Close frame is answered.
       security:
         - bearer: []
         - {}
@@ -389,10 +403,15 @@ paths:
           schema: { type: string }
       responses:
         "101": { description: Switching to the WebSocket protocol pednav.v1. }
-        "400": { $ref: "#/components/responses/Problem" }
+        "400":
+          $ref: "#/components/responses/Problem"
+          description: A WebSocket upgrade that does not offer the subprotocol `pednav.v1`.
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
-        "426": { $ref: "#/components/responses/Problem" }
+        "426":
+          $ref: "#/components/responses/Problem"
+          description: Not a WebSocket upgrade (a plain GET, say).
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
   /v1/sessions/{id}/live/ticket:
     post:
       operationId: liveTicket
@@ -410,9 +429,16 @@ paths:
                 properties:
                   ticket: { type: string }
                   expires_in_s: { type: integer }
-                  url: { type: string }
+                  url:
+                    type: string
+                    format: uri
+                    description: |
+                      The absolute WebSocket URL to open, `ws://HOST/v1/sessions/{id}/live?ticket=…`
+                      for the host the request was sent to (`wss://` when a proxy says, with
+                      `X-Forwarded-Proto: https`, that it took the request over TLS).
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
+        "405": { $ref: "#/components/responses/MethodNotAllowed" }
 components:
   securitySchemes:
     bearer:
@@ -445,7 +471,153 @@ components:
       content:
         application/problem+json:
           schema: { $ref: "#/components/schemas/Problem" }
+    MethodNotAllowed:
+      description: |
+        The path does not take this method (the server answers so for any method but the
+        ones described on the path); `Allow` and the `detail` list the ones it takes.
+      headers:
+        Allow:
+          required: true
+          schema: { type: string }
+      content:
+        application/problem+json:
+          schema: { $ref: "#/components/schemas/Problem" }
   schemas:
+    # The live protocol (pednav.v1): one schema per message, `x-from` the side that sends
+    # it. tests/it/live_spec.rs checks each against the messages the server sends and takes.
+    LiveStart:
+      x-from: device
+      description: |
+        Begin a walk. `settings` are the upload's (`Settings`), `accel_unit` and `gyro_unit`
+        declaring the sample units; neither `format` (the rows have one layout) nor
+        `fit_heading` (there is no reference track).
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties:
+        type: { const: start }
+        settings: { $ref: "#/components/schemas/Settings" }
+    LiveSamples:
+      x-from: device
+      description: |
+        One batch, `seq` 1, 2, 3, … without gaps; at most 2,000 rows
+        `[t, ax, ay, az, gx, gy, gz]` in the units `start` declared. A batch resent after a
+        drop is acknowledged again and not counted twice.
+      type: object
+      additionalProperties: false
+      required: [type, seq, samples]
+      properties:
+        type: { const: samples }
+        seq: { type: integer, minimum: 1 }
+        samples:
+          type: array
+          maxItems: 2000
+          items: { type: array, minItems: 7, maxItems: 7, items: { type: number } }
+    LiveEnd:
+      x-from: device
+      description: The walk is over; before any sample it cancels the walk, as `cancel` does.
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties:
+        type: { const: end }
+    LiveCancel:
+      x-from: device
+      description: |
+        Drop the walk: the session fails with "cancelled by its device" and nothing is
+        processed; the device and the watchers hear `cancelled`.
+      type: object
+      additionalProperties: false
+      required: [type]
+      properties:
+        type: { const: cancel }
+    LiveResume:
+      x-from: device
+      description: |
+        Take up a walk after a dropped connection (or a server restart). With `after_t`, the
+        time of the last position the device heard, every position after it comes again.
+      type: object
+      additionalProperties: false
+      required: [type, session_id]
+      properties:
+        type: { const: resume }
+        session_id: { type: string }
+        after_t: { type: [number, "null"] }
+    LiveStarted:
+      x-from: server
+      description: The answer to `start`.
+      type: object
+      additionalProperties: false
+      required: [type, session_id]
+      properties:
+        type: { const: started }
+        session_id: { type: string }
+    LiveAck:
+      x-from: server
+      description: Batch `seq` is stored on disk.
+      type: object
+      additionalProperties: false
+      required: [type, seq]
+      properties:
+        type: { const: ack }
+        seq: { type: integer }
+    LivePosition:
+      x-from: server
+      description: |
+        Where the foot is: local NED from the start [m] and WGS84. At every footfall and,
+        while moving, at the first sample of each tenth of a second of walk time; a batch's
+        positions follow its ack.
+      type: object
+      additionalProperties: false
+      required: [type, t, north, east, down, lat, lon, stationary, steps]
+      properties:
+        type: { const: position }
+        t: { type: number }
+        north: { type: number }
+        east: { type: number }
+        down: { type: number }
+        lat: { type: number }
+        lon: { type: number }
+        stationary: { type: boolean }
+        steps: { type: integer }
+    LiveResumed:
+      x-from: server
+      description: The answer to `resume`; send from `last_seq + 1` on.
+      type: object
+      additionalProperties: false
+      required: [type, session_id, last_seq]
+      properties:
+        type: { const: resumed }
+        session_id: { type: string }
+        last_seq: { type: integer }
+    LiveEnded:
+      x-from: server
+      description: After the last position; the session is then processed as an upload.
+      type: object
+      additionalProperties: false
+      required: [type, session_id]
+      properties:
+        type: { const: ended }
+        session_id: { type: string }
+    LiveCancelled:
+      x-from: server
+      description: The walk was cancelled by its device, or its session deleted.
+      type: object
+      additionalProperties: false
+      required: [type, session_id, reason]
+      properties:
+        type: { const: cancelled }
+        session_id: { type: string }
+        reason: { type: string }
+    LiveError:
+      x-from: server
+      description: A bad message, and why; the walk goes on without it.
+      type: object
+      additionalProperties: false
+      required: [type, detail]
+      properties:
+        type: { const: error }
+        detail: { type: string }
     Problem:
       type: object
       required: [type, title, status, detail]
@@ -487,7 +659,8 @@ components:
       description: |
         The upload's settings as JSON, named like its query parameters, and `fit_heading`
         (fit the initial heading before comparing with the reference track, as `pednav
-        process --fit-heading`; it needs the `reference` part). `null` is "not given".
+        process --fit-heading`; without a reference track it is refused, 400). `null` is
+        "not given".
       additionalProperties: false
       properties:
         format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, null] }

@@ -135,13 +135,15 @@ pub enum BiasStart {
 #[derive(Debug, Clone, PartialEq, Args, Serialize, Deserialize)]
 pub struct WalkSettings {
     /// Input format; `auto` recognises each by content.
-    #[arg(long, default_value = "auto", value_parser = parse_format)]
+    #[arg(long, default_value = "auto", value_parser = Named::new(&Format::ALL.map(Format::name), parse_format))]
     pub format: Format,
-    /// Accelerometer unit of a canonical CSV file (other formats know their own).
-    #[arg(long, value_parser = parse_accel)]
+    /// Accelerometer unit of the samples [default: the format's own, m/s² for canonical
+    /// CSV]; given, it overrides the unit any format reads in.
+    #[arg(long, value_parser = Named::new(&AccelUnit::ALL.map(AccelUnit::name), parse_accel))]
     pub accel_unit: Option<AccelUnit>,
-    /// Gyro unit of a canonical CSV file.
-    #[arg(long, value_parser = parse_gyro)]
+    /// Gyro unit of the samples [default: the format's own, rad/s for canonical CSV];
+    /// given, it overrides the unit any format reads in.
+    #[arg(long, value_parser = Named::new(&GyroUnit::ALL.map(GyroUnit::name), parse_gyro))]
     pub gyro_unit: Option<GyroUnit>,
     /// How the IMU's platform turns about the sensor y axis.
     #[arg(long, value_enum, default_value = "auto")]
@@ -165,7 +167,7 @@ pub struct WalkSettings {
     #[arg(long)]
     pub no_earth_rate: bool,
     /// Zero-velocity detector.
-    #[arg(long, default_value = "shoe", value_parser = parse_detector)]
+    #[arg(long, default_value = "shoe", value_parser = Named::new(&DETECTORS, parse_detector))]
     pub detector: DetectorKind,
     /// Detector threshold (statistic on the reference noise scale; each detector has its own
     /// default).
@@ -199,8 +201,9 @@ pub struct ProcessArgs {
     /// Reference track, CSV `t,north,east[,down]`, to compute position errors against.
     #[arg(long)]
     pub reference: Option<PathBuf>,
-    /// Fit the initial heading (one rotation about the start) before comparing.
-    #[arg(long)]
+    /// Fit the initial heading (one rotation about the start) before comparing; it needs
+    /// `--reference`, the track to fit against.
+    #[arg(long, requires = "reference")]
     pub fit_heading: bool,
     /// Write `t,north,east,down` at every sample to this CSV file.
     #[arg(long)]
@@ -219,8 +222,7 @@ pub struct SimulateArgs {
     /// Directory to write imu.csv, truth.csv and meta.json into (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Rounds of the office loop.
-    #[arg(long)]
+    #[arg(long, help = sim_help("Rounds of the office loop", SIM.rounds))]
     pub rounds: Option<u32>,
     /// The paper's rotation schemes: 0 none, 1 continuous, 2/3/4/5 back and forth over
     /// 360/180/90/45°.
@@ -229,14 +231,11 @@ pub struct SimulateArgs {
     /// Platform turn rate [°/s].
     #[arg(long, default_value_t = 6.0)]
     pub rate_deg_s: f64,
-    /// Seed of every random draw.
-    #[arg(long)]
+    #[arg(long, help = sim_help("Seed of every random draw", SIM.seed))]
     pub seed: Option<u64>,
-    /// Sample rate [Hz].
-    #[arg(long)]
+    #[arg(long, help = sim_help("Sample rate [Hz]", SIM.rate_hz))]
     pub rate_hz: Option<f64>,
-    /// Standstill before the first step [s].
-    #[arg(long)]
+    #[arg(long, help = sim_help("Standstill before the first step [s]", SIM.initial_standstill_s))]
     pub standstill_s: Option<f64>,
     /// The gyro turn-on bias [°/s] as `x,y,z`, instead of a draw.
     #[arg(long, value_parser = parse_triple, allow_negative_numbers = true)]
@@ -247,6 +246,56 @@ pub struct SimulateArgs {
     /// Start from a JSON simulation config (any field may be left out); flags override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
+}
+
+/// A value parser for a named choice that parses with the type's own `FromStr` (so its error
+/// lists the names, in the CLI and in the API alike) and shows the names in `--help`.
+#[derive(Clone)]
+struct Named<T> {
+    names: Vec<&'static str>,
+    parse: fn(&str) -> Result<T, String>,
+}
+
+impl<T> Named<T> {
+    fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
+        Self {
+            names: names.to_vec(),
+            parse,
+        }
+    }
+}
+
+impl<T: Clone + Send + Sync + 'static> clap::builder::TypedValueParser for Named<T> {
+    type Value = T;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<T, clap::Error> {
+        self.parse.parse_ref(cmd, arg, value)
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(
+            self.names.iter().map(clap::builder::PossibleValue::new),
+        ))
+    }
+}
+
+/// The detectors' names (`nav` knows no CLI; a test checks that each names a different one).
+const DETECTORS: [&str; 4] = ["shoe", "ared", "mv", "mag"];
+
+/// The simulation's defaults, which `--config` may change and the flags override.
+static SIM: std::sync::LazyLock<nav::sim::SimConfig> =
+    std::sync::LazyLock::new(nav::sim::SimConfig::default);
+
+/// Help for a simulation setting whose default is the config file's, else the simulator's.
+fn sim_help(what: &str, default: impl std::fmt::Display) -> String {
+    format!("{what} [default: --config's, else {default}]")
 }
 
 fn parse_format(s: &str) -> Result<Format, String> {
@@ -517,6 +566,19 @@ mod tests {
         assert_eq!(e.name, "colour");
         let e = WalkSettings::from_params([("no_smoothing", "yes")]).unwrap_err();
         assert_eq!(e.name, "no_smoothing");
+    }
+
+    /// The detector names `--help` lists are those the parser takes, one detector each.
+    #[test]
+    fn each_detector_name_is_a_detector() {
+        let kinds: Vec<DetectorKind> = DETECTORS.iter().map(|n| n.parse().unwrap()).collect();
+        for (i, a) in kinds.iter().enumerate() {
+            assert!(!kinds[i + 1..].contains(a), "{} twice", DETECTORS[i]);
+        }
+        let e = "fancy".parse::<DetectorKind>().unwrap_err();
+        for n in DETECTORS {
+            assert!(e.contains(n), "{n} not among {e}");
+        }
     }
 
     #[test]

@@ -1,5 +1,7 @@
-//! `pednav`: wires the command line to the library. Exit status 0 on success, 2 on bad input
-//! (a one-line message naming the file, the line or byte, and the problem), 1 on other failures.
+//! `pednav`: wires the command line to the library. Exit status, the same rule for every
+//! command: 0 on success; 2 when what the command was given is wrong (a flag's value, an input
+//! file missing, unreadable or malformed, a `--db` with no directory, a key the server
+//! refuses), with one line naming it; 1 on any other failure.
 
 use anyhow::Context;
 use clap::Parser;
@@ -23,13 +25,16 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Process(args) => run_process(&args),
-        Command::Simulate(args) => run_simulate(&args).map_err(Failure::Other),
+        Command::Simulate(args) => run_simulate(&args),
         Command::Serve(args) => run_serve(&args),
         Command::Keys(args) => run_keys(&args),
         Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
         Command::Replay(args) => runtime()
             .and_then(|rt| rt.block_on(pednav::replay::run(&args)))
-            .map_err(Failure::Other),
+            .map_err(|e| match e.downcast::<pednav::replay::BadInput>() {
+                Ok(b) => Failure::Bad(BadInput(b.0)),
+                Err(e) => Failure::Other(e),
+            }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -261,8 +266,9 @@ fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {
     if s.ingest.duplicates_dropped > 0 || s.ingest.warnings_total > 0 {
         writeln!(
             out,
-            "  input: {} duplicate rows dropped, {} warnings",
-            s.ingest.duplicates_dropped, s.ingest.warnings_total
+            "  input: {} dropped, {}",
+            count(s.ingest.duplicates_dropped, "duplicate row"),
+            count(s.ingest.warnings_total, "warning")
         )?;
         for w in &s.ingest.warnings {
             writeln!(out, "    {w}")?;
@@ -271,12 +277,20 @@ fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {
     Ok(())
 }
 
-fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+/// `n` and the noun, plural but for one: "1 warning", "2 warnings".
+fn count(n: u64, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
     let mut cfg: nav::sim::SimConfig = match &args.config {
         Some(p) => {
-            let f = File::open(p).with_context(|| format!("{}", p.display()))?;
-            serde_json::from_reader(BufReader::new(f))
-                .with_context(|| format!("{}", p.display()))?
+            let f = File::open(p).map_err(|e| bad(p, e))?;
+            serde_json::from_reader(BufReader::new(f)).map_err(|e| bad(p, e))?
         }
         None => nav::sim::SimConfig::default(),
     };
@@ -302,6 +316,16 @@ fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     if let Some(b) = args.gyro_bias_deg_s {
         cfg.errors.gyro_bias = Some(b.map(f64::to_radians));
     }
+    // Settings the simulator refuses are the flags' (or the config file's) fault.
+    if let Err(e) = nav::sim::Simulator::new(cfg.clone()) {
+        let from = args
+            .config
+            .as_deref()
+            .map_or(String::new(), |p| format!(" (with {})", p.display()));
+        return Err(Failure::Bad(BadInput(format!(
+            "simulation settings{from}: {e}"
+        ))));
+    }
     let meta = pednav::simulate::write_simulation(&cfg, &args.out)?;
     let mut out = io::stdout().lock();
     writeln!(
@@ -313,7 +337,8 @@ fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         meta.steps,
         meta.distance_m,
         meta.gyro_bias_deg_s
-    )?;
+    )
+    .map_err(|e| Failure::Other(e.into()))?;
     Ok(())
 }
 

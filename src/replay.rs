@@ -12,6 +12,7 @@ use std::io::{BufReader, Write};
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::http;
 use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 
 /// How long to wait for the server's answer to `start` or `end`, and for the last acks.
@@ -49,42 +50,80 @@ fn start_settings(args: &ReplayArgs) -> Value {
     })
 }
 
+/// What the caller gave is wrong (a flag's value, the file, a key the server refuses): the
+/// command exits 2, as every command does for bad input; any other error exits 1.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+fn bad(message: String) -> anyhow::Error {
+    BadInput(message).into()
+}
+
+/// The device endpoint for `--url`: `ws://HOST:PORT`, with or without the path `/v1/live`
+/// (or under a prefix a proxy adds, `ws://HOST/pednav`).
+pub fn live_url(url: &str) -> Result<String> {
+    let scheme = url.split_once("://").map(|(s, _)| s.to_ascii_lowercase());
+    if !matches!(scheme.as_deref(), Some("ws" | "wss")) {
+        return Err(bad(format!(
+            "--url {url}: expected ws://HOST:PORT or wss://HOST:PORT"
+        )));
+    }
+    let base = url.trim_end_matches('/');
+    if base.ends_with("/v1/live") {
+        Ok(base.to_string())
+    } else {
+        Ok(format!("{base}/v1/live"))
+    }
+}
+
 pub async fn run(args: &ReplayArgs) -> Result<()> {
     if !(args.speed >= 0.0 && args.speed.is_finite()) {
-        bail!("--speed must be 0 (as fast as acknowledged) or a positive number");
+        return Err(bad(format!(
+            "--speed {}: must be 0 (as fast as acknowledged) or a positive number",
+            args.speed
+        )));
     }
-    let file =
-        std::fs::File::open(&args.file).with_context(|| format!("{}", args.file.display()))?;
+    let url = live_url(&args.url)?;
+    let path = args.file.display();
+    let file = std::fs::File::open(&args.file).map_err(|e| bad(format!("{path}: {e}")))?;
     let settings = args.settings.to_settings(false);
     let reader = SampleReader::new(BufReader::new(file), &settings.ingest)
-        .with_context(|| format!("{}", args.file.display()))?;
+        .map_err(|e| bad(format!("{path}: {e}")))?;
     let mut rows: Vec<[f64; 7]> = Vec::new();
     for s in reader {
-        let s = s.with_context(|| format!("{}", args.file.display()))?;
+        let s = s.map_err(|e| bad(format!("{path}: {e}")))?;
         rows.push([
             s.t, s.accel.x, s.accel.y, s.accel.z, s.gyro.x, s.gyro.y, s.gyro.z,
         ]);
     }
     if rows.is_empty() {
-        bail!("{}: no samples", args.file.display());
+        return Err(bad(format!("{path}: no samples")));
     }
 
-    let url = format!("{}/v1/live", args.url.trim_end_matches('/'));
     let mut req = url
         .as_str()
         .into_client_request()
-        .with_context(|| format!("--url {}: not a ws:// URL", args.url))?;
+        .map_err(|e| bad(format!("--url {}: {e}", args.url)))?;
     req.headers_mut()
         .insert("sec-websocket-protocol", SUBPROTOCOL.parse()?);
-    req.headers_mut()
-        .insert("authorization", format!("Bearer {}", args.key).parse()?);
-    let (ws, _) = tokio_tungstenite::connect_async_with_config(
+    let bearer = format!("Bearer {}", args.key)
+        .parse()
+        .map_err(|_| bad("--key: not a key (it holds characters no header can carry)".into()))?;
+    req.headers_mut().insert("authorization", bearer);
+    let (ws, _) = match tokio_tungstenite::connect_async_with_config(
         req,
         Some(WebSocketConfig::default().read_buffer_size(READ_BUFFER)),
         true,
     )
     .await
-    .with_context(|| format!("connecting to {url}"))?;
+    {
+        Ok(ok) => ok,
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+            return Err(refused(&url, &resp));
+        }
+        Err(e) => return Err(anyhow::Error::new(e).context(format!("connecting to {url}"))),
+    };
     let (mut tx, mut rx) = ws.split();
 
     tx.send(Message::Text(
@@ -177,6 +216,29 @@ pub async fn run(args: &ReplayArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The server answered the handshake with an HTTP error: its problem's `detail` says why. A
+/// refused key is the caller's to fix (exit 2), anything else is the server's.
+fn refused(url: &str, resp: &http::Response<Option<Vec<u8>>>) -> anyhow::Error {
+    let status = resp.status();
+    let detail = resp
+        .body()
+        .as_deref()
+        .and_then(|b| serde_json::from_slice::<Value>(b).ok())
+        .and_then(|v| v["detail"].as_str().map(str::to_string))
+        .unwrap_or_else(|| {
+            status
+                .canonical_reason()
+                .unwrap_or("no reason given")
+                .into()
+        });
+    let said = format!("{url} answered {}: {detail}", status.as_u16());
+    if status == http::StatusCode::UNAUTHORIZED || status == http::StatusCode::FORBIDDEN {
+        bad(format!("--key: {said}"))
+    } else {
+        anyhow::anyhow!("{said}")
+    }
 }
 
 /// The next JSON text message (pings and pongs skipped).

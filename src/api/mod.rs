@@ -129,7 +129,8 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
         %method,
         path,
         status,
-        ms = took.as_secs_f64() * 1e3,
+        // Three decimals (a microsecond): the f64's seventeen digits say nothing more.
+        ms = %format_args!("{:.3}", took.as_secs_f64() * 1e3),
         "request"
     );
     resp

@@ -157,12 +157,9 @@ pub async fn reprocess(
         .map_err(not_found(&id))?;
     let parsed = upload::reprocess_settings(&row.params, &changes)?;
     if parsed.job.fit_heading && !state.store.has_reference(&id).await? {
-        return Err(ApiError::new(
-            StatusCode::CONFLICT,
-            format!(
-                "reprocess field fit_heading: session {id} has no reference track to fit \
-                 against"
-            ),
+        return Err(upload::no_reference(
+            "reprocess field fit_heading",
+            &format!("session {id} was uploaded without one"),
         ));
     }
     let row = state

@@ -64,9 +64,10 @@ pub struct Parsed {
 pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiResult<Parsed> {
     let what = from.name();
     if matches!(from, Source::Query) && params.contains_key("fit_heading") {
-        return Err(ApiError::bad_request(
-            "query parameter fit_heading: it needs a reference track, which only a multipart \
-             upload carries; give it in the metadata part beside the reference part",
+        return Err(no_reference(
+            "query parameter fit_heading",
+            "only a multipart upload carries one: give fit_heading in its metadata part beside \
+             the reference part",
         ));
     }
     let known = WalkSettings::param_names();
@@ -74,10 +75,17 @@ pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiRes
         .keys()
         .find(|k| !known.contains(k) && !EXTRA.contains(&k.as_str()))
     {
+        // A live walk's rows have one layout and no reference track: it takes neither.
+        let live = matches!(from, Source::Live);
+        let accepted: Vec<&str> = known
+            .iter()
+            .map(String::as_str)
+            .chain(EXTRA)
+            .filter(|n| !(live && matches!(*n, "format" | "fit_heading")))
+            .collect();
         return Err(ApiError::bad_request(format!(
-            "{what} {k}: unknown; accepted: {}, {}",
-            known.join(", "),
-            EXTRA.join(", ")
+            "{what} {k}: unknown; accepted: {}",
+            accepted.join(", ")
         )));
     }
     let walk = WalkSettings::from_params(
@@ -463,6 +471,15 @@ pub fn query_params(pairs: Vec<(String, String)>) -> ApiResult<BTreeMap<String, 
     Ok(params)
 }
 
+/// The one rule for `fit_heading` (as for `process --fit-heading`, which needs
+/// `--reference`): it needs a reference track to fit against, and asked for without one it is
+/// a bad parameter, 400, wherever it is given (query, metadata, reprocess, live `start`).
+pub fn no_reference(what: &str, how: &str) -> ApiError {
+    ApiError::bad_request(format!(
+        "{what}: it needs a reference track to fit against; {how}"
+    ))
+}
+
 /// Refuse now what the job would refuse at its first line: a walk of no known layout, or a
 /// reference track that cannot be read. A bad line further into the walk fails the job,
 /// naming the line; the reference is small and read whole.
@@ -492,10 +509,9 @@ pub fn check_files(upload: &Upload) -> ApiResult<()> {
         }
     }
     if upload.settings.job.fit_heading && upload.reference.is_none() {
-        return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "fit_heading needs a reference track to fit against: send it as the reference part \
-             of a multipart upload",
+        return Err(no_reference(
+            "setting fit_heading",
+            "send it as the reference part of this multipart upload",
         ));
     }
     Ok(())

@@ -1,10 +1,11 @@
 //! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
 //! a dropped connection a new one resumes the walk where the store says it stopped.
 
+use super::closing::{self, NORMAL, truncate};
 use super::protocol::{
     ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch, close,
 };
-use super::session::{CANCELLED, Live, Note, Refused, Taken};
+use super::session::{CANCELLED, ENDED, Live, Note, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
 use crate::api::error::{ApiError, ApiResult};
@@ -12,7 +13,7 @@ use crate::api::upload::{self, Source};
 use crate::store::{NewLive, StoreError};
 use axum::extract::State;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
-use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::Response;
 use std::sync::Arc;
@@ -157,8 +158,6 @@ impl Walk {
     }
 }
 
-/// RFC 6455 §7.4.1: the purpose of the connection is fulfilled.
-pub(super) const NORMAL: u16 = 1000;
 /// Why a walk cancelled by its device failed.
 const CANCELLED_BY_DEVICE: &str = "cancelled by its device";
 
@@ -186,7 +185,15 @@ impl Device {
                 msg = self.socket.recv() => {
                     heard = Instant::now();
                     match msg {
-                        None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                        None => break,
+                        Some(Err(e)) => {
+                            closing::read_failed(&mut self.socket, e).await;
+                            break;
+                        }
+                        Some(Ok(Message::Close(_))) => {
+                            closing::answer(&mut self.socket).await;
+                            break;
+                        }
                         Some(Ok(Message::Text(t))) => self.text(t.as_str()).await,
                         Some(Ok(Message::Binary(b))) => self.binary(&b).await,
                         Some(Ok(_)) => Next::Go,
@@ -212,7 +219,7 @@ impl Device {
                     }
                     WalkEvent::Lagged(n) => Next::Close(
                         close::TOO_SLOW,
-                        format!("fell {n} positions behind the walk"),
+                        format!("fell {n} messages behind the walk"),
                     ),
                     WalkEvent::Failed(reason) => self.fatal(reason).await,
                 },
@@ -227,13 +234,7 @@ impl Device {
                 }
             };
             if let Next::Close(code, reason) = next {
-                let _ = self
-                    .socket
-                    .send(Message::Close(Some(CloseFrame {
-                        code,
-                        reason: Utf8Bytes::from(reason),
-                    })))
-                    .await;
+                closing::close(&mut self.socket, code, &reason).await;
                 break;
             }
         }
@@ -280,8 +281,8 @@ impl Device {
         let next = match msg {
             ClientMsg::Start { settings } => self.start(settings).await,
             ClientMsg::Samples { seq, samples } => self.samples(seq, samples, read).await,
-            ClientMsg::End => self.end().await,
-            ClientMsg::Cancel => self.cancel().await,
+            ClientMsg::End {} => self.end().await,
+            ClientMsg::Cancel {} => self.cancel().await,
             ClientMsg::Resume {
                 session_id,
                 after_t,
@@ -319,12 +320,16 @@ impl Device {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
-        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
-        if parsed.job.fit_heading {
-            return Err("start setting fit_heading: a live walk has no reference track".into());
-        }
         if settings.contains_key("format") {
             return Err("start setting format: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit and gyro_unit".into());
+        }
+        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
+        if parsed.job.fit_heading {
+            return Err(upload::no_reference(
+                "start setting fit_heading",
+                "a live walk has none (upload the walk with one to fit its heading)",
+            )
+            .detail);
         }
         parsed.job.walk.format = crate::ingest::Format::Csv;
         let store = &self.state.store;
@@ -447,7 +452,7 @@ impl Device {
         drop(l);
         self.walk = None;
         self.send(ServerMsg::Ended { session_id: &id }).await;
-        Ok(Next::Go)
+        Ok(Next::Close(NORMAL, ENDED.into()))
     }
 
     /// Drop the walk: its session fails, saying so, and nothing is processed.
@@ -609,13 +614,4 @@ fn no_walk(id: &str) -> String {
 fn internal(e: impl std::fmt::Display) -> String {
     tracing::error!("live: {e}");
     "the server failed to store this; try again".into()
-}
-
-/// Close reasons are at most 123 bytes (RFC 6455 §5.5).
-fn truncate(s: &str) -> String {
-    let mut end = s.len().min(120);
-    while !s.is_char_boundary(end) {
-        end -= 1;
-    }
-    s[..end].to_string()
 }

@@ -8,6 +8,7 @@
 //! The protocol (`pednav.v1`, JSON text messages) is in the README and `openapi.yaml`;
 //! [`protocol`] holds its messages and close codes.
 
+pub mod closing;
 pub mod device;
 pub mod protocol;
 pub mod session;

@@ -43,11 +43,12 @@ pub enum ClientMsg {
     /// One batch: `[t, ax, ay, az, gx, gy, gz]` rows in the units `start` declared.
     Samples { seq: i64, samples: Vec<Vec<f64>> },
     /// The walk is over. Before any sample it cancels the walk, as `cancel` does (there is
-    /// nothing to process).
-    End,
+    /// nothing to process). (Braces, not a unit variant: serde's `deny_unknown_fields` does
+    /// not reach a tagged unit variant, and `{"type":"end","x":1}` would pass.)
+    End {},
     /// Drop the walk: the session fails with "cancelled by its device" (its batches stay, as
     /// `/raw`), nothing is processed, and the connection closes with 1000.
-    Cancel,
+    Cancel {},
     /// Take up a walk after a dropped connection. With `after_t` (the time of the last
     /// position the device received), the positions after it are sent again.
     Resume {

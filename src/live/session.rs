@@ -469,21 +469,29 @@ async fn fail(ctx: &Ctx, track: &Track, id: &str, reason: String) {
 }
 
 /// Picks the positions to send from the pipeline's estimates: the first, one after each
-/// footfall, and while the foot moves one every 1/10 s of walk time.
+/// footfall, and while the foot moves the first estimate in each tenth of a second of walk
+/// time (`t` in [k/10, (k+1)/10)), so ten a second on a clock of walk time. (An interval
+/// counted from the last position sent would drift by up to a sample each time: 9.6 a second
+/// on the x-io walk.)
 #[derive(Debug, Default)]
 struct Emitter {
     frame: Option<LocalFrame>,
-    last_sent_t: Option<f64>,
+    /// The start of the next tenth of a second of walk time without a position.
+    next_due_t: Option<f64>,
     footfall_pending: bool,
     out: Vec<Position>,
 }
 
+/// Slack in comparing a sample time with a tenth of a second: sample times are decimal
+/// fractions that f64 cannot hold exactly (0.3 is 0.29999…), and a sample that falls on a
+/// boundary belongs to the tenth it starts.
+const CLOCK_SLACK_S: f64 = 1e-9;
+
 impl Sink for Emitter {
     fn estimate(&mut self, e: &Estimate) {
-        let due = match self.last_sent_t {
+        let due = match self.next_due_t {
             None => true,
-            // A hair under 0.1 s, so sample times that are not exact multiples do not skip one.
-            Some(last) => !e.stationary && e.t - last >= 1.0 / MOVING_RATE_HZ - 1e-6,
+            Some(next) => !e.stationary && e.t >= next - CLOCK_SLACK_S,
         };
         if !(due || self.footfall_pending) {
             return;
@@ -500,7 +508,8 @@ impl Sink for Emitter {
             stationary: e.stationary,
             steps: e.steps,
         });
-        self.last_sent_t = Some(e.t);
+        let tenth = (e.t * MOVING_RATE_HZ + CLOCK_SLACK_S).floor();
+        self.next_due_t = Some((tenth + 1.0) / MOVING_RATE_HZ);
         self.footfall_pending = false;
     }
 

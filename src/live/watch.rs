@@ -3,17 +3,19 @@
 //! watchers (a walk standing still sends nothing) are kept open with pings.
 
 use super::TICKET_LIFETIME;
-use super::device::{IDLE, NORMAL, PING, open, upgrade};
+use super::closing::{self, NORMAL};
+use super::device::{IDLE, PING, open, upgrade};
 use super::protocol::{ServerMsg, TICKET_PARAM, close};
+use super::session::ENDED;
 use crate::api::AppState;
 use crate::api::auth::{Owner, owner_of};
 use crate::api::error::{ApiError, ApiResult};
 use crate::store::StoreError;
 use axum::Json;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
-use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::json;
 use std::collections::HashMap;
@@ -26,7 +28,10 @@ pub async fn ticket(
     State(state): State<AppState>,
     Owner(owner): Owner,
     Path(id): Path<String>,
+    uri: axum::http::Uri,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
+    let origin = ws_origin(&uri, &headers)?;
     state.store.session(owner, &id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(&id),
         e => e.into(),
@@ -37,10 +42,34 @@ pub async fn ticket(
         Json(json!({
             "ticket": ticket,
             "expires_in_s": TICKET_LIFETIME.as_secs(),
-            "url": format!("/v1/sessions/{id}/live?{TICKET_PARAM}={ticket}"),
+            "url": format!("{origin}/v1/sessions/{id}/live?{TICKET_PARAM}={ticket}"),
         })),
     )
         .into_response())
+}
+
+/// `ws://HOST` for the host the request was sent to (HTTP/2's authority, else the `Host`
+/// header), so the ticket's URL opens as it is; `wss://` when a proxy in front says it took
+/// the request over TLS (`X-Forwarded-Proto: https`).
+fn ws_origin(uri: &axum::http::Uri, headers: &HeaderMap) -> ApiResult<String> {
+    let host = match uri.authority() {
+        Some(a) => a.clone(),
+        None => headers
+            .get(header::HOST)
+            .ok_or_else(|| {
+                ApiError::bad_request("header Host: missing (the ticket's URL needs it)")
+            })?
+            .to_str()
+            .ok()
+            .and_then(|h| h.parse::<axum::http::uri::Authority>().ok())
+            .filter(|a| !a.as_str().contains('@'))
+            .ok_or_else(|| ApiError::bad_request("header Host: not a host[:port]"))?,
+    };
+    let tls = headers
+        .get("x-forwarded-proto")
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|p| p.trim().eq_ignore_ascii_case("https"));
+    Ok(format!("{}://{host}", if tls { "wss" } else { "ws" }))
 }
 
 /// `GET /v1/sessions/{id}/live`, with `Authorization: Bearer KEY` or `?ticket=`.
@@ -74,7 +103,7 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
     let Ok(live) = open(&state, owner, &id).await else {
         // Not under way: it ended (or was uploaded); its trajectory is the record.
         if w.send(Message::Text(ended.into())).await {
-            w.send(Message::Close(None)).await;
+            w.close(NORMAL, ENDED).await;
         }
         return;
     };
@@ -103,27 +132,35 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
                     }
                     if let Some(reason) = note.last {
                         // `ended` or `cancelled`: nothing more will come.
-                        w.close(NORMAL, reason.into()).await;
+                        w.close(NORMAL, reason).await;
                         return;
                     }
                 }
                 Err(RecvError::Lagged(n)) => {
-                    w.close(close::TOO_SLOW, format!("fell {n} messages behind the walk")).await;
+                    w.close(close::TOO_SLOW, &format!("fell {n} messages behind the walk")).await;
                     return;
                 }
                 Err(RecvError::Closed) => {
                     // The walk failed (or its server is stopping): nothing more will come.
-                    w.send(Message::Close(None)).await;
+                    w.close(NORMAL, "the walk is over").await;
                     return;
                 }
             },
             msg = w.socket.recv() => match msg {
-                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => return,
+                None => return,
+                Some(Err(e)) => {
+                    closing::read_failed(&mut w.socket, e).await;
+                    return;
+                }
+                Some(Ok(Message::Close(_))) => {
+                    closing::answer(&mut w.socket).await;
+                    return;
+                }
                 _ => heard = Instant::now(),
             },
             _ = ping.tick() => {
                 if heard.elapsed() > IDLE {
-                    w.close(close::IDLE, format!("nothing heard for {} s", IDLE.as_secs())).await;
+                    w.close(close::IDLE, &format!("nothing heard for {} s", IDLE.as_secs())).await;
                     return;
                 }
                 if !w.send(Message::Ping(Default::default())).await {
@@ -152,11 +189,12 @@ impl Watcher {
         )
     }
 
-    async fn close(&mut self, code: u16, reason: String) {
-        let frame = CloseFrame {
-            code,
-            reason: Utf8Bytes::from(reason),
-        };
-        self.send(Message::Close(Some(frame))).await;
+    /// Close with `code`, waiting for the watcher's answer as long as a send may take.
+    async fn close(&mut self, code: u16, reason: &str) {
+        let _ = tokio::time::timeout(
+            SEND_DEADLINE,
+            closing::close(&mut self.socket, code, reason),
+        )
+        .await;
     }
 }

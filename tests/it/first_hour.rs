@@ -179,3 +179,162 @@ async fn serve_resolves_a_host_name() {
     assert_eq!(health.status(), reqwest::StatusCode::OK);
     assert!(stop(&mut server).success());
 }
+
+fn pednav(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().expect("run pednav")
+}
+
+/// `--help` lists the values a named choice takes, shows the simulator's defaults, and says
+/// that a unit flag overrides the format's own units (it does, for every format).
+#[test]
+fn help_lists_the_values_and_the_defaults() {
+    let help = String::from_utf8(pednav(&["process", "--help"]).stdout).expect("UTF-8");
+    let flag = |name: &str| -> String {
+        // The flag's entry: its line and the indented ones after it.
+        let at = help
+            .find(&format!("--{name} <"))
+            .unwrap_or_else(|| panic!("--{name} in\n{help}"));
+        let rest = &help[at..];
+        let end = rest[1..].find("\n  -").map_or(rest.len(), |e| e + 1);
+        rest[..end].split_whitespace().collect::<Vec<_>>().join(" ")
+    };
+    for (name, values) in [
+        ("format", "auto, csv, xio, pyshoe, openshoe, microstrain"),
+        ("accel-unit", "mps2, g"),
+        ("gyro-unit", "rad, deg"),
+        ("detector", "shoe, ared, mv, mag"),
+    ] {
+        let entry = flag(name);
+        assert!(
+            entry.contains(&format!("[possible values: {values}]")),
+            "--{name}: {entry}"
+        );
+    }
+    let accel = flag("accel-unit");
+    assert!(
+        accel.contains("overrides") && !accel.contains("know their own"),
+        "{accel}"
+    );
+
+    let help = String::from_utf8(pednav(&["simulate", "--help"]).stdout).expect("UTF-8");
+    let sim = nav::sim::SimConfig::default();
+    for (name, default) in [
+        ("rounds", sim.rounds.to_string()),
+        ("seed", sim.seed.to_string()),
+        ("rate-hz", sim.rate_hz.to_string()),
+        ("standstill-s", sim.initial_standstill_s.to_string()),
+    ] {
+        let at = help.find(&format!("--{name} <")).expect("the flag");
+        let entry: String = help[at..].lines().take(2).collect();
+        assert!(
+            entry.contains(&format!("[default: --config's, else {default}]")),
+            "--{name}: {entry}"
+        );
+    }
+}
+
+/// `--fit-heading` needs `--reference`, as `fit_heading` needs a reference track in the API:
+/// refused, exit 2, naming the flag it needs.
+#[test]
+fn fit_heading_without_a_reference_is_refused() {
+    let out = pednav(&["process", crate::common::SHORT_WALK, "--fit-heading"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+    assert!(stderr.contains("--reference"), "{stderr}");
+    assert!(out.stdout.is_empty(), "nothing processed: {}", text(&out));
+}
+
+/// One duplicate row: "1 duplicate row dropped, 1 warning", not "1 warnings".
+#[test]
+fn counts_of_one_are_singular() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let sim = dir.path().join("sim");
+    let out = pednav(&[
+        "simulate",
+        "--out",
+        sim.to_str().expect("UTF-8"),
+        "--rounds",
+        "1",
+    ]);
+    assert!(out.status.success(), "{}", text(&out));
+    // A simulated walk has no duplicate rows and no warnings of its own.
+    let walk = std::fs::read_to_string(sim.join("imu.csv")).expect("the walk");
+    let mut lines: Vec<&str> = walk.lines().collect();
+    lines.insert(500, lines[499]);
+    let file = dir.path().join("walk.csv");
+    std::fs::write(&file, lines.join("\n") + "\n").expect("write");
+    let out = pednav(&["process", file.to_str().expect("UTF-8 path")]);
+    assert!(out.status.success(), "{}", text(&out));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("input: 1 duplicate row dropped, 1 warning\n"),
+        "{stdout}"
+    );
+}
+
+/// A `--config` file that is missing or not a simulation config is bad input (exit 2), as a
+/// missing walk is for `process`.
+#[test]
+fn simulate_with_a_bad_config_exits_2() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let bad = dir.path().join("sim.json");
+    std::fs::write(&bad, "{\"rounds\": \"ten\"}").expect("write");
+    let missing = dir.path().join("none.json");
+    for config in [&missing, &bad] {
+        let out = pednav(&[
+            "simulate",
+            "--out",
+            dir.path().join("out").to_str().expect("UTF-8"),
+            "--config",
+            config.to_str().expect("UTF-8"),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+        assert!(stderr.contains(&*config.to_string_lossy()), "{stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    }
+    let out = pednav(&[
+        "simulate",
+        "--out",
+        dir.path().join("out").to_str().expect("UTF-8"),
+        "--rate-hz=-5",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", text(&out));
+}
+
+/// The request log gives its duration in milliseconds to the microsecond, not as f64's
+/// seventeen digits (`ms=10.934308999999999`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_request_log_rounds_its_duration() {
+    let dir = tempfile::tempdir().expect("temporary directory");
+    let mut server = serve(&dir.path().join("pednav.db"));
+    let rx = lines(&mut server);
+    let addr = listening(&rx).unwrap_or_else(|said| {
+        let _ = server.kill();
+        panic!("the server did not listen; it said:\n{said}")
+    });
+    for _ in 0..5 {
+        let health = reqwest::get(format!("http://{addr}/healthz"))
+            .await
+            .expect("request");
+        assert_eq!(health.status(), reqwest::StatusCode::OK);
+    }
+    let deadline = Instant::now() + PATIENCE;
+    let mut seen = Vec::new();
+    while seen.len() < 5 {
+        let line = rx
+            .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+            .expect("a request logged");
+        if let Some(ms) = line.split(" ms=").nth(1) {
+            seen.push(ms.split_whitespace().next().unwrap_or_default().to_string());
+        }
+    }
+    for ms in &seen {
+        let (whole, frac) = ms.split_once('.').unwrap_or((ms, ""));
+        assert!(
+            whole.parse::<u64>().is_ok() && frac.len() == 3 && frac.parse::<u64>().is_ok(),
+            "ms={ms}: milliseconds to three decimals"
+        );
+    }
+    assert!(stop(&mut server).success());
+}

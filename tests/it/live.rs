@@ -213,6 +213,27 @@ fn check_against_batch(positions: &[Value], track: &Forward) {
         "a position came twice or out of order"
     );
     assert!(track.moving.len() > 1000);
+    // Ten a second on a clock of walk time: every tenth of a second in which the foot moves
+    // holds a position (an interval counted from the last position sent drifts, and skips
+    // one every few tenths).
+    let tenth = |t: f64| (t * 10.0 + 1e-9).floor() as i64;
+    let with_position: std::collections::HashSet<i64> = times.iter().map(|&t| tenth(t)).collect();
+    let skipped: Vec<f64> = track
+        .moving
+        .iter()
+        .copied()
+        .filter(|&t| !with_position.contains(&tenth(t)))
+        .collect();
+    assert!(
+        skipped.is_empty(),
+        "moving in {} tenths of a second without a position, the first at t = {:?}",
+        skipped
+            .iter()
+            .map(|&t| tenth(t))
+            .collect::<std::collections::HashSet<_>>()
+            .len(),
+        skipped.first()
+    );
     let mut k = 0;
     for &t in &track.moving {
         while k + 1 < times.len() && times[k + 1] <= t {
@@ -246,12 +267,19 @@ async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same(
         .unwrap();
     assert_eq!(resp.status(), StatusCode::CREATED);
     let ticket: Value = resp.json().await.unwrap();
-    let mut watcher = connect(&server, ticket["url"].as_str().unwrap(), None).await;
+    // An absolute URL, for the host the request went to, to open as it is.
+    let url = ticket["url"].as_str().unwrap();
+    let origin = server.base.replacen("http", "ws", 1);
+    let path = url
+        .strip_prefix(&origin)
+        .unwrap_or_else(|| panic!("{url} is not under {origin}"));
+    assert!(
+        path.starts_with(&format!("/v1/sessions/{id}/live?ticket=")),
+        "{url}"
+    );
+    let mut watcher = connect(&server, path, None).await;
     // A ticket is good once.
-    let again = server
-        .get(ticket["url"].as_str().unwrap(), None)
-        .await
-        .unwrap();
+    let again = server.get(path, None).await.unwrap();
     assert_eq!(again.status(), StatusCode::UNAUTHORIZED);
     stream(&mut dev, &chunks, half..chunks.len(), &mut positions).await;
     send(&mut dev, json!({"type": "end"})).await;
@@ -484,6 +512,19 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
         (
             bad(r#"{"type":"start","settings":{"format":"xio"}}"#),
             "start setting format",
+        ),
+        (
+            bad(r#"{"type":"start","settings":{"format":"fancy"}}"#),
+            "start setting format: live samples are always",
+        ),
+        (
+            bad(r#"{"type":"start","settings":{"fit_heading":true}}"#),
+            "start setting fit_heading: it needs a reference track",
+        ),
+        (
+            // The settings a live walk takes, without the two it refuses.
+            bad(r#"{"type":"start","settings":{"colour":"red"}}"#),
+            "accepted: accel_unit, gyro_unit, rotation,",
         ),
         (
             Message::Binary(vec![1u8, 2, 3].into()),
@@ -775,7 +816,8 @@ async fn an_abandoned_walk_is_ended_with_what_was_acknowledged() {
 async fn replay_streams_a_file_and_prints_its_positions() {
     let server = Server::start().await;
     let key = server.key("alice");
-    let url = server.base.replacen("http", "ws", 1);
+    // The endpoint's own URL works as well as the server's (not /v1/live/v1/live).
+    let url = format!("{}/v1/live/", server.base.replacen("http", "ws", 1));
     let k = key.clone();
     let out = tokio::task::spawn_blocking(move || {
         Command::new(BIN)
@@ -830,9 +872,63 @@ async fn replay_streams_a_file_and_prints_its_positions() {
         ])
         .output()
         .unwrap();
-    assert!(!bad.status.success());
+    // Not the caller's fault: exit 1, each cause once.
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert_eq!(bad.status.code(), Some(1), "{stderr}");
     assert!(
-        String::from_utf8_lossy(&bad.stderr).contains("connecting to ws://127.0.0.1:9/v1/live")
+        stderr.contains("connecting to ws://127.0.0.1:9/v1/live"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+
+    // What the caller gave is wrong: exit 2 and one line naming it, as for `process`; a
+    // refused key with the server's reason.
+    let ws = server.base.replacen("http", "ws", 1);
+    for (args, says) in [
+        (
+            vec![
+                SHORT_WALK,
+                "--url",
+                &ws,
+                "--key",
+                "not-a-key",
+                "--speed",
+                "0",
+            ],
+            "--key: ",
+        ),
+        (
+            vec![SHORT_WALK, "--url", "http://127.0.0.1:9", "--key", "x"],
+            "--url http://127.0.0.1:9: expected ws://",
+        ),
+        (
+            vec![SHORT_WALK, "--url", &ws, "--key", &key, "--speed=-1"],
+            "--speed -1",
+        ),
+        (
+            vec!["no/such/walk.csv", "--url", &ws, "--key", &key],
+            "no/such/walk.csv: ",
+        ),
+    ] {
+        let out = Command::new(BIN)
+            .arg("replay")
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "{args:?}: {stderr}");
+    }
+    let out = Command::new(BIN)
+        .args(["replay", SHORT_WALK, "--url", &ws, "--key", "not-a-key"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("answered 401: "), "the status: {stderr}");
+    assert!(
+        stderr.contains("unknown or revoked API key"),
+        "and the server's detail: {stderr}"
     );
     server.stop().await;
 }

@@ -121,3 +121,68 @@ async fn delete_removes_a_live_walk_and_closes_its_sockets() {
     );
     server.stop().await;
 }
+
+/// The close handshake: a client's Close gets one back (not a dropped connection, which
+/// clients report as 1006); after `ended` the server closes device and watcher with 1000; a
+/// message over the limit is closed with 1009 and a reason, not a TCP reset.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sockets_close_with_a_handshake() {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::Message;
+    use tokio_tungstenite::tungstenite::protocol::CloseFrame;
+    use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let rows = walk();
+
+    // A device and a watcher that close first are answered with their own code.
+    let (mut dev, id) = start(&server, &key).await;
+    let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    for ws in [&mut watcher, &mut dev] {
+        ws.close(Some(CloseFrame {
+            code: CloseCode::Normal,
+            reason: "done here".into(),
+        }))
+        .await
+        .expect("close sent");
+        let (_, code) = until_closed(ws).await;
+        assert_eq!(code, Some(1000), "the close was answered");
+    }
+
+    // After `ended`, the server closes both.
+    let (mut dev, id) = start(&server, &key).await;
+    let mut watcher = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    batch(&mut dev, 1, &rows[..BATCH], &mut Vec::new()).await;
+    send(&mut dev, json!({"type": "end"})).await;
+    for ws in [&mut dev, &mut watcher] {
+        let (seen, code) = until_closed(ws).await;
+        assert_eq!(seen.last().expect("ended")["type"], "ended", "{seen:?}");
+        assert_eq!(code, Some(1000));
+    }
+    // A watcher of a walk that has ended hears `ended` and the same close.
+    let mut late = connect(&server, &format!("/v1/sessions/{id}/live"), Some(&key)).await;
+    let (seen, code) = until_closed(&mut late).await;
+    assert_eq!(seen[0]["type"], "ended");
+    assert_eq!(code, Some(1000));
+
+    // Over the limit (1 MiB): 1009 and why, while the client is still sending.
+    let dev = connect(&server, "/v1/live", Some(&key)).await;
+    let (mut tx, mut rx) = dev.split();
+    let big = "x".repeat(pednav::live::protocol::MAX_MESSAGE + 1);
+    let sending = tokio::spawn(async move { tx.send(Message::Text(big.into())).await });
+    let close = loop {
+        match tokio::time::timeout(std::time::Duration::from_secs(30), rx.next())
+            .await
+            .expect("an answer in time")
+        {
+            Some(Ok(Message::Close(frame))) => break frame.expect("a close frame with a code"),
+            Some(Ok(_)) => continue,
+            other => panic!("no close frame: {other:?}"),
+        }
+    };
+    assert_eq!(u16::from(close.code), 1009);
+    assert!(close.reason.contains("too big"), "{}", close.reason);
+    sending.abort();
+    server.stop().await;
+}

@@ -9,6 +9,7 @@ mod ingest_props;
 mod ingest_real;
 mod live;
 mod live_end;
+mod live_spec;
 mod real_walks;
 mod service_bad_input;
 mod service_binary;

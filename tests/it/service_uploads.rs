@@ -129,7 +129,7 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
             "?fit_heading=true",
             form(None, Some(short_walk()), Some(read(PYSHOE_VICON))),
             StatusCode::BAD_REQUEST,
-            "give it in the metadata part",
+            "query parameter fit_heading: it needs a reference track",
         ),
         (
             "",
@@ -174,8 +174,8 @@ async fn bad_multipart_uploads_are_refused_naming_the_part() {
         (
             "",
             form(Some(json!({"fit_heading": true})), Some(short_walk()), None),
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "fit_heading needs a reference track",
+            StatusCode::BAD_REQUEST,
+            "setting fit_heading: it needs a reference track",
         ),
         (
             "",
@@ -431,14 +431,14 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
     }
     let p = problem(
         reprocess(&server, &key, &id, Some(json!({"fit_heading": true}))).await,
-        StatusCode::CONFLICT,
+        StatusCode::BAD_REQUEST,
     )
     .await;
     assert!(
         p["detail"]
             .as_str()
             .unwrap()
-            .contains("has no reference track"),
+            .contains("reprocess field fit_heading: it needs a reference track"),
         "{p}"
     );
     let resp = server
