@@ -9,8 +9,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet --bin pednav --example live_load
 # PEDNAV_BIN: another server binary to load (to compare two builds in one sitting).
-bin=${PEDNAV_BIN:-$PWD/target/release/pednav}
-load=$PWD/target/release/examples/live_load
+# Where cargo put the build (CARGO_TARGET_DIR, if set, else ./target).
+target=$(realpath "${CARGO_TARGET_DIR:-target}")
+bin=${PEDNAV_BIN:-$target/release/pednav}
+load=$target/release/examples/live_load
 dir=$(mktemp -d)
 port=${PORT:-18183}
 # A simulated 200 Hz walk, long enough for the run.

@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
-bin=target/release/pednav
+# Where cargo put the build (CARGO_TARGET_DIR, if set, else ./target).
+bin=${CARGO_TARGET_DIR:-target}/release/pednav
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 

@@ -5,7 +5,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
-bin=$PWD/target/release/pednav
+# Where cargo put the build (CARGO_TARGET_DIR, if set, else ./target).
+bin=$(realpath "${CARGO_TARGET_DIR:-target}")/release/pednav
 dir=$(mktemp -d)
 port=${PORT:-18181}
 "$bin" simulate --out "$dir/walk" --rounds 21 --scheme 2 >/dev/null

@@ -9,7 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v wrk >/dev/null || { echo "needs wrk (apt-get install wrk)"; exit 1; }
 cargo build --release --quiet
-bin=$PWD/target/release/pednav
+# Where cargo put the build (CARGO_TARGET_DIR, if set, else ./target).
+bin=$(realpath "${CARGO_TARGET_DIR:-target}")/release/pednav
 dir=$(mktemp -d)
 port=${PORT:-18182}
 "$bin" serve --db "$dir/p.db" --listen "127.0.0.1:$port" >"$dir/serve.log" 2>&1 &

@@ -67,7 +67,8 @@ pub struct ServeArgs {
 pub struct ReplayArgs {
     /// The walk, in any format `process` reads (its units are converted to m/s² and rad/s).
     pub file: PathBuf,
-    /// The server, `ws://HOST:PORT` (the path /v1/live is added).
+    /// The server, `ws://HOST:PORT` (the path /v1/live is added), or the endpoint itself,
+    /// `ws://HOST:PORT/v1/live`.
     #[arg(long)]
     pub url: String,
     /// An API key from `pednav keys create`.

@@ -42,11 +42,20 @@ fn main() -> ExitCode {
             eprintln!("pednav: {msg}");
             ExitCode::from(2)
         }
+        // The reader of stdout has gone (`pednav process --json | head -c 100`): what it
+        // wanted it has, so stop quietly, as other command-line tools do.
+        Err(Failure::Other(e)) if broken_pipe(&e) => ExitCode::SUCCESS,
         Err(Failure::Other(e)) => {
             eprintln!("pednav: {}", causes(&e));
             ExitCode::from(1)
         }
     }
+}
+
+fn broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain()
+        .filter_map(|c| c.downcast_ref::<io::Error>())
+        .any(|io| io.kind() == io::ErrorKind::BrokenPipe)
 }
 
 /// The error and its causes as one line, each cause once: many errors print their source in

@@ -338,3 +338,20 @@ async fn the_request_log_rounds_its_duration() {
     }
     assert!(stop(&mut server).success());
 }
+
+/// `pednav process … --json | head -c 100`: the reader leaves early, and pednav stops quietly
+/// (it said "pednav: Broken pipe (os error 32)" and exited 1).
+#[test]
+fn a_reader_that_leaves_early_is_no_error() {
+    let mut child = Command::new(BIN)
+        .args(["process", crate::common::SHORT_WALK, "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start pednav process");
+    // Gone before the walk is processed (it prints only at the end).
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("wait for pednav process");
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(out.stderr.is_empty(), "{}", text(&out));
+}
