@@ -1,5 +1,7 @@
-//! `pednav`: wires the command line to the library. Exit status 0 on success, 2 on bad input
-//! (a one-line message naming the file, the line or byte, and the problem), 1 on other failures.
+//! `pednav`: wires the command line to the library. Exit status, the same rule for every
+//! command: 0 on success; 2 when what the command was given is wrong (a flag's value, an input
+//! file missing, unreadable or malformed, a `--db` with no directory, a key the server
+//! refuses), with one line naming it; 1 on any other failure.
 
 use anyhow::Context;
 use clap::Parser;
@@ -25,14 +27,17 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Process(args) => run_process(&args),
-        Command::Simulate(args) => run_simulate(&args).map_err(Failure::Other),
-        Command::Serve(args) => run_serve(&args).map_err(Failure::Other),
+        Command::Simulate(args) => run_simulate(&args),
+        Command::Serve(args) => run_serve(&args),
         Command::Keys(args) => run_keys(&args),
         Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
         Command::Evaluate(args) => run_evaluate(&args),
         Command::Replay(args) => runtime()
             .and_then(|rt| rt.block_on(pednav::replay::run(&args)))
-            .map_err(Failure::Other),
+            .map_err(|e| match e.downcast::<pednav::replay::BadInput>() {
+                Ok(b) => Failure::Bad(BadInput(b.0)),
+                Err(e) => Failure::Other(e),
+            }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -40,11 +45,37 @@ fn main() -> ExitCode {
             eprintln!("pednav: {msg}");
             ExitCode::from(2)
         }
+        // The reader of stdout has gone (`pednav process --json | head -c 100`): what it
+        // wanted it has, so stop quietly, as other command-line tools do.
+        Err(Failure::Other(e)) if broken_pipe(&e) => ExitCode::SUCCESS,
         Err(Failure::Other(e)) => {
-            eprintln!("pednav: {e:#}");
+            eprintln!("pednav: {}", causes(&e));
             ExitCode::from(1)
         }
     }
+}
+
+fn broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain()
+        .filter_map(|c| c.downcast_ref::<io::Error>())
+        .any(|io| io.kind() == io::ErrorKind::BrokenPipe)
+}
+
+/// The error and its causes as one line, each cause once: many errors print their source in
+/// their own text as well (sqlx, tungstenite), which `{:#}` would then repeat.
+fn causes(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
 }
 
 enum Failure {
@@ -273,8 +304,9 @@ fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {
     if s.ingest.duplicates_dropped > 0 || s.ingest.warnings_total > 0 {
         writeln!(
             out,
-            "  input: {} duplicate rows dropped, {} warnings",
-            s.ingest.duplicates_dropped, s.ingest.warnings_total
+            "  input: {} dropped, {}",
+            count(s.ingest.duplicates_dropped, "duplicate row"),
+            count(s.ingest.warnings_total, "warning")
         )?;
         for w in &s.ingest.warnings {
             writeln!(out, "    {w}")?;
@@ -283,12 +315,20 @@ fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {
     Ok(())
 }
 
-fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
+/// `n` and the noun, plural but for one: "1 warning", "2 warnings".
+fn count(n: u64, noun: &str) -> String {
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
+fn run_simulate(args: &SimulateArgs) -> Result<(), Failure> {
     let mut cfg: nav::sim::SimConfig = match &args.config {
         Some(p) => {
-            let f = File::open(p).with_context(|| format!("{}", p.display()))?;
-            serde_json::from_reader(BufReader::new(f))
-                .with_context(|| format!("{}", p.display()))?
+            let f = File::open(p).map_err(|e| bad(p, e))?;
+            serde_json::from_reader(BufReader::new(f)).map_err(|e| bad(p, e))?
         }
         None => nav::sim::SimConfig::default(),
     };
@@ -314,6 +354,16 @@ fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     if let Some(b) = args.gyro_bias_deg_s {
         cfg.errors.gyro_bias = Some(b.map(f64::to_radians));
     }
+    // Settings the simulator refuses are the flags' (or the config file's) fault.
+    if let Err(e) = nav::sim::Simulator::new(cfg.clone()) {
+        let from = args
+            .config
+            .as_deref()
+            .map_or(String::new(), |p| format!(" (with {})", p.display()));
+        return Err(Failure::Bad(BadInput(format!(
+            "simulation settings{from}: {e}"
+        ))));
+    }
     let meta = pednav::simulate::write_simulation(&cfg, &args.out)?;
     let mut out = io::stdout().lock();
     writeln!(
@@ -325,7 +375,8 @@ fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         meta.steps,
         meta.distance_m,
         meta.gyro_bias_deg_s
-    )?;
+    )
+    .map_err(|e| Failure::Other(e.into()))?;
     Ok(())
 }
 
@@ -359,7 +410,11 @@ async fn shutdown_signal() {
     tracing::info!("shutting down: finishing requests, handing running jobs back");
 }
 
-fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
+fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
+    // A database that cannot be made is the flag's fault, said before anything else.
+    if let Some(problem) = pednav::store::path_problem(&args.db) {
+        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
+    }
     tracing_subscriber::fmt()
         .with_writer(io::stderr)
         .with_max_level(tracing::Level::INFO)
@@ -373,15 +428,28 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.listen)
+        // The database first: "listening" is said only by a server that can answer.
+        let store = pednav::store::Store::open(&args.db)
             .await
-            .with_context(|| format!("listening on {}", args.listen))?;
+            .with_context(|| format!("{}", args.db.display()))?;
+        let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
+            Ok(l) => l,
+            Err(e) => {
+                store.close().await;
+                return Err(Failure::Bad(BadInput(format!(
+                    "--listen {}: {e}",
+                    args.listen
+                ))));
+            }
+        };
         tracing::info!(
             "pednav listening on http://{}, database {}",
-            listener.local_addr()?,
+            listener.local_addr().context("the listening address")?,
             args.db.display()
         );
-        pednav::serve(config, listener, shutdown_signal()).await?;
+        pednav::server::serve_store(config, store, listener, shutdown_signal())
+            .await
+            .context("serving")?;
         Ok(())
     })
 }
@@ -394,6 +462,9 @@ fn run_keys(args: &KeysArgs) -> Result<(), Failure> {
             "{}: no database there (`pednav keys create` makes one)",
             args.db.display()
         ))));
+    }
+    if let Some(problem) = pednav::store::path_problem(&args.db) {
+        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
     }
     runtime()?.block_on(async {
         let store = pednav::store::Store::open(&args.db)

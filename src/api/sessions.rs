@@ -157,12 +157,9 @@ pub async fn reprocess(
         .map_err(not_found(&id))?;
     let parsed = upload::reprocess_settings(&row.params, &changes)?;
     if parsed.job.fit_heading && !state.store.has_reference(&id).await? {
-        return Err(ApiError::new(
-            StatusCode::CONFLICT,
-            format!(
-                "reprocess field fit_heading: session {id} has no reference track to fit \
-                 against"
-            ),
+        return Err(upload::no_reference(
+            "reprocess field fit_heading",
+            &format!("session {id} was uploaded without one"),
         ));
     }
     let row = state
@@ -225,14 +222,10 @@ pub async fn delete(
     Owner(owner): Owner,
     Path(id): Path<String>,
 ) -> ApiResult<axum::http::StatusCode> {
-    state
-        .store
-        .delete_session(owner, &id)
-        .await
-        .map_err(|e| match e {
-            crate::store::StoreError::NotFound => ApiError::no_session(&id),
-            e => e.into(),
-        })?;
+    state.hub.delete(owner, &id).await.map_err(|e| match e {
+        crate::store::StoreError::NotFound => ApiError::no_session(&id),
+        e => e.into(),
+    })?;
     state.trajectories.forget(&id);
     Ok(axum::http::StatusCode::NO_CONTENT)
 }
@@ -273,7 +266,7 @@ pub async fn list(
         None => None,
         Some(s) => Some(Status::parse(s).ok_or_else(|| {
             ApiError::bad_request(format!(
-                "query parameter status: {s:?} is none of queued, running, done, failed"
+                "query parameter status: {s:?} is none of live, queued, running, done, failed"
             ))
         })?),
     };

@@ -1,10 +1,11 @@
 //! `GET /v1/live`: a device's stream. One connection feeds at most one walk at a time; after
 //! a dropped connection a new one resumes the walk where the store says it stopped.
 
+use super::closing::{self, NORMAL, truncate};
 use super::protocol::{
     ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch, close,
 };
-use super::session::{Live, Refused, Taken};
+use super::session::{CANCELLED, ENDED, Live, Note, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
 use crate::api::error::{ApiError, ApiResult};
@@ -12,7 +13,7 @@ use crate::api::upload::{self, Source};
 use crate::store::{NewLive, StoreError};
 use axum::extract::State;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
-use axum::extract::ws::{CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::Response;
 use std::sync::Arc;
@@ -95,8 +96,8 @@ struct Walk {
     /// The holder number this connection was given.
     mine: u64,
     rx: watch::Receiver<u64>,
-    /// The walk's positions as the runner makes them.
-    positions: broadcast::Receiver<Arc<str>>,
+    /// The walk's positions as the runner makes them, and its last message.
+    positions: broadcast::Receiver<Note>,
     /// Changes when the filter gives up.
     failures: watch::Receiver<Option<String>>,
 }
@@ -104,7 +105,7 @@ struct Walk {
 /// What the walk this connection feeds did.
 enum WalkEvent {
     TakenOver,
-    Position(Arc<str>),
+    Position(Note),
     Lagged(u64),
     Failed(String),
 }
@@ -140,7 +141,7 @@ impl Walk {
                     }
                 }
                 p = self.positions.recv() => match p {
-                    Ok(text) => return WalkEvent::Position(text),
+                    Ok(note) => return WalkEvent::Position(note),
                     Err(RecvError::Lagged(n)) => return WalkEvent::Lagged(n),
                     Err(RecvError::Closed) => std::future::pending::<()>().await,
                 },
@@ -156,6 +157,9 @@ impl Walk {
         }
     }
 }
+
+/// Why a walk cancelled by its device failed.
+const CANCELLED_BY_DEVICE: &str = "cancelled by its device";
 
 /// What the loop does after a message.
 enum Next {
@@ -181,7 +185,15 @@ impl Device {
                 msg = self.socket.recv() => {
                     heard = Instant::now();
                     match msg {
-                        None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break,
+                        None => break,
+                        Some(Err(e)) => {
+                            closing::read_failed(&mut self.socket, e).await;
+                            break;
+                        }
+                        Some(Ok(Message::Close(_))) => {
+                            closing::answer(&mut self.socket).await;
+                            break;
+                        }
                         Some(Ok(Message::Text(t))) => self.text(t.as_str()).await,
                         Some(Ok(Message::Binary(b))) => self.binary(&b).await,
                         Some(Ok(_)) => Next::Go,
@@ -192,15 +204,22 @@ impl Device {
                         close::TAKEN_OVER,
                         "another connection resumed this walk".into(),
                     ),
-                    WalkEvent::Position(text) => {
-                        if self.socket.send(Message::Text(Utf8Bytes::from(&*text))).await.is_err() {
+                    WalkEvent::Position(note) => {
+                        if self.socket.send(Message::Text(Utf8Bytes::from(&*note.text))).await.is_err() {
                             break;
                         }
-                        Next::Go
+                        match note.last {
+                            // Stopped from elsewhere (its session deleted): nothing to resume.
+                            Some(reason) => {
+                                self.walk = None;
+                                Next::Close(NORMAL, reason.into())
+                            }
+                            None => Next::Go,
+                        }
                     }
                     WalkEvent::Lagged(n) => Next::Close(
                         close::TOO_SLOW,
-                        format!("fell {n} positions behind the walk"),
+                        format!("fell {n} messages behind the walk"),
                     ),
                     WalkEvent::Failed(reason) => self.fatal(reason).await,
                 },
@@ -215,13 +234,7 @@ impl Device {
                 }
             };
             if let Next::Close(code, reason) = next {
-                let _ = self
-                    .socket
-                    .send(Message::Close(Some(CloseFrame {
-                        code,
-                        reason: Utf8Bytes::from(reason),
-                    })))
-                    .await;
+                closing::close(&mut self.socket, code, &reason).await;
                 break;
             }
         }
@@ -260,7 +273,7 @@ impl Device {
                 return self
                     .error(&format!(
                         "message not understood: {e}; each is a JSON object with a type: start, \
-                         samples, end or resume"
+                         samples, end, cancel or resume"
                     ))
                     .await;
             }
@@ -268,7 +281,8 @@ impl Device {
         let next = match msg {
             ClientMsg::Start { settings } => self.start(settings).await,
             ClientMsg::Samples { seq, samples } => self.samples(seq, samples, read).await,
-            ClientMsg::End => self.end().await,
+            ClientMsg::End {} => self.end().await,
+            ClientMsg::Cancel {} => self.cancel().await,
             ClientMsg::Resume {
                 session_id,
                 after_t,
@@ -306,12 +320,16 @@ impl Device {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
-        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
-        if parsed.job.fit_heading {
-            return Err("start setting fit_heading: a live walk has no reference track".into());
-        }
         if settings.contains_key("format") {
             return Err("start setting format: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit and gyro_unit".into());
+        }
+        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
+        if parsed.job.fit_heading {
+            return Err(upload::no_reference(
+                "start setting fit_heading",
+                "a live walk has none (upload the walk with one to fit its heading)",
+            )
+            .detail);
         }
         parsed.job.walk.format = crate::ingest::Format::Csv;
         let store = &self.state.store;
@@ -395,7 +413,9 @@ impl Device {
         };
         let mut l = live.lock().await;
         if l.last_seq == 0 {
-            return Err("no samples yet: nothing to end".into());
+            // Nothing to process: ending it is cancelling it.
+            drop(l);
+            return self.cancel().await;
         }
         match l.flush().await {
             Ok(()) => {}
@@ -412,7 +432,7 @@ impl Device {
         if let Some(w) = self.walk.as_mut() {
             loop {
                 match w.positions.try_recv() {
-                    Ok(text) => pending.push(text),
+                    Ok(note) => pending.push(note.text),
                     Err(TryRecvError::Lagged(_)) => continue,
                     Err(_) => break,
                 }
@@ -432,7 +452,35 @@ impl Device {
         drop(l);
         self.walk = None;
         self.send(ServerMsg::Ended { session_id: &id }).await;
-        Ok(Next::Go)
+        Ok(Next::Close(NORMAL, ENDED.into()))
+    }
+
+    /// Drop the walk: its session fails, saying so, and nothing is processed.
+    async fn cancel(&mut self) -> Result<Next, String> {
+        let Some(live) = self.walk.as_ref().map(|w| w.live.clone()) else {
+            return Err("cancel before start: there is no walk on this connection".into());
+        };
+        let mut l = live.lock().await;
+        if let Some(reason) = l.track.failed() {
+            drop(l);
+            return Ok(self.fatal(reason).await);
+        }
+        self.state
+            .store
+            .fail_live(&l.id, CANCELLED_BY_DEVICE)
+            .await
+            .map_err(internal)?;
+        // The device hears it here, not from the track.
+        self.walk = None;
+        self.state.hub.stop(&mut l, CANCELLED_BY_DEVICE);
+        let id = l.id.clone();
+        drop(l);
+        self.send(ServerMsg::Cancelled {
+            session_id: &id,
+            reason: CANCELLED_BY_DEVICE,
+        })
+        .await;
+        Ok(Next::Close(NORMAL, CANCELLED.into()))
     }
 
     async fn resume(&mut self, id: String, after_t: Option<f64>) -> Result<Next, String> {
@@ -566,13 +614,4 @@ fn no_walk(id: &str) -> String {
 fn internal(e: impl std::fmt::Display) -> String {
     tracing::error!("live: {e}");
     "the server failed to store this; try again".into()
-}
-
-/// Close reasons are at most 123 bytes (RFC 6455 §5.5).
-fn truncate(s: &str) -> String {
-    let mut end = s.len().min(120);
-    while !s.is_char_boundary(end) {
-        end -= 1;
-    }
-    s[..end].to_string()
 }
