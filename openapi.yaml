@@ -307,6 +307,12 @@ paths:
                     items: { $ref: "#/components/schemas/Point" }
             application/geo+json:
               schema: { $ref: "#/components/schemas/FeatureCollection" }
+            application/gpx+xml:
+              schema: { type: string, description: "As trajectory.gpx." }
+            application/vnd.google-earth.kml+xml:
+              schema: { type: string, description: "As trajectory.kml." }
+            text/csv:
+              schema: { type: string, description: "As trajectory.csv." }
         "400": { $ref: "#/components/responses/Problem" }
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
@@ -327,6 +333,74 @@ paths:
           content:
             application/geo+json:
               schema: { $ref: "#/components/schemas/FeatureCollection" }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "409": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/trajectory.gpx:
+    get:
+      operationId: getGpx
+      summary: The track of a done session as GPX 1.1.
+      description: |
+        The path as one `trk` with `ele` and `time` at each point, the footfalls as `wpt`
+        before it. Times are the session's created_at plus walk time (a recording carries
+        walk time only). Needs the start point: a session uploaded without `latitude_deg`
+        and `longitude_deg` answers 409 saying so. Also `GET /trajectory` with
+        `Accept: application/gpx+xml`.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { $ref: "#/components/parameters/every" }
+      responses:
+        "200":
+          description: The GPX document (an attachment named ID.gpx).
+          content:
+            application/gpx+xml:
+              schema: { type: string }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "409": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/trajectory.kml:
+    get:
+      operationId: getKml
+      summary: The track of a done session as KML 2.2.
+      description: |
+        A Folder of footfall Placemarks (Point, TimeStamp), then the path as a LineString
+        Placemark; coordinates lon,lat,height. Needs the start point (409 without, as for
+        GPX). Also `GET /trajectory` with `Accept: application/vnd.google-earth.kml+xml`.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { $ref: "#/components/parameters/every" }
+      responses:
+        "200":
+          description: The KML document (an attachment named ID.kml).
+          content:
+            application/vnd.google-earth.kml+xml:
+              schema: { type: string }
+        "400": { $ref: "#/components/responses/Problem" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "409": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/trajectory.csv:
+    get:
+      operationId: getCsv
+      summary: The track and footfalls of a done session as CSV, in local metres.
+      description: |
+        RFC 4180 with CRLF line ends and the header
+        `session,name,device,kind,index,t,north,east,down`: a `path` row per point given
+        (index is the sample), then a `footfall` row per footfall (index is the footfall).
+        Name and device are guarded against spreadsheet formula injection: a value
+        starting with `=`, `+`, `-`, `@`, tab or CR gets a leading `'`. Needs no start
+        point. Also `GET /trajectory` with `Accept: text/csv`.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+        - { $ref: "#/components/parameters/every" }
+      responses:
+        "200":
+          description: The CSV (an attachment named ID.csv).
+          content:
+            text/csv:
+              schema: { type: string }
         "400": { $ref: "#/components/responses/Problem" }
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
@@ -465,11 +539,17 @@ components:
           description: Every walk setting the job runs with, named like the parameters.
         start:
           type: object
-          required: [latitude_deg, longitude_deg, height_m]
+          required: [latitude_deg, longitude_deg, height_m, given]
           properties:
             latitude_deg: { type: number }
             longitude_deg: { type: number }
             height_m: { type: number }
+            given:
+              type: boolean
+              description: |
+                Did the upload give latitude_deg and longitude_deg? Without them the start
+                is the defaults, trajectory.gpx and .kml answer 409, and the page draws the
+                walk in local metres.
         created_at: { type: string, format: date-time }
         started_at: { type: [string, "null"], format: date-time }
         finished_at: { type: [string, "null"], format: date-time }

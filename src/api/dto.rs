@@ -11,6 +11,8 @@ pub struct Start {
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
+    /// Did the upload give the start (latitude and longitude)? Else the above are defaults.
+    pub given: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -54,6 +56,7 @@ impl TryFrom<SessionRow> for Session {
                 latitude_deg: r.latitude_deg,
                 longitude_deg: r.longitude_deg,
                 height_m: r.height_m,
+                given: super::export::has_start_point(&r.params),
             },
             created_at: r.created_at,
             started_at: r.started_at,

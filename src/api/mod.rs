@@ -6,6 +6,7 @@
 pub mod auth;
 pub mod dto;
 pub mod error;
+pub mod export;
 pub mod sessions;
 pub mod trajectory;
 pub mod upload;
@@ -87,6 +88,9 @@ fn routes() -> Vec<Route> {
         get("/v1/sessions/{id}/live", crate::live::watch::connect),
         post("/v1/sessions/{id}/live/ticket", crate::live::watch::ticket),
     ]
+    .into_iter()
+    .chain(export::routes())
+    .collect()
 }
 
 /// Every route the router serves, as (method, path).

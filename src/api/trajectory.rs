@@ -27,7 +27,7 @@ pub const GEO_JSON: &str = "application/geo+json";
 /// The largest `every` (as `openapi.yaml` says): beyond it, only the first and last anyway.
 const MAX_EVERY: usize = 1_000_000_000;
 /// Points rendered per chunk of a streamed body.
-const CHUNK_POINTS: usize = 4096;
+pub(super) const CHUNK_POINTS: usize = 4096;
 /// Bodies larger than this are streamed, not cached.
 const MAX_CACHED_BODY: usize = 16 << 20;
 /// Bytes of rendered bodies kept, by default (`serve` keeps this much).
@@ -112,13 +112,13 @@ pub struct Thin {
     every: Option<usize>,
 }
 
-/// What a body is rendered from.
-struct Track {
-    row: SessionRow,
-    every: usize,
+/// What a body is rendered from (here and by the exports).
+pub(super) struct Track {
+    pub(super) row: SessionRow,
+    pub(super) every: usize,
     /// The stored blob: (t, north, east, down) at every sample.
-    blob: Vec<u8>,
-    footfalls: Vec<StoredFootfall>,
+    pub(super) blob: Vec<u8>,
+    pub(super) footfalls: Vec<StoredFootfall>,
 }
 
 impl Track {
@@ -127,25 +127,25 @@ impl Track {
     }
 
     /// The sample of the `k`-th point given: every `every`-th sample, then the last.
-    fn index(&self, k: usize) -> usize {
+    pub(super) fn index(&self, k: usize) -> usize {
         k.saturating_mul(self.every)
             .min(self.samples().saturating_sub(1))
     }
 
     /// Points given: every `every`-th sample, and the last always.
-    fn count(&self) -> usize {
+    pub(super) fn count(&self) -> usize {
         let n = self.samples();
         n.div_ceil(self.every) + usize::from(n > 0 && !(n - 1).is_multiple_of(self.every))
     }
 
-    fn point(&self, i: usize) -> [f64; 4] {
+    pub(super) fn point(&self, i: usize) -> [f64; 4] {
         let at = i * crate::jobs::run::POINT_BYTES;
         decode_points(&self.blob[at..at + crate::jobs::run::POINT_BYTES])
             .next()
             .unwrap_or([f64::NAN; 4])
     }
 
-    fn frame(&self) -> LocalFrame {
+    pub(super) fn frame(&self) -> LocalFrame {
         LocalFrame::new(Geodetic {
             lat_deg: self.row.latitude_deg,
             lon_deg: self.row.longitude_deg,
@@ -154,7 +154,7 @@ impl Track {
     }
 }
 
-fn parse_every(query: Result<Query<Thin>, QueryRejection>) -> ApiResult<usize> {
+pub(super) fn parse_every(query: Result<Query<Thin>, QueryRejection>) -> ApiResult<usize> {
     let Query(thin) = query.map_err(|e| {
         ApiError::bad_request(format!(
             "the query string cannot be read: {}",
@@ -171,7 +171,7 @@ fn parse_every(query: Result<Query<Thin>, QueryRejection>) -> ApiResult<usize> {
 }
 
 /// The session, if it is the owner's and done (409 with the reason otherwise).
-async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<SessionRow> {
+pub(super) async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<SessionRow> {
     let row = state.store.session(owner, id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(id),
         e => e.into(),
@@ -195,7 +195,7 @@ async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<Sessi
 }
 
 /// Does the client take `gzip` (RFC 9110 §12.5.3: a coding, or `*`, without `q=0`)?
-fn accepts_gzip(headers: &HeaderMap) -> bool {
+pub fn accepts_gzip(headers: &HeaderMap) -> bool {
     headers
         .get_all(header::ACCEPT_ENCODING)
         .iter()
@@ -213,7 +213,7 @@ fn accepts_gzip(headers: &HeaderMap) -> bool {
 }
 
 /// The body gzip-compressed, once per run and form: the compressed copy is what is kept.
-fn gzip(body: &[u8]) -> Bytes {
+pub fn gzip(body: &[u8]) -> Bytes {
     use flate2::write::GzEncoder;
     let mut enc = GzEncoder::new(
         Vec::with_capacity(body.len() / 3),
@@ -232,7 +232,7 @@ fn wants_geojson(headers: &HeaderMap) -> bool {
 }
 
 /// `GET /v1/sessions/{id}/trajectory`: JSON points, or GeoJSON for
-/// `Accept: application/geo+json`.
+/// `Accept: application/geo+json`, or an export for its media type (`export::negotiated`).
 pub async fn points(
     State(state): State<AppState>,
     Owner(owner): Owner,
@@ -240,6 +240,13 @@ pub async fn points(
     headers: HeaderMap,
     query: Result<Query<Thin>, QueryRejection>,
 ) -> ApiResult<Response> {
+    if let Some(format) = super::export::negotiated(&headers) {
+        let mut resp =
+            super::export::respond(&state, owner, &id, parse_every(query)?, format).await?;
+        resp.headers_mut()
+            .insert(header::VARY, HeaderValue::from_static("accept"));
+        return Ok(resp);
+    }
     let form = if wants_geojson(&headers) {
         Form::GeoJson
     } else {

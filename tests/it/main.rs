@@ -4,6 +4,7 @@
 mod cli;
 mod common;
 mod experiment;
+mod export;
 mod ingest_props;
 mod ingest_real;
 mod live;
