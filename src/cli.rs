@@ -61,6 +61,25 @@ pub struct ServeArgs {
     /// as if the device had sent `end`, and what was acknowledged becomes the session.
     #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86400))]
     pub live_abandon_s: u64,
+    /// Serve the web page's files from this folder instead of the copies built in (for
+    /// working on the page).
+    #[arg(long)]
+    pub assets_dir: Option<PathBuf>,
+    /// Map tiles for the web page, a URL template with {z}, {x} and {y}
+    /// (e.g. https://tile.openstreetmap.org/{z}/{x}/{y}.png); off by default, and the page
+    /// then draws walks in local metres.
+    #[arg(long, value_parser = parse_tiles_url)]
+    pub tiles_url: Option<String>,
+}
+
+fn parse_tiles_url(s: &str) -> Result<String, String> {
+    if !(s.starts_with("http://") || s.starts_with("https://")) {
+        return Err("expected an http:// or https:// URL".into());
+    }
+    if let Some(missing) = ["{z}", "{x}", "{y}"].iter().find(|p| !s.contains(*p)) {
+        return Err(format!("the template has no {missing}"));
+    }
+    Ok(s.to_string())
 }
 
 #[derive(Debug, Args)]

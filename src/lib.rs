@@ -22,6 +22,7 @@ pub mod server;
 pub mod simulate;
 pub mod store;
 pub mod telemetry;
+pub mod web;
 
 pub use nav;
 pub use server::{Config, serve};

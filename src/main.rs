@@ -341,6 +341,10 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
         body_limit: (args.max_upload_mib as usize) << 20,
         lease: std::time::Duration::from_secs(args.job_lease_s),
         live_abandon: std::time::Duration::from_secs(args.live_abandon_s),
+        web: pednav::web::WebConfig {
+            assets_dir: args.assets_dir.clone(),
+            tiles_url: args.tiles_url.clone(),
+        },
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {

@@ -31,6 +31,8 @@ pub struct Config {
     /// How long a live walk whose device has gone waits for a resume before it is ended as
     /// if the device had sent `end`.
     pub live_abandon: Duration,
+    /// How the web page is served.
+    pub web: crate::web::WebConfig,
 }
 
 impl Config {
@@ -44,6 +46,7 @@ impl Config {
             lease: crate::jobs::LEASE,
             trajectory_cache_bytes: api::trajectory::CACHE_BYTES,
             live_abandon: crate::live::ABANDON,
+            web: crate::web::WebConfig::default(),
         }
     }
 }
@@ -99,7 +102,7 @@ pub async fn serve(
     };
     // Walks left under way by the last run wait for their devices as dropped ones do.
     tokio::spawn(crate::live::device::abandon_all(state.clone()));
-    let app = api::router(state);
+    let app = api::router(state).merge(crate::web::router(config.web.clone()));
     // Without TCP_NODELAY a small message written while the previous one is still unacked
     // (a live ack after a position) may wait for the peer's delayed ACK, 40 ms or more on
     // Linux. (The live load's tail did not change with it; it is there for any peer.)

@@ -17,3 +17,4 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod web;
