@@ -337,6 +337,26 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "409": { $ref: "#/components/responses/Problem" }
+  /v1/sessions/{id}/biases:
+    get:
+      operationId: getBiases
+      summary: The gyro bias estimates over a done session's walk, with their 1σ.
+      description: |
+        The gyro columns of what `pednav process --out` writes to `biases.csv`, at every
+        `stride`-th sample (a power of two, chosen so that 1,000 to 2,000 rows remain) and
+        at the last, whose row is the final estimate the metrics report. Results stored
+        before the series was kept answer 409 until the session is reprocessed.
+      parameters:
+        - { $ref: "#/components/parameters/id" }
+      responses:
+        "200":
+          description: The series, in columns.
+          content:
+            application/json:
+              schema: { $ref: "#/components/schemas/BiasSeries" }
+        "401": { $ref: "#/components/responses/Problem" }
+        "404": { $ref: "#/components/responses/Problem" }
+        "409": { $ref: "#/components/responses/Problem" }
   /v1/sessions/{id}/trajectory.gpx:
     get:
       operationId: getGpx
@@ -596,6 +616,20 @@ components:
         lat: { type: number }
         lon: { type: number }
         height: { type: number }
+    BiasSeries:
+      type: object
+      required: [stride, t, gyro_bias_deg_s, gyro_bias_sigma_deg_s]
+      properties:
+        stride: { type: integer, minimum: 1, description: Samples between two rows. }
+        t: { type: array, items: { type: number }, description: "Walk time [s]." }
+        gyro_bias_deg_s:
+          type: array
+          description: "The estimate about the sensor's x, y, z [°/s], one per t."
+          items: { type: array, items: { type: number }, minItems: 3, maxItems: 3 }
+        gyro_bias_sigma_deg_s:
+          type: array
+          description: "Its 1σ [°/s], one per t."
+          items: { type: array, items: { type: number }, minItems: 3, maxItems: 3 }
     FeatureCollection:
       type: object
       required: [type, features]

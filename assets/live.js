@@ -68,8 +68,12 @@ pages.live = async function (root, id) {
         ended = true;
         $('#conn').textContent = 'the walk has ended';
         root.dataset.ended = 'true';
-        // The grid drawn at the start covers the first metres; the whole trail now.
-        if (mode === 'local' && positions.length) wm.drawGrid(positions);
+        // The whole walk in view, and in local metres the grid under all of it (the one
+        // drawn at the start covers its first metres).
+        if (positions.length) {
+          wm.map.fitBounds(trail.getBounds(), { padding: [40, 40] });
+          if (mode === 'local') wm.drawGrid(positions);
+        }
       }
     };
     socket.onclose = (ev) => {

@@ -58,9 +58,13 @@ pages.session = async function (root, id) {
   // In local metres one CSV carries the track and the footfalls: one read of the stored
   // track on the server, and no JSON to render and compress. On tiles the points need
   // latitude and longitude, which the JSON and the GeoJSON give.
+  // The bias series comes beside the track; a session processed before the server kept it
+  // answers 409 with what to do, which the plot's place shows.
+  const biasesP = api.json(`${base}/biases`).catch((e) => ({ error: e.message }));
   const { points, footfalls } = mode === 'local' ? await csvTrack(base, every)
     : await Promise.all([api.json(`${base}/trajectory?every=${every}`), geojsonFootfalls(base)])
       .then(([traj, ff]) => ({ points: traj.points, footfalls: ff }));
+  const biases = await biasesP;
   const timings = { fetched: performance.now() };
 
   const mapDiv = el('div', { id: 'map' });
@@ -83,11 +87,11 @@ pages.session = async function (root, id) {
   wm.drawFootfalls(footfalls);
   timings.footfalls = performance.now();
   if (points.length) setupPlayer(player, wm, points, footfalls);
-  drawPlots(plots, points);
+  drawPlots(plots, points, biases);
   timings.plots = performance.now();
   // What the tests read: the page's own layers, and when each part was drawn [ms since the
   // page's navigation began].
-  window.pednavView = { map: wm, points, every, drawn, footfalls: footfalls.length, mode, timings };
+  window.pednavView = { map: wm, points, every, drawn, footfalls: footfalls.length, biases, mode, timings };
   document.body.dataset.drawn = String(drawn);
   onLeave(() => { delete document.body.dataset.drawn; wm.map.remove(); });
 };
@@ -162,7 +166,7 @@ function setupPlayer(box, wm, points, footfalls) {
   show(t0);
 }
 
-function drawPlots(box, points) {
+function drawPlots(box, points, biases) {
   const t = points.map((p) => p.t - points[0].t);
   const height = points.map((p) => -p.down);
   const speed = new Array(points.length).fill(null);
@@ -180,8 +184,29 @@ function drawPlots(box, points) {
   };
   plot('Height above the start', 'height [m]', height, 'plot-height');
   plot('Horizontal speed of the foot', 'speed [m/s]', speed, 'plot-speed');
-  box.append(el('p', { class: 'note' }, 'Gyro bias estimates over time are not served by the API yet; '
-    + 'the final estimates and their 1σ are in the metrics panel.'));
+  biasPlot(box, biases, points[0].t, width);
+}
+
+/** The gyro bias estimates about x, y and z over walk time, each with its ±1σ band. */
+function biasPlot(box, b, t0, width) {
+  const div = el('div', { id: 'plot-bias' });
+  box.append(div);
+  if (b.error) { div.append(el('p', { class: 'note' }, b.error)); return; }
+  const colors = ['#d62828', '#2a9d8f', '#1d6fd1'];
+  const data = [b.t.map((t) => t - t0)];
+  const series = [{ label: 'walk time [s]' }];
+  const bands = [];
+  ['x', 'y', 'z'].forEach((axis, i) => {
+    const m = b.gyro_bias_deg_s.map((v) => v[i]), s = b.gyro_bias_sigma_deg_s.map((v) => v[i]);
+    data.push(m.map((x, k) => x + s[k]), m, m.map((x, k) => x - s[k]));
+    const first = series.length;
+    series.push({ label: `${axis} + 1σ`, stroke: colors[i] + '66', width: 1 },
+      { label: `${axis} [°/s]`, stroke: colors[i], width: 1.5 },
+      { label: `${axis} − 1σ`, stroke: colors[i] + '66', width: 1 });
+    bands.push({ series: [first, first + 2], fill: colors[i] + '22' });
+  });
+  new uPlot({ title: 'Gyro bias estimates, ±1σ', width, height: 260, series, bands,
+    axes: [{}, { label: 'bias [°/s]' }], scales: { x: { time: false } } }, data, div);
 }
 
 function actions(s) {

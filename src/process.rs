@@ -151,7 +151,7 @@ fn ref_points(points: &[ReferencePoint]) -> Vec<RefPoint> {
         .collect()
 }
 
-fn deg3(v: &nav::nalgebra::Vector3<f64>) -> [f64; 3] {
+pub(crate) fn deg3(v: &nav::nalgebra::Vector3<f64>) -> [f64; 3] {
     [v.x.to_degrees(), v.y.to_degrees(), v.z.to_degrees()]
 }
 

@@ -4,6 +4,7 @@
 //! test compares it with `openapi.yaml`, so the two cannot drift apart.
 
 pub mod auth;
+pub mod biases;
 pub mod dto;
 pub mod error;
 pub mod export;
@@ -84,6 +85,7 @@ fn routes() -> Vec<Route> {
         post("/v1/sessions/{id}/reprocess", sessions::reprocess),
         get("/v1/sessions/{id}/trajectory", trajectory::points),
         get("/v1/sessions/{id}/trajectory.geojson", trajectory::geojson),
+        get("/v1/sessions/{id}/biases", biases::series),
         get("/v1/live", crate::live::device::connect),
         get("/v1/sessions/{id}/live", crate::live::watch::connect),
         post("/v1/sessions/{id}/live/ticket", crate::live::watch::ticket),

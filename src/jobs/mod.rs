@@ -144,7 +144,7 @@ impl Queue {
             Ok(Ok(out)) => {
                 let stored = self
                     .store
-                    .complete_job(&job, &out.metrics, out.points, &out.footfalls)
+                    .complete_job(&job, &out.metrics, out.points, &out.footfalls, &out.biases)
                     .await;
                 match stored {
                     Ok(()) => {

@@ -113,16 +113,18 @@ impl Store {
         metrics: &str,
         points: Vec<u8>,
         footfalls: &str,
+        biases: &str,
     ) -> Result<()> {
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         sqlx::query(
-            "INSERT INTO results (session_id, points, footfalls) VALUES (?1, ?2, ?3) \
-             ON CONFLICT (session_id) DO UPDATE SET points = ?2, footfalls = ?3",
+            "INSERT INTO results (session_id, points, footfalls, biases) VALUES (?1, ?2, ?3, ?4) \
+             ON CONFLICT (session_id) DO UPDATE SET points = ?2, footfalls = ?3, biases = ?4",
         )
         .bind(job.session_id.clone())
         .bind(points)
         .bind(footfalls.to_string())
+        .bind(biases.to_string())
         .execute(&mut *tx)
         .await?;
         sqlx::query(

@@ -421,4 +421,18 @@ impl Store {
         .await?;
         row.ok_or(StoreError::NotFound)
     }
+
+    /// The stored bias series (JSON) of `owner`'s session `id`: `NotFound` until the session
+    /// is done, `None` for results stored before the series were kept.
+    pub async fn biases(&self, owner: i64, id: &str) -> Result<Option<String>> {
+        let row: Option<(Option<String>,)> = sqlx::query_as(
+            "SELECT r.biases FROM results r JOIN sessions s ON s.id = r.session_id \
+             WHERE s.id = ? AND s.owner_key_id = ?",
+        )
+        .bind(id.to_string())
+        .bind(owner)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.map(|(b,)| b).ok_or(StoreError::NotFound)
+    }
 }

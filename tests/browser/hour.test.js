@@ -39,6 +39,7 @@ async function open(page, url) {
   await page.goto(url);
   await page.waitForSelector('body[data-drawn]');
   await page.waitForSelector('#plot-speed .u-wrap');
+  await page.waitForSelector('#plot-bias .u-wrap');
   const ms = Date.now() - t0;
   const timings = await page.evaluate(() => window.pednavView.timings);
   const weight = await page.evaluate(() => performance.getEntriesByType('resource')

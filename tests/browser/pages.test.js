@@ -105,6 +105,15 @@ test('sign in, upload the x-io walk through the page, the session page draws it'
     if (typeof wvalue === 'number') assert.ok(text.startsWith(String(Number(wvalue.toPrecision(3)))) || Math.abs(wvalue) >= 1000, `${key}: ${text}`);
   }
   assert.match(await page.$eval('dd[data-key=distance_m]', (d) => d.textContent), / m$/);
+
+  // The gyro bias plot has the API's series: three estimates, each with its ±1σ lines.
+  await page.waitForSelector('#plot-bias .u-wrap');
+  const biases = await api.json(`/v1/sessions/${row.id}/biases`);
+  const plotted = await page.evaluate(() => window.pednavView.biases);
+  assert.deepEqual(plotted, biases);
+  assert.ok(biases.t.length >= 1000, `${biases.t.length} bias rows`);
+  const legend = await page.$$eval('#plot-bias .u-legend .u-series', (s) => s.map((x) => x.textContent));
+  assert.equal(legend.length, 1 + 3 * 3, legend.join(' | '));
   await shot(page, 'session');
 
   // Playback: play moves the marker along the track in walk time; step goes to a footfall.
@@ -154,7 +163,14 @@ test('another owner cannot open the session; a bad upload shows the server\'s er
     await page.waitForSelector('#upload');
     const bad = path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'pednav-bad-')), 'bad.csv');
     fs.writeFileSync(bad, 'this is not,a walk\n1,2\n');
-    await page.setInputFiles('#file', bad);
+    // Dropped on the page, as a user drags a file in.
+    const dropped = await page.evaluateHandle((text) => {
+      const dt = new DataTransfer();
+      dt.items.add(new File([text], 'bad.csv', { type: 'text/csv' }));
+      return dt;
+    }, fs.readFileSync(bad, 'utf8'));
+    await page.dispatchEvent('#drop', 'drop', { dataTransfer: dropped });
+    await page.waitForSelector('#drop[data-file="bad.csv"]');
     await page.click('#upload button[type=submit]');
     await page.waitForSelector('#upload-status.error');
     const shown = await page.textContent('#upload-status');
@@ -167,4 +183,47 @@ test('another owner cannot open the session; a bad upload shows the server\'s er
   } finally {
     await other.close();
   }
+});
+
+test('reprocess with a start point, then delete after the confirmation', async () => {
+  const api = client(server.base, alice);
+  const id = await api.upload(SHORT_WALK, 'name=to%20reprocess');
+  await api.wait(id);
+  const { page, errors } = b;
+  await page.goto(`${server.base}/#/session/${id}`);
+  // This session's page, not the one the last test left open.
+  await page.waitForSelector('h1:has-text("to reprocess")');
+  await page.waitForSelector('body[data-drawn]');
+  // Without a start point GPX and KML cannot be had.
+  assert.equal(await page.$eval('#export-gpx', (x) => x.disabled), true);
+  await page.fill('#reprocess input[name=latitude_deg]', '51.5');
+  await page.fill('#reprocess input[name=longitude_deg]', '-0.12');
+  await page.click('#reprocess button[type=submit]');
+  // The page follows the session through the queue to done, now with a start point.
+  await page.waitForSelector('#export-gpx:not([disabled])', { timeout: 60000 });
+  const s = await api.json(`/v1/sessions/${id}`);
+  assert.equal(s.status, 'done');
+  assert.equal(s.start.given, true);
+  assert.equal(s.start.latitude_deg, 51.5);
+
+  // Delete asks first: dismissed, nothing goes; accepted, the session is gone.
+  const answers = [];
+  const onDialog = (d) => { answers.push(d.message()); (answers.length === 1 ? d.dismiss() : d.accept()); };
+  page.on('dialog', onDialog);
+  try {
+    await page.click('#delete');
+    for (const until = Date.now() + 5000; answers.length < 1 && Date.now() < until;) {
+      await new Promise((r) => setTimeout(r, 20));
+    }
+    assert.equal(answers.length, 1);
+    assert.equal((await api.req(`/v1/sessions/${id}`)).status, 200);
+    await page.click('#delete');
+    await page.waitForSelector('body[data-page=sessions] #sessions');
+    assert.equal(answers.length, 2);
+    assert.match(answers[1], /Delete session to reprocess/);
+    assert.equal((await api.req(`/v1/sessions/${id}`)).status, 404);
+  } finally {
+    page.off('dialog', onDialog);
+  }
+  assert.deepEqual(errors, []);
 });

@@ -1,6 +1,7 @@
 //! The integration tests, in one binary: one link instead of one per file (the test build
 //! is most of a fresh clone's test time on two cores).
 
+mod biases;
 mod cli;
 mod common;
 mod experiment;

@@ -203,7 +203,7 @@ async fn a_running_session_is_not_deleted_under_its_worker() {
         other => panic!("expected a conflict, got {other:?}"),
     }
     store
-        .complete_job(&job, "{}", vec![0; 32], "[]")
+        .complete_job(&job, "{}", vec![0; 32], "[]", "{}")
         .await
         .expect("complete");
     store
