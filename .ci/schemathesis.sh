@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Schemathesis against the real server with openapi.yaml: every check, on every operation,
-# with a done session (the x-io walk) to reach the trajectory operations. Exits non-zero on
-# any failure. One worker: with two, one stateful scenario can delete a session another has
+# with a done session (the x-io walk, given a start point for GPX and KML) to reach the
+# trajectory operations. Exits non-zero on any failure. One worker: with two, one stateful scenario can delete a session another has
 # just created (ids come from the list), and one run here stopped on a CPython error inside
 # hypothesis ("AST constructor recursion depth mismatch"). Usage: .ci/schemathesis.sh BINARY
 set -euo pipefail
@@ -16,7 +16,7 @@ base="http://127.0.0.1:$port"
 for _ in $(seq 100); do curl -sf "$base/healthz" >/dev/null && break; sleep 0.1; done
 key=$("$bin" keys create --db "$dir/st.db" --name schemathesis | tail -n 1)
 session=$(curl -sf -H "Authorization: Bearer $key" -H 'Content-Type: text/csv' \
-  --data-binary @tests/data/xio/short_walk.csv "$base/v1/sessions" |
+  --data-binary @tests/data/xio/short_walk.csv "$base/v1/sessions?latitude_deg=51.5&longitude_deg=-0.12" |
   python3 -c 'import json,sys; print(json.load(sys.stdin)["id"])')
 for _ in $(seq 300); do
   status=$(curl -sf -H "Authorization: Bearer $key" "$base/v1/sessions/$session" |
