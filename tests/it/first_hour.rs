@@ -199,7 +199,10 @@ fn help_lists_the_values_and_the_defaults() {
         rest[..end].split_whitespace().collect::<Vec<_>>().join(" ")
     };
     for (name, values) in [
-        ("format", "auto, csv, xio, pyshoe, openshoe, microstrain"),
+        (
+            "format",
+            "auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect",
+        ),
         ("accel-unit", "mps2, g"),
         ("gyro-unit", "rad, deg"),
         ("detector", "shoe, ared, mv, mag"),

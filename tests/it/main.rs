@@ -1,10 +1,12 @@
 //! The integration tests, in one binary: one link instead of one per file (the test build
 //! is most of a fresh clone's test time on two cores).
 
+mod biases;
 mod cli;
 mod common;
 mod evaluate;
 mod experiment;
+mod export;
 mod first_hour;
 mod ingest_props;
 mod ingest_real;
@@ -21,3 +23,4 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod web;
