@@ -7,6 +7,13 @@ info:
     Upload a recorded walk; a job queue runs the navigation on it; the session then serves
     its metrics (the same as `pednav process --json`), its trajectory and its GeoJSON.
     Every error is RFC 9457 `application/problem+json`, 404 and 405 included.
+
+    Limits on what a client holds (flags of `pednav serve`): a request's headers must come
+    within `--header-timeout-s` (20 s) of the connection's opening or of the answer before,
+    so an idle keep-alive connection is closed then too; a request body must bring 16 KiB
+    (or its end) every `--body-timeout-s` (30 s), or it is answered 408; a connection over
+    `--max-connections` (960, WebSockets included) is answered 503 with `Retry-After: 1`
+    and closed; a key's WebSocket over `--max-sockets-per-key` (256) is answered 429.
   license:
     name: MIT
     identifier: MIT
@@ -37,7 +44,9 @@ paths:
       summary: Metrics in the OpenMetrics text format, for Prometheus to scrape.
       description: |
         `pednav_http_requests_total` by method, route and status;
-        `pednav_http_request_duration_seconds` by method and route;
+        `pednav_http_request_duration_seconds` by method and route. The labels come from a
+        closed set, whatever clients send: the method is one of RFC 9110's or `other`, the
+        route a pattern of this file or `unmatched`;
         `pednav_job_duration_seconds` by outcome (`done`, `failed`, `retried`);
         `pednav_queue_jobs` by state, read from the database at each scrape. Counts and
         durations only, nothing of any session, so no key is needed.
@@ -160,6 +169,13 @@ paths:
               schema: { $ref: "#/components/schemas/Session" }
         "400": { $ref: "#/components/responses/Problem" }
         "401": { $ref: "#/components/responses/Problem" }
+        "408":
+          description: |
+            The body stalled: less than 16 KiB of it came in `--body-timeout-s` (30 s). Nothing
+            of it is stored, and the connection is closed.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
         "413": { $ref: "#/components/responses/Problem" }
         "415": { $ref: "#/components/responses/Problem" }
         "422": { $ref: "#/components/responses/Problem" }
@@ -352,7 +368,8 @@ paths:
         {detail}. Where the stream cannot go on the server closes with a code: 4001 the
         filter refused the walk (the session is failed), 4003 another connection resumed the
         walk, 4008 the device fell more than 1024 positions behind, 4010 nothing heard for
-        45 s, 4029 fifty bad messages in a row. The server pings every 15 s.
+        45 s, 4029 fifty bad messages in a row, 4401 the key was revoked (within a second of
+        `pednav keys revoke`). The server pings every 15 s.
       parameters:
         - { $ref: "#/components/parameters/subprotocol" }
       responses:
@@ -360,6 +377,11 @@ paths:
         "400": { $ref: "#/components/responses/Problem" }
         "401": { $ref: "#/components/responses/Problem" }
         "426": { $ref: "#/components/responses/Problem" }
+        "429":
+          description: The key has `--max-sockets-per-key` (256) WebSockets open.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
   /v1/sessions/{id}/live:
     get:
       operationId: liveWatch
@@ -370,7 +392,8 @@ paths:
         from a browser, with a ticket from `POST /v1/sessions/{id}/live/ticket`. A watcher
         more than 1024 messages behind is closed with 4008; it never slows the walk. The
         server pings every 15 s and closes a watcher silent for 45 s with 4010; one whose
-        socket takes nothing for 10 s is dropped.
+        socket takes nothing for 10 s is dropped. A watcher of a revoked key is closed with
+        4401 within a second, and the key's tickets open nothing.
       security:
         - bearer: []
         - {}
@@ -387,10 +410,18 @@ paths:
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "426": { $ref: "#/components/responses/Problem" }
+        "429":
+          description: The key has `--max-sockets-per-key` (256) WebSockets open.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
   /v1/sessions/{id}/live/ticket:
     post:
       operationId: liveTicket
       summary: A one-use ticket to watch the session from a browser, good for 60 s.
+      description: |
+        At most 100 unused tickets per owner: a new one then replaces that owner's oldest. A
+        handshake that fails (not a WebSocket upgrade) does not use the ticket up.
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:

@@ -61,6 +61,23 @@ pub struct ServeArgs {
     /// as if the device had sent `end`, and what was acknowledged becomes the session.
     #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86400))]
     pub live_abandon_s: u64,
+    /// Time a client has to send a request's headers [s], counted from the connection's
+    /// opening or the end of the answer before (so also how long an idle keep-alive
+    /// connection is kept); then the connection is closed.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub header_timeout_s: u64,
+    /// Time a request body has to bring 16 KiB more (or its end) [s]; then it is answered 408,
+    /// and nothing of it is stored.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub body_timeout_s: u64,
+    /// Connections at once, WebSockets included; one more is answered 503 and closed. Keep
+    /// it below the open-file limit (`ulimit -n`), with room for the database's files.
+    #[arg(long, default_value_t = 960, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub max_connections: u32,
+    /// WebSockets (devices and watchers) one key may have open at once; one more is
+    /// answered 429.
+    #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub max_sockets_per_key: u32,
 }
 
 #[derive(Debug, Args)]

@@ -341,6 +341,12 @@ fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
         body_limit: (args.max_upload_mib as usize) << 20,
         lease: std::time::Duration::from_secs(args.job_lease_s),
         live_abandon: std::time::Duration::from_secs(args.live_abandon_s),
+        limits: pednav::limits::Limits {
+            header_timeout: std::time::Duration::from_secs(args.header_timeout_s),
+            body_timeout: std::time::Duration::from_secs(args.body_timeout_s),
+            max_connections: args.max_connections as usize,
+            sockets_per_key: args.max_sockets_per_key as usize,
+        },
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {

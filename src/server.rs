@@ -5,7 +5,6 @@ use crate::api::{self, AppState};
 use crate::jobs::Queue;
 use crate::store::{RetryPolicy, Store, StoreError};
 use crate::telemetry::Telemetry;
-use axum::serve::ListenerExt;
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -31,6 +30,8 @@ pub struct Config {
     /// How long a live walk whose device has gone waits for a resume before it is ended as
     /// if the device had sent `end`.
     pub live_abandon: Duration,
+    /// Timeouts and caps on what clients may hold.
+    pub limits: crate::limits::Limits,
 }
 
 impl Config {
@@ -44,6 +45,7 @@ impl Config {
             lease: crate::jobs::LEASE,
             trajectory_cache_bytes: api::trajectory::CACHE_BYTES,
             live_abandon: crate::live::ABANDON,
+            limits: crate::limits::Limits::default(),
         }
     }
 }
@@ -82,7 +84,7 @@ pub async fn serve(
             source,
         })?;
     let (stop_tx, stop_rx) = watch::channel(false);
-    let workers = queue.spawn_workers(config.workers, stop_rx);
+    let workers = queue.spawn_workers(config.workers, stop_rx.clone());
     let state = AppState {
         store: store.clone(),
         queue,
@@ -96,21 +98,19 @@ pub async fn serve(
             store.clone(),
             config.live_abandon,
         )),
+        revocations: Arc::default(),
+        sockets: Arc::new(crate::limits::Sockets::new(config.limits.sockets_per_key)),
     };
+    tokio::spawn(
+        state
+            .revocations
+            .clone()
+            .watch(store.clone(), stop_rx.clone()),
+    );
     // Walks left under way by the last run wait for their devices as dropped ones do.
     tokio::spawn(crate::live::device::abandon_all(state.clone()));
     let app = api::router(state);
-    // Without TCP_NODELAY a small message written while the previous one is still unacked
-    // (a live ack after a position) may wait for the peer's delayed ACK, 40 ms or more on
-    // Linux. (The live load's tail did not change with it; it is there for any peer.)
-    let listener = listener.tap_io(|tcp| {
-        if let Err(e) = tcp.set_nodelay(true) {
-            tracing::debug!("TCP_NODELAY on an incoming connection: {e}");
-        }
-    });
-    let result = axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await;
+    let result = crate::limits::serve(listener, app, config.limits, shutdown).await;
     let _ = stop_tx.send(true);
     for w in workers {
         let _ = w.await;

@@ -16,19 +16,44 @@ use std::time::Duration;
 /// The media type of the exposition (OpenMetrics 1.0, which Prometheus negotiates and reads).
 pub const CONTENT_TYPE: &str = "application/openmetrics-text; version=1.0.0; charset=utf-8";
 
+// Every label comes from a closed set, whatever a client sends: a label series is never
+// freed, so one made from request text (an invented method, a path) would let anyone grow the
+// scrape and the server's memory without bound (issue 14: 20,000 invented methods made
+// `/metrics` 415 MB). The method is one of HTTP's own or `other`; the route is a pattern from
+// the route table or `unmatched`; the status is one the service itself answers.
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct RequestLabels {
-    method: String,
+    method: &'static str,
     /// The route pattern (`/v1/sessions/{id}`), not the path, so ids do not explode the
     /// label set; `unmatched` for a path no route serves.
-    route: String,
+    route: &'static str,
     status: u16,
 }
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
 struct RouteLabels {
-    method: String,
-    route: String,
+    method: &'static str,
+    route: &'static str,
+}
+
+/// The method as a label: the RFC 9110 methods by name, anything else `other`.
+pub fn method_label(method: &axum::http::Method) -> &'static str {
+    use axum::http::Method;
+    const KNOWN: [(Method, &str); 9] = [
+        (Method::GET, "GET"),
+        (Method::HEAD, "HEAD"),
+        (Method::POST, "POST"),
+        (Method::PUT, "PUT"),
+        (Method::DELETE, "DELETE"),
+        (Method::PATCH, "PATCH"),
+        (Method::OPTIONS, "OPTIONS"),
+        (Method::CONNECT, "CONNECT"),
+        (Method::TRACE, "TRACE"),
+    ];
+    KNOWN
+        .iter()
+        .find(|(m, _)| m == method)
+        .map_or("other", |(_, name)| name)
 }
 
 #[derive(Clone, Debug, Hash, PartialEq, Eq, EncodeLabelSet)]
@@ -131,20 +156,25 @@ impl Telemetry {
         }
     }
 
-    /// Count one answered request.
-    pub fn request(&self, method: &str, route: &str, status: u16, took: Duration) {
+    /// Count one answered request: `route` is a pattern of the route table (or `unmatched`),
+    /// `status` one the service answered.
+    pub fn request(
+        &self,
+        method: &axum::http::Method,
+        route: &'static str,
+        status: u16,
+        took: Duration,
+    ) {
+        let method = method_label(method);
         self.requests
             .get_or_create(&RequestLabels {
-                method: method.to_string(),
-                route: route.to_string(),
+                method,
+                route,
                 status,
             })
             .inc();
         self.request_seconds
-            .get_or_create(&RouteLabels {
-                method: method.to_string(),
-                route: route.to_string(),
-            })
+            .get_or_create(&RouteLabels { method, route })
             .observe(took.as_secs_f64());
     }
 

@@ -37,6 +37,10 @@ pub struct AppState {
     pub trajectories: Arc<trajectory::BodyCache>,
     /// Live walks under way, and watch tickets.
     pub hub: Arc<crate::live::Hub>,
+    /// Keys seen revoked: their open sockets close.
+    pub revocations: Arc<crate::revocation::Revocations>,
+    /// The WebSockets each key has open.
+    pub sockets: Arc<crate::limits::Sockets>,
 }
 
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to
@@ -113,18 +117,17 @@ pub fn router(state: AppState) -> Router {
 async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Response {
     let method = req.method().clone();
     let path = req.uri().path().to_string();
+    // The pattern as the route table holds it (`&'static`), so the label set is that table.
     let route = req
         .extensions()
         .get::<MatchedPath>()
-        .map_or("unmatched", |m| m.as_str())
-        .to_string();
+        .and_then(|m| route_pattern(m.as_str()))
+        .unwrap_or("unmatched");
     let started = Instant::now();
     let resp = next.run(req).await;
     let took = started.elapsed();
     let status = resp.status().as_u16();
-    state
-        .telemetry
-        .request(method.as_str(), &route, status, took);
+    state.telemetry.request(&method, route, status, took);
     tracing::info!(
         %method,
         path,
@@ -156,6 +159,16 @@ async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
             allowed.join(", ")
         ),
     )
+}
+
+/// `matched` as the route table's own pattern.
+fn route_pattern(matched: &str) -> Option<&'static str> {
+    static PATTERNS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+    PATTERNS
+        .get_or_init(|| route_table().into_iter().map(|(_, p)| p).collect())
+        .iter()
+        .copied()
+        .find(|p| *p == matched)
 }
 
 /// Does `path` match the route `pattern` (`{x}` matches one segment)?

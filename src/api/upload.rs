@@ -357,6 +357,11 @@ pub async fn read_body(headers: &HeaderMap, body: Body, limit: usize) -> ApiResu
                 if err.is::<http_body_util::LengthLimitError>() {
                     return Err(too_large(limit).closing());
                 }
+                if let Some(stalled) = err.downcast_ref::<crate::limits::BodyStalled>() {
+                    return Err(
+                        ApiError::new(StatusCode::REQUEST_TIMEOUT, stalled.to_string()).closing(),
+                    );
+                }
                 source = err.source();
             }
             Err(ApiError::bad_request(format!(

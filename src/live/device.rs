@@ -24,6 +24,8 @@ use tokio::sync::{Mutex, watch};
 /// closed.
 pub(super) const PING: Duration = Duration::from_secs(15);
 pub(super) const IDLE: Duration = Duration::from_secs(45);
+/// The reason sent with `close::REVOKED`.
+pub(super) const REVOKED_REASON: &str = "the API key of this connection was revoked";
 /// Bad messages in a row before the connection is closed.
 const MAX_ERRORS: u32 = 50;
 
@@ -68,7 +70,9 @@ pub async fn connect(
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> ApiResult<Response> {
     let ws = upgrade(ws, &headers)?;
+    let slot = state.sockets.claim(owner)?;
     Ok(ws.on_upgrade(move |socket| async move {
+        let _slot = slot;
         Device {
             state,
             owner,
@@ -168,6 +172,8 @@ impl Device {
         let mut ping = tokio::time::interval(PING);
         ping.tick().await;
         let mut heard = Instant::now();
+        let revoked = self.state.revocations.revoked(self.owner);
+        tokio::pin!(revoked);
         loop {
             // The walk's news: positions to pass on, a resume elsewhere (this connection then
             // closes), or the filter giving up.
@@ -204,6 +210,7 @@ impl Device {
                     ),
                     WalkEvent::Failed(reason) => self.fatal(reason).await,
                 },
+                () = &mut revoked => Next::Close(close::REVOKED, REVOKED_REASON.into()),
                 _ = ping.tick() => {
                     if heard.elapsed() > IDLE {
                         Next::Close(close::IDLE, format!("nothing heard for {} s", IDLE.as_secs()))

@@ -26,8 +26,10 @@ pub const ABANDON: Duration = Duration::from_secs(600);
 
 /// How long a watch ticket is good for.
 pub const TICKET_LIFETIME: Duration = Duration::from_secs(60);
-/// Tickets kept at most (unused ones expire; beyond this the oldest go).
-const MAX_TICKETS: usize = 10_000;
+/// Unused tickets kept at most per owner (they expire; beyond this the owner's oldest go).
+/// Per owner, so that no owner can evict another's; owners are keys, made by the operator,
+/// so the whole store stays bounded.
+pub const MAX_TICKETS_PER_OWNER: usize = 100;
 
 /// A one-use ticket to watch a session from a browser, which cannot set headers.
 #[derive(Debug, Clone)]
@@ -101,9 +103,11 @@ impl Hub {
         let now = Instant::now();
         let mut t = self.tickets.lock().unwrap_or_else(|p| p.into_inner());
         t.retain(|_, v| v.expires > now);
-        if t.len() >= MAX_TICKETS
+        let theirs = t.values().filter(|v| v.owner == owner).count();
+        if theirs >= MAX_TICKETS_PER_OWNER
             && let Some(oldest) = t
                 .iter()
+                .filter(|(_, v)| v.owner == owner)
                 .min_by_key(|(_, v)| v.expires)
                 .map(|(k, _)| k.clone())
         {

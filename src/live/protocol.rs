@@ -29,6 +29,8 @@ pub mod close {
     pub const IDLE: u16 = 4010;
     /// Too many bad messages in a row.
     pub const TOO_MANY_ERRORS: u16 = 4029;
+    /// The connection's API key was revoked (`pednav keys revoke`).
+    pub const REVOKED: u16 = 4401;
 }
 
 /// Device → server.

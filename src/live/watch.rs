@@ -3,7 +3,7 @@
 //! watchers (a walk standing still sends nothing) are kept open with pings.
 
 use super::TICKET_LIFETIME;
-use super::device::{IDLE, PING, open, upgrade};
+use super::device::{IDLE, PING, REVOKED_REASON, open, upgrade};
 use super::protocol::{ServerMsg, TICKET_PARAM, close};
 use crate::api::AppState;
 use crate::api::auth::{Owner, owner_of};
@@ -51,21 +51,34 @@ pub async fn connect(
     headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> ApiResult<Response> {
-    let owner = match query.get(TICKET_PARAM) {
-        Some(t) => state.hub.redeem(t, &id).ok_or_else(|| {
-            ApiError::unauthorized(
-                "the ticket is unknown, used, expired or for another session: get a new one \
-                 with POST /v1/sessions/{id}/live/ticket",
-            )
-        })?,
-        None => owner_of(&headers, &state).await?,
+    let ws = upgrade(ws, &headers);
+    let (owner, ws) = match query.get(TICKET_PARAM) {
+        Some(t) => {
+            // Checked before the ticket is used up: a handshake that fails keeps it.
+            let ws = ws?;
+            // A ticket is its key's: a revoked key's tickets open nothing.
+            match state.hub.redeem(t, &id) {
+                Some(owner) if state.store.key_is_live(owner).await? => (owner, Ok(ws)),
+                _ => {
+                    return Err(ApiError::unauthorized(
+                        "the ticket is unknown, used, expired, for another session or of a \
+                         revoked key: get a new one with POST /v1/sessions/{id}/live/ticket",
+                    ));
+                }
+            }
+        }
+        None => (owner_of(&headers, &state).await?, ws),
     };
     let row = state.store.session(owner, &id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(&id),
         e => e.into(),
     })?;
-    let ws = upgrade(ws, &headers)?;
-    Ok(ws.on_upgrade(move |socket| watch(state, owner, row.id, socket)))
+    let ws = ws?;
+    let slot = state.sockets.claim(owner)?;
+    Ok(ws.on_upgrade(move |socket| async move {
+        let _slot = slot;
+        watch(state, owner, row.id, socket).await
+    }))
 }
 
 async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
@@ -94,8 +107,14 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
     let mut ping = tokio::time::interval(PING);
     ping.tick().await;
     let mut heard = Instant::now();
+    let revoked = state.revocations.revoked(owner);
+    tokio::pin!(revoked);
     loop {
         tokio::select! {
+            () = &mut revoked => {
+                w.close(close::REVOKED, REVOKED_REASON.into()).await;
+                return;
+            }
             msg = rx.recv() => match msg {
                 Ok(text) => {
                     if !w.send(Message::Text(Utf8Bytes::from(&*text))).await {

@@ -62,7 +62,21 @@ impl Store {
     }
 
     /// Revoke key `id`; `NotFound` if there is none, `Conflict` if it was already revoked.
+    /// The check is the `UPDATE`'s own condition, so of two revokes racing (two `pednav keys
+    /// revoke` processes) exactly one changes the row and succeeds.
     pub async fn revoke_key(&self, id: i64) -> Result<()> {
+        let changed = {
+            let _write = self.writing().await;
+            sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
+                .bind(rfc3339(now_ms()))
+                .bind(id)
+                .execute(&self.pool)
+                .await?
+                .rows_affected()
+        };
+        if changed == 1 {
+            return Ok(());
+        }
         let revoked: Option<Option<String>> =
             sqlx::query_scalar("SELECT revoked_at FROM api_keys WHERE id = ?")
                 .bind(id)
@@ -70,19 +84,31 @@ impl Store {
                 .await?;
         match revoked {
             None => Err(StoreError::NotFound),
-            Some(Some(at)) => Err(StoreError::Conflict(format!(
-                "key {id} was revoked at {at}"
+            Some(at) => Err(StoreError::Conflict(format!(
+                "key {id} was revoked at {}",
+                at.unwrap_or_default()
             ))),
-            Some(None) => {
-                let _write = self.writing().await;
-                sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ?")
-                    .bind(rfc3339(now_ms()))
-                    .bind(id)
-                    .execute(&self.pool)
-                    .await?;
-                Ok(())
-            }
         }
+    }
+
+    /// The ids of every revoked key, for the server to close their sockets.
+    pub async fn revoked_keys(&self) -> Result<Vec<i64>> {
+        Ok(
+            sqlx::query_scalar("SELECT id FROM api_keys WHERE revoked_at IS NOT NULL ORDER BY id")
+                .fetch_all(&self.pool)
+                .await?,
+        )
+    }
+
+    /// Is key `id` there and not revoked?
+    pub async fn key_is_live(&self, id: i64) -> Result<bool> {
+        Ok(sqlx::query_scalar::<_, i64>(
+            "SELECT count(*) FROM api_keys WHERE id = ? AND revoked_at IS NULL",
+        )
+        .bind(id)
+        .fetch_one(&self.pool)
+        .await?
+            == 1)
     }
 
     /// The id of the live key `key`, or `None` for an unknown or revoked one.

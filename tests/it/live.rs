@@ -247,12 +247,14 @@ async fn a_streamed_walk_is_the_batch_forward_track_and_a_watcher_sees_the_same(
     assert_eq!(resp.status(), StatusCode::CREATED);
     let ticket: Value = resp.json().await.unwrap();
     let mut watcher = connect(&server, ticket["url"].as_str().unwrap(), None).await;
-    // A ticket is good once.
-    let again = server
-        .get(ticket["url"].as_str().unwrap(), None)
-        .await
-        .unwrap();
-    assert_eq!(again.status(), StatusCode::UNAUTHORIZED);
+    // A ticket is good once (a second handshake with it; a plain GET would be 426 first).
+    let again = crate::harden::ws_request(&server, ticket["url"].as_str().unwrap(), None);
+    match tokio_tungstenite::connect_async(again).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+            assert_eq!(resp.status().as_u16(), 401)
+        }
+        other => panic!("a ticket used twice: {:?}", other.map(|_| ())),
+    }
     stream(&mut dev, &chunks, half..chunks.len(), &mut positions).await;
     send(&mut dev, json!({"type": "end"})).await;
     let ended = until_ended(&mut dev, &mut positions).await;

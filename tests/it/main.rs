@@ -4,6 +4,7 @@
 mod cli;
 mod common;
 mod experiment;
+mod harden;
 mod ingest_props;
 mod ingest_real;
 mod live;
