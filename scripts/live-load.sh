@@ -3,7 +3,7 @@
 # real server on loopback, each at 200 Hz in batches of 20, in real time for SECONDS (default
 # 30): how many batches are acknowledged, the time from sending a batch to its ack (p50, p99,
 # max) and to each position it gave, the server's own ack and commit times from /metrics, and
-# its CPU use over the run. FLOOR=1 adds the same load against null endpoints (below).
+# its CPU use over the run, and the WAL's size each second during the run and 5 s after it. FLOOR=1 adds the same load against null endpoints (below).
 # LIVE_LOAD_DUMP=FILE keeps every batch's figures; BINARY=1 sends binary frames, not JSON. Prints figures; asserts nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -93,7 +93,18 @@ for n in ${DEVICES:-50 100 200 300}; do
     "$load" "ws://127.0.0.1:$((port + 2))" none "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}" | sed -n 1p
   fi
   scrape >"$dir/m0"; c0=$(cpu); t0=$(date +%s.%N)
+  # The WAL's size each second, during the run and for 5 s after it.
+  ( while :; do stat -c %s "$dir/p.db-wal" 2>/dev/null || echo 0; sleep 1; done ) >"$dir/wal" &
+  wal=$!
   "$load" "ws://127.0.0.1:$port" "$key" "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}"
   c1=$(cpu); t1=$(date +%s.%N); scrape >"$dir/m1"; server_view "$dir/m0" "$dir/m1"
+  during=$(wc -l <"$dir/wal"); sleep 5; kill $wal; wait $wal 2>/dev/null || true
+  python3 - "$dir/wal" "$during" <<'PY'
+import sys
+mb = [int(x) / 1e6 for x in open(sys.argv[1]).read().split()]
+n = int(sys.argv[2])
+print(f"  WAL each second (MB): {' '.join(f'{x:.0f}' for x in mb[:n])}; peak {max(mb[:n] or [0]):.1f}; "
+      f"5 s after: {mb[-1]:.1f}")
+PY
   python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s')"
 done

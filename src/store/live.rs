@@ -8,6 +8,13 @@ use super::sessions::SessionRow;
 use super::{Result, Store, StoreError, now_ms, rfc3339};
 use sqlx::{ConnectOptions, Connection, QueryBuilder, Sqlite, SqliteConnection};
 
+/// WAL frames (pages, 4 KiB by default: 8 MiB) past which `checkpoint` starts the WAL over.
+const WAL_FRAMES: i64 = 2048;
+/// WAL frames past which a WAL copied whole is started over: after a load, it shrinks.
+const WAL_FRAMES_IDLE: i64 = 256;
+/// How long the WAL's restart waits for readers of the old WAL.
+const CHECKPOINT_BUSY: std::time::Duration = std::time::Duration::from_millis(200);
+
 /// What a live session starts with (as an upload's [`super::NewSession`], without a body).
 #[derive(Debug, Clone)]
 pub struct NewLive {
@@ -184,10 +191,37 @@ impl Store {
     }
 
     /// Copy what the WAL holds into the database, as far as readers allow, without waiting
-    /// for them or for writers (`PASSIVE`); the next writer then starts the WAL over.
+    /// for them or for writers (`PASSIVE`). That alone does not bound the WAL: it starts over
+    /// only when a writer begins after a checkpoint has copied it whole, which a steady stream
+    /// of batch commits never allows (issue 14: 483 MB in 30 s at 200 devices, never
+    /// shrinking). So once the WAL holds more than [`WAL_FRAMES`], or it was copied whole and
+    /// holds more than [`WAL_FRAMES_IDLE`], it is started over and cut to nothing
+    /// (`TRUNCATE`) with the write lock held: the batch writer waits for that in line, for
+    /// the little the `PASSIVE` pass left to copy, rather than in SQLite's busy handler. A
+    /// reader that holds the old WAL makes it give up after `CHECKPOINT_BUSY`; it is tried
+    /// again at the next call.
     pub async fn checkpoint(&self) -> Result<()> {
-        sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
-            .execute(&self.pool)
+        let (_busy, log, copied): (i64, i64, i64) =
+            sqlx::query_as("PRAGMA wal_checkpoint(PASSIVE)")
+                .fetch_one(&self.pool)
+                .await?;
+        if !(log > WAL_FRAMES || (log > WAL_FRAMES_IDLE && copied == log)) {
+            return Ok(());
+        }
+        let _write = self.write.lock().await;
+        let mut slot = self.checkpointer.lock().await;
+        let conn = match &mut *slot {
+            Some(c) => c,
+            None => slot.insert(
+                self.options
+                    .clone()
+                    .busy_timeout(CHECKPOINT_BUSY)
+                    .connect()
+                    .await?,
+            ),
+        };
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .fetch_one(conn)
             .await?;
         Ok(())
     }

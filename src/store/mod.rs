@@ -24,6 +24,9 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 /// workers write concurrently; their transactions are short, so a few seconds is plenty.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// Bytes a WAL file keeps when it starts over (`PRAGMA journal_size_limit`).
+const JOURNAL_SIZE_LIMIT: u64 = 1 << 20;
+
 /// Connections in the pool: SQLite has one writer at a time, readers run beside it in WAL mode.
 const MAX_CONNECTIONS: u32 = 8;
 
@@ -75,6 +78,8 @@ pub struct Store {
     /// is ever ahead of the batch writer at `write`: acks wait for one other transaction at
     /// most, not for a queue of them (two hundred walks ending at once).
     gate: Arc<tokio::sync::Mutex<()>>,
+    /// The connection `checkpoint` starts the WAL over on (made at its first need).
+    checkpointer: Arc<tokio::sync::Mutex<Option<sqlx::SqliteConnection>>>,
 }
 
 /// The write lock of an ordinary writer (see `Store::gate`).
@@ -95,6 +100,9 @@ impl Store {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Full)
             .busy_timeout(BUSY_TIMEOUT)
+            // What a WAL that has been checkpointed whole is cut back to when it starts over;
+            // unset, it kept its largest size for ever.
+            .pragma("journal_size_limit", JOURNAL_SIZE_LIMIT.to_string())
             .foreign_keys(true);
         let pool = SqlitePoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
@@ -106,6 +114,7 @@ impl Store {
             options,
             write: Arc::new(tokio::sync::Mutex::new(())),
             gate: Arc::new(tokio::sync::Mutex::new(())),
+            checkpointer: Arc::default(),
         })
     }
 

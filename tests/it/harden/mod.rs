@@ -13,6 +13,7 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 mod limits;
 mod metrics;
 mod revoke;
+mod wal;
 
 pub type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
