@@ -204,8 +204,8 @@ paths:
           schema: { type: string, format: date-time }
         - name: cursor
           in: query
-          description: The previous page's `next_cursor`.
-          schema: { type: string }
+          description: The previous page's `next_cursor`; anything else (empty, not hex) is 400.
+          schema: { type: string, pattern: "^[0-9a-fA-F]{1,64}$" }
         - name: limit
           in: query
           schema: { type: integer, minimum: 1, maximum: 200, default: 50 }

@@ -283,6 +283,16 @@ pub async fn list(
             "query parameter limit: expected 1 to {MAX_LIMIT}, got {limit}"
         )));
     }
+    // A cursor is a session id (hex, as `next_cursor` gives it); anything else would quietly
+    // give a page from somewhere.
+    if let Some(c) = q.cursor.as_deref()
+        && (c.is_empty() || c.len() > 64 || !c.bytes().all(|b| b.is_ascii_hexdigit()))
+    {
+        return Err(ApiError::bad_request(format!(
+            "query parameter cursor: {c:?} is not a cursor; pass the previous page's \
+             next_cursor"
+        )));
+    }
     let rows = state
         .store
         .sessions(
