@@ -429,6 +429,12 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
             assets_dir: args.assets_dir.clone(),
             tiles_url: args.tiles_url.clone(),
         },
+        limits: pednav::limits::Limits {
+            header_timeout: std::time::Duration::from_secs(args.header_timeout_s),
+            body_timeout: std::time::Duration::from_secs(args.body_timeout_s),
+            max_connections: args.max_connections as usize,
+            sockets_per_key: args.max_sockets_per_key as usize,
+        },
         ..pednav::Config::new(&args.db)
     };
     runtime()?.block_on(async {

@@ -8,6 +8,7 @@ mod evaluate;
 mod experiment;
 mod export;
 mod first_hour;
+mod harden;
 mod ingest_props;
 mod ingest_real;
 mod ingest_sensorconnect;
