@@ -24,11 +24,16 @@ async fn ticket(server: &Server, key: &str, id: &str) -> reqwest::Response {
         .expect("ticket request")
 }
 
+/// A new ticket's URL, as a path on `server` (the ticket gives it absolute).
 async fn ticket_url(server: &Server, key: &str, id: &str) -> String {
     let resp = ticket(server, key, id).await;
     assert_eq!(resp.status(), StatusCode::CREATED);
     let v: Value = resp.json().await.unwrap();
-    v["url"].as_str().unwrap().to_string()
+    let url = v["url"].as_str().unwrap();
+    let origin = server.base.replacen("http", "ws", 1);
+    url.strip_prefix(&origin)
+        .unwrap_or_else(|| panic!("{url} is not under {origin}"))
+        .to_string()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
