@@ -76,7 +76,41 @@ paths:
           schema: { type: string, minLength: 1, maxLength: 255, pattern: "^[!-~]+$" }
         - { $ref: "#/components/parameters/format" }
         - { name: accel_unit, in: query, schema: { enum: [mps2, g] } }
-        - { name: gyro_unit, in: query, schema: { enum: [rad, deg] } }
+        - name: gyro_unit
+          in: query
+          description: |
+            Units are told, not guessed, but checked: at the first standstill |accel| near
+            1 m/s² means g and near 9.8 g means m/s²; gyro noise at rest jumping by over
+            0.1 rad/s from sample to sample, or swings above 20 rad/s, mean °/s; a sample rate
+            outside 20 Hz to 5 kHz that a `time_unit` would bring inside names it. The walk
+            is then refused (422, or the session's `error`) naming the parameter to pass, as
+            `gyro_unit=deg`.
+          schema: { enum: [rad, deg] }
+        - name: columns
+          in: query
+          description: |
+            Declares the layout of a walk no known layout matches, as `pednav process
+            --columns`: `t=Time,ax=Acc_X,ay=Acc_Y,az=Acc_Z,gx=Gyr_X,gy=Gyr_Y,gz=Gyr_Z`, header
+            names (found ignoring case) or 1-based field indexes; the format is then `columns`
+            (`format` must be `auto` or `columns`). Units are m/s² and rad/s unless
+            `accel_unit`/`gyro_unit` say otherwise, checked at the first standstill.
+          schema: { type: string }
+        - name: time_unit
+          in: query
+          description: Unit of the time column (every known text layout is in seconds).
+          schema: { enum: [s, ms, us, ns] }
+        - name: delimiter
+          in: query
+          description: |
+            Field delimiter of a `columns` layout: comma (the default), semicolon, tab, space
+            (runs of spaces are one delimiter), pipe, or one character.
+          schema: { type: string }
+        - name: skip_rows
+          in: query
+          description: |
+            Lines to drop before the header (a preamble); with `columns` of indexes only,
+            before the first data row.
+          schema: { type: integer, minimum: 0, default: 0 }
         - name: rotation
           in: query
           schema: { enum: [none, auto, continuous, back-and-forth], default: auto }
@@ -338,13 +372,19 @@ paths:
       description: |
         A WebSocket (RFC 6455) with the subprotocol `pednav.v1`; JSON text messages, each
         with a `type`. Device → server: `start` {settings: the upload's settings as JSON,
-        `accel_unit` and `gyro_unit` declaring the sample units; no `format`}; `samples`
+        `accel_unit`, `gyro_unit` and `time_unit` declaring the sample units; no `format`,
+        `columns`, `delimiter` or `skip_rows`}; `samples`
         {seq: 1, 2, 3, … without gaps, samples: [[t, ax, ay, az, gx, gy, gz], …] (at most
         2000)}, or the same batch as a binary frame (seq as a little-endian i64, then each
         sample as seven little-endian f64); `end`; `resume` {session_id, after_t (optional: the time of the last
         position the device heard)} after a dropped connection. Server → device: `started`
-        {session_id}; `ack` {seq} once the batch is stored on disk (a batch resent after a
-        drop is acknowledged again and not counted twice); `position` {t, north, east, down,
+        {session_id}; `ack` {seq, dropped} once the batch is stored on disk, `dropped` the
+        rows identical to the row before them, left out as an upload leaves them out (a batch
+        resent after a drop is acknowledged again and not counted twice). A batch passes the
+        checks of an uploaded file before its ack (finite, under 50 g and 50 rad/s, time
+        increasing, a rate of 20 Hz to 5 kHz from the walk's first 11 samples on, the units
+        at the first standstill), or none of it is taken and `error` names the walk's sample
+        and the start field that fixes it (`"gyro_unit":"deg"`); `position` {t, north, east, down,
         lat, lon, stationary, steps} at every footfall and at least ten times a second of
         walk time while moving, following the ack of its batch; `resumed` {session_id,
         last_seq}, then with after_t every position after it; `ended` {session_id}, after
@@ -432,7 +472,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -484,9 +524,13 @@ components:
         process --fit-heading`; it needs the `reference` part). `null` is "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
+        columns: { type: [string, "null"] }
+        time_unit: { enum: [s, ms, us, ns, null] }
+        delimiter: { type: [string, "null"] }
+        skip_rows: { type: [integer, "null"], minimum: 0 }
         rotation: { enum: [none, auto, continuous, back-and-forth, null] }
         rotation_rate_deg_s: { type: [number, "null"], minimum: 0.001, exclusiveMaximum: 572.95 }
         rotation_span_deg: { type: [number, "null"], minimum: 0.001, maximum: 720 }

@@ -1,7 +1,9 @@
 //! Command-line arguments and their translation into the core's settings. The display units
 //! of the flags (degrees, g) end here.
 
-use crate::ingest::{AccelUnit, Format, GyroUnit, IngestOptions};
+use crate::ingest::{
+    AccelUnit, Caller, ColumnMap, Delimiter, Format, GyroUnit, IngestOptions, TimeUnit,
+};
 use crate::process::Settings;
 use clap::{ArgAction, Args, FromArgMatches, Parser, Subcommand, ValueEnum};
 use nav::config::{Config, GyroBiasInit};
@@ -143,6 +145,25 @@ pub struct WalkSettings {
     /// Gyro unit of a canonical CSV file.
     #[arg(long, value_parser = parse_gyro)]
     pub gyro_unit: Option<GyroUnit>,
+    /// Declare the layout of a file no known layout matches: `t=Time,ax=Acc_X,ay=…,az=…,
+    /// gx=…,gy=…,gz=…`, header names or 1-based field indexes.
+    #[arg(long, value_parser = parse_columns)]
+    #[serde(default)]
+    pub columns: Option<ColumnMap>,
+    /// Unit of the time column: s, ms, us or ns (every known text layout is in seconds).
+    #[arg(long, value_parser = parse_time_unit)]
+    #[serde(default)]
+    pub time_unit: Option<TimeUnit>,
+    /// Field delimiter of a `--columns` layout: comma (the default), semicolon, tab, space,
+    /// pipe or one character.
+    #[arg(long, value_parser = parse_delimiter)]
+    #[serde(default)]
+    pub delimiter: Option<Delimiter>,
+    /// Lines to drop before the header (a preamble); with `--columns` of indexes only, before
+    /// the first data row.
+    #[arg(long, default_value_t = 0)]
+    #[serde(default)]
+    pub skip_rows: u64,
     /// How the IMU's platform turns about the sensor y axis.
     #[arg(long, value_enum, default_value = "auto")]
     pub rotation: RotationMode,
@@ -258,6 +279,15 @@ fn parse_accel(s: &str) -> Result<AccelUnit, String> {
 fn parse_gyro(s: &str) -> Result<GyroUnit, String> {
     s.parse().map_err(|e| format!("{e}"))
 }
+fn parse_columns(s: &str) -> Result<ColumnMap, String> {
+    s.parse().map_err(|e| format!("{e}"))
+}
+fn parse_time_unit(s: &str) -> Result<TimeUnit, String> {
+    s.parse().map_err(|e| format!("{e}"))
+}
+fn parse_delimiter(s: &str) -> Result<Delimiter, String> {
+    s.parse().map_err(|e| format!("{e}"))
+}
 fn parse_detector(s: &str) -> Result<DetectorKind, String> {
     s.parse()
 }
@@ -316,6 +346,11 @@ impl WalkSettings {
                 format: self.format,
                 accel_unit: self.accel_unit,
                 gyro_unit: self.gyro_unit,
+                columns: self.columns.clone(),
+                time_unit: self.time_unit,
+                delimiter: self.delimiter,
+                skip_rows: self.skip_rows,
+                caller: Caller::Cli,
             },
             nav,
             fit_heading,

@@ -199,12 +199,18 @@ pub fn run<R: BufRead>(
     };
     // Not a `for` loop: the body asks the reader where the sample came from.
     while let Some(sample) = reader.next() {
-        pipeline
-            .push(sample?, &mut fan)
-            .map_err(|error| ProcessError::NavAt {
+        if let Err(error) = pipeline.push(sample?, &mut fan) {
+            // A unit mistake must not be reported as the standstill it hides.
+            if let nav::Error::NoStandstill { .. } = error
+                && let Some(e) = reader.units_verdict()
+            {
+                return Err(e.into());
+            }
+            return Err(ProcessError::NavAt {
                 location: reader.last_location(),
                 error,
-            })?;
+            });
+        }
     }
     pipeline.finish(&mut fan)?;
     let warnings: Vec<Warning> = reader.take_warnings();

@@ -5,7 +5,7 @@
 
 use super::error::{ApiError, ApiResult};
 use crate::cli::WalkSettings;
-use crate::ingest::{IngestOptions, SampleReader, read_reference};
+use crate::ingest::{Caller, IngestOptions, SampleReader, read_reference};
 use crate::jobs::run::JobSettings;
 use crate::store::hex;
 use axum::body::Body;
@@ -172,13 +172,19 @@ enum Kind {
     Boolean,
     Text,
     Number,
+    /// A count: a JSON number without a fraction.
+    Integer,
 }
 
 const BOOLEANS: [&str; 3] = ["no_earth_rate", "no_smoothing", "fit_heading"];
-const TEXTS: [&str; 8] = [
+const INTEGERS: [&str; 1] = ["skip_rows"];
+const TEXTS: [&str; 11] = [
     "format",
     "accel_unit",
     "gyro_unit",
+    "columns",
+    "time_unit",
+    "delimiter",
     "rotation",
     "detector",
     "gyro_bias_start",
@@ -191,6 +197,8 @@ fn kind(name: &str) -> Kind {
         Kind::Boolean
     } else if TEXTS.contains(&name) {
         Kind::Text
+    } else if INTEGERS.contains(&name) {
+        Kind::Integer
     } else {
         Kind::Number
     }
@@ -213,9 +221,11 @@ fn json_param(from: Source, name: &str, v: &Value) -> ApiResult<Option<String>> 
         (Kind::Text, Value::String(s)) => Ok(Some(s.clone())),
         (Kind::Boolean, Value::Bool(b)) => Ok(Some(b.to_string())),
         (Kind::Number, Value::Number(n)) => Ok(Some(n.to_string())),
+        (Kind::Integer, Value::Number(n)) if n.is_u64() => Ok(Some(n.to_string())),
         (Kind::Text, _) => wrong("a string"),
         (Kind::Boolean, _) => wrong("true or false"),
         (Kind::Number, _) => wrong("a number"),
+        (Kind::Integer, _) => wrong("a whole number"),
     }
 }
 
@@ -467,7 +477,8 @@ pub fn query_params(pairs: Vec<(String, String)>) -> ApiResult<BTreeMap<String, 
 /// reference track that cannot be read. A bad line further into the walk fails the job,
 /// naming the line; the reference is small and read whole.
 pub fn check_files(upload: &Upload) -> ApiResult<()> {
-    let opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
+    let mut opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
+    opts.caller = Caller::Http;
     if let Err(e) = SampleReader::new(&upload.body[..], &opts) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -516,6 +527,7 @@ mod tests {
                 Kind::Number => assert!(takes("0.5"), "{name} is not a number"),
                 Kind::Text => assert!(!takes("0.5"), "{name} takes a number"),
                 Kind::Boolean => assert!(takes("true") && !takes("0.5"), "{name}"),
+                Kind::Integer => assert!(takes("2") && !takes("0.5"), "{name}"),
             }
         }
     }

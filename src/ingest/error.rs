@@ -5,7 +5,7 @@
 
 use std::fmt;
 
-use super::Format;
+use super::{Caller, Format, TimeUnit};
 
 /// Where in the input something was found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -16,6 +16,8 @@ pub enum Location {
     Line(u64),
     /// A byte offset into a binary stream, counted from 0 (the first byte of the record).
     Byte(u64),
+    /// A live walk's sample, counted from 1 over all its batches.
+    Sample(u64),
 }
 
 impl fmt::Display for Location {
@@ -24,6 +26,7 @@ impl fmt::Display for Location {
             Location::Start => f.write_str("start of input"),
             Location::Line(n) => write!(f, "line {n}"),
             Location::Byte(n) => write!(f, "byte {n}"),
+            Location::Sample(n) => write!(f, "sample {n}"),
         }
     }
 }
@@ -65,6 +68,32 @@ impl IngestError {
     pub fn new(location: Location, kind: IngestErrorKind) -> Self {
         Self { location, kind }
     }
+
+    /// The same error, naming the options that fix it the way `caller` gives them. The
+    /// decoders build their errors in the CLI's words; the reader says whose they are.
+    pub fn for_caller(mut self, caller: Caller) -> Self {
+        use IngestErrorKind as K;
+        match &mut self.kind {
+            K::WrongFormat { caller: c, .. }
+            | K::UnknownBinary { caller: c }
+            | K::ImplausibleRate { caller: c, .. }
+            | K::ImplausibleAccel { caller: c, .. }
+            | K::ImplausibleGyro { caller: c, .. }
+            | K::AccelLooksLikeG { caller: c, .. }
+            | K::AccelLooksLikeMps2 { caller: c, .. }
+            | K::GyroLooksLikeDeg { caller: c, .. } => *c = caller,
+            _ => {}
+        }
+        self
+    }
+}
+
+/// ", pass --accel-unit g" and the like, when there is a fix to name.
+fn fix(caller: &Caller, name: &str, value: Option<&str>) -> String {
+    match value {
+        Some(v) => format!("; pass {}", caller.set(name, v)),
+        None => String::new(),
+    }
 }
 
 /// The layouts `Format::Auto` recognises, quoted in the message for an unknown header.
@@ -91,23 +120,30 @@ pub enum IngestErrorKind {
     #[error("unrecognised header {header:?}{hint}; accepted layouts: {ACCEPTED_LAYOUTS}")]
     UnknownHeader { header: String, hint: String },
     #[error(
-        "this is {}; use --format {found} or leave --format auto \
-         (--format {requested} reads {}; the header is {header:?})",
+        "this is {}; use {} or leave {} ({} reads {}; the header is {header:?})",
         found.with_article(),
+        caller.set("format", found.name()),
+        caller.set("format", "auto"),
+        caller.set("format", requested.name()),
         requested.with_article()
     )]
     WrongFormat {
         requested: Format,
         found: Format,
         header: String,
+        caller: Caller,
     },
     #[error("{0}")]
     BadHeader(String),
+    /// Options that do not go together (`--delimiter` without `--columns`, for example).
+    #[error("{0}")]
+    BadOption(String),
     #[error(
         "binary data that does not start with a valid MicroStrain 0xC2/0xCB record; \
-         pass --format microstrain to skip leading bytes, or see the accepted layouts: {ACCEPTED_LAYOUTS}"
+         pass {} to skip leading bytes, or see the accepted layouts: {ACCEPTED_LAYOUTS}",
+        caller.set("format", "microstrain")
     )]
-    UnknownBinary,
+    UnknownBinary { caller: Caller },
     #[error("no valid MicroStrain 0xC2/0xCB record in {bytes} bytes")]
     NoRecord { bytes: u64 },
     #[error("{column}: {text:?} is not a number")]
@@ -135,34 +171,57 @@ pub enum IngestErrorKind {
     TimeBackwards(TimePair),
     #[error("time does not increase (t = {t} s twice{detail})")]
     TimeRepeated { t: f64, detail: &'static str },
+    /// `time_unit`: the unit that brings the rate into the bounds, if one does.
     #[error(
         "sample rate {rate_hz:.1} Hz (median of the first {periods} sample periods) is outside \
-         {min_hz} Hz to {max_hz} Hz; is the time column in seconds?"
+         {min_hz} Hz to {max_hz} Hz{}",
+        match time_unit {
+            Some(u) => format!("; is the time column in {u}? pass {}", caller.set("time_unit", u.name())),
+            None if *rate_hz < *min_hz => "; a foot-mounted IMU must sample at least that fast to see each stance".to_string(),
+            None => "; is the time column in seconds?".to_string(),
+        }
     )]
     ImplausibleRate {
         rate_hz: f64,
         periods: usize,
         min_hz: f64,
         max_hz: f64,
+        time_unit: Option<TimeUnit>,
+        caller: Caller,
     },
-    #[error("accelerometer magnitude {mps2:.1} m/s² ({:.1} g) exceeds {limit_g} g{hint}", mps2 / super::G)]
+    /// `unit`: the unit the file is most likely in, when the reader assumed the other.
+    #[error("accelerometer magnitude {mps2:.1} m/s² ({:.1} g) exceeds {limit_g} g{}", mps2 / super::G,
+        match unit { Some(u) => format!("; is the file in m/s²? (pass {})", caller.set("accel_unit", u)), None => String::new() })]
     ImplausibleAccel {
         mps2: f64,
         limit_g: f64,
-        hint: &'static str,
+        unit: Option<&'static str>,
+        caller: Caller,
     },
-    #[error("angular rate magnitude {rad_s:.1} rad/s exceeds {limit} rad/s{hint}")]
+    #[error("angular rate magnitude {rad_s:.1} rad/s exceeds {limit} rad/s{}",
+        match unit { Some(u) => format!("; is the file in °/s? (pass {})", caller.set("gyro_unit", u)), None => String::new() })]
     ImplausibleGyro {
         rad_s: f64,
         limit: f64,
-        hint: &'static str,
+        unit: Option<&'static str>,
+        caller: Caller,
     },
-    #[error("accelerometer magnitude {magnitude:.2} at rest looks like g; pass --accel-unit g")]
-    AccelLooksLikeG { magnitude: f64 },
     #[error(
-        "accelerometer magnitude {magnitude:.2} g at rest looks like m/s²; pass --accel-unit mps2"
+        "accelerometer magnitude {magnitude:.2} at rest looks like g{}",
+        fix(caller, "accel_unit", Some("g"))
     )]
-    AccelLooksLikeMps2 { magnitude: f64 },
+    AccelLooksLikeG { magnitude: f64, caller: Caller },
+    #[error(
+        "accelerometer magnitude {magnitude:.2} g at rest looks like m/s²{}",
+        fix(caller, "accel_unit", Some("mps2"))
+    )]
+    AccelLooksLikeMps2 { magnitude: f64, caller: Caller },
+    /// A gyro in °/s read as rad/s: what gave it away.
+    #[error(
+        "the angular rates look like °/s, not rad/s: {evidence}{}",
+        fix(caller, "gyro_unit", Some("deg"))
+    )]
+    GyroLooksLikeDeg { evidence: String, caller: Caller },
     #[error("no reference points after the header")]
     NoPoints,
 }

@@ -297,7 +297,7 @@ pub(crate) mod tests {
         let opts = IngestOptions::default();
         assert!(matches!(
             SampleReader::new(&bytes[..], &opts).err().map(|e| e.kind),
-            Some(IngestErrorKind::UnknownBinary)
+            Some(IngestErrorKind::UnknownBinary { .. })
         ));
         let (samples, r) = read_all(&bytes, Format::MicroStrain);
         assert_eq!(samples.len(), 3);

@@ -65,8 +65,10 @@
 //! 4 KiB chunks, and at most 51 samples are held back for the start-up checks (they are not
 //! handed on if an error comes before the checks are done). No input makes the reader panic.
 
+mod columns;
 mod csv;
 mod error;
+mod mapping;
 mod microstrain;
 mod openshoe;
 mod options;
@@ -74,6 +76,7 @@ mod peek;
 mod pyshoe;
 mod reference;
 mod sensorconnect;
+mod stream;
 mod text;
 mod validate;
 mod xio;
@@ -87,12 +90,15 @@ use peek::Peeked;
 
 pub use csv::{CANONICAL_COLUMNS, write_canonical_csv_header, write_canonical_csv_row};
 pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePair, Warning};
+pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
-pub use options::{AccelUnit, Format, GyroUnit, IngestOptions, ParseNameError};
+pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
+pub use stream::{BatchChecks, Checked};
 pub use text::MAX_LINE_BYTES;
 pub use validate::{
-    GAP_PERIODS, MAX_ACCEL_G, MAX_GYRO_RAD_S, MAX_RATE_HZ, MIN_RATE_HZ, WINDOW as STARTUP_WINDOW,
+    GAP_PERIODS, MAX_ACCEL_G, MAX_FOOT_RATE_RAD_S, MAX_GYRO_JITTER_AT_REST_RAD_S, MAX_GYRO_RAD_S,
+    MAX_RATE_HZ, MIN_RATE_HZ, WINDOW as STARTUP_WINDOW,
 };
 
 /// Standard gravity, for converting g to m/s².
@@ -101,6 +107,10 @@ pub const G: f64 = 9.80665;
 /// Bytes looked at under `--format microstrain` for a text header (SensorConnect's headers
 /// run to a few kilobytes with several nodes).
 const SNIFF_BYTES: usize = 16 * 1024;
+
+/// Samples [`SampleReader::units_verdict`] reads on at most: a minute at 1 kHz, in a few
+/// milliseconds.
+pub const UNITS_LOOKAHEAD: usize = 60_000;
 
 /// Warnings stored between calls to [`SampleReader::take_warnings`].
 pub const MAX_STORED_WARNINGS: usize = 100;
@@ -130,7 +140,7 @@ pub(crate) struct Raw {
 }
 
 /// Statistics and warnings, shared by the decoders and the checks.
-#[derive(Debug, Default)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct Report {
     pub stats: IngestStats,
     pub warnings: Vec<Warning>,
@@ -160,6 +170,7 @@ enum Decoder<R> {
     // Boxed: the text layout is several times the binary decoder's size.
     Text(Box<text::TextDecoder<R>>),
     Binary(microstrain::BinaryDecoder<R>),
+    Columns(Box<columns::ColumnsDecoder<R>>),
 }
 
 /// IMU samples from any supported input, in SI units, checked. See the [module docs](self).
@@ -167,17 +178,26 @@ pub struct SampleReader<R> {
     decoder: Decoder<Peeked<R>>,
     format: Format,
     units: (AccelUnit, GyroUnit),
+    /// Factor from the time column's unit to seconds.
+    time_si: f64,
     validator: validate::Validator,
     report: Report,
     done: bool,
     /// Where the last sample handed out was read.
     last: Location,
+    caller: Caller,
 }
 
 impl<R: BufRead> SampleReader<R> {
     /// Recognise (or check) the format and read the header. Fails on empty input, an unknown
     /// or mismatched header, or a read error.
     pub fn new(input: R, opts: &IngestOptions) -> Result<Self, IngestError> {
+        Self::open(input, opts).map_err(|e| e.for_caller(opts.caller))
+    }
+
+    fn open(input: R, opts: &IngestOptions) -> Result<Self, IngestError> {
+        opts.check()
+            .map_err(|m| IngestError::new(Location::Start, IngestErrorKind::BadOption(m)))?;
         // Enough bytes for the longest binary record decide whether the input starts with one;
         // under `--format microstrain`, enough to recognise a text header and say so.
         let peek = match opts.format {
@@ -188,7 +208,7 @@ impl<R: BufRead> SampleReader<R> {
             .map_err(|e| IngestError::new(Location::Start, IngestErrorKind::Io(e)))?;
         if opts.format == Format::MicroStrain && !microstrain::starts_with_record(&peeked.head) {
             // Reading the head again (it is a copy) costs nothing if it is not text.
-            if let Ok(d) = text::TextDecoder::open(&peeked.head[..], Format::Auto) {
+            if let Ok(d) = text::TextDecoder::open(&peeked.head[..], Format::Auto, 0) {
                 let found = d.layout().format;
                 return Err(IngestError::new(
                     d.header_location(),
@@ -196,32 +216,51 @@ impl<R: BufRead> SampleReader<R> {
                         requested: Format::MicroStrain,
                         found,
                         header: d.header_excerpt(),
+                        caller: opts.caller,
                     },
                 ));
             }
         }
         let binary = match opts.format {
             Format::MicroStrain => true,
-            Format::Auto => microstrain::starts_with_record(&peeked.head),
+            // A declared layout or preamble is text.
+            Format::Auto if opts.columns.is_none() && opts.skip_rows == 0 => {
+                microstrain::starts_with_record(&peeked.head)
+            }
             _ => false,
         };
         if peeked.head.is_empty() {
             return Err(IngestError::new(Location::Start, IngestErrorKind::Empty));
         }
         let (decoder, format, native) = if binary {
+            if opts.time_unit.is_some() {
+                let m = format!(
+                    "{} is for text files: a MicroStrain binary stream times itself",
+                    opts.caller.name("time_unit")
+                );
+                let kind = IngestErrorKind::BadOption(m);
+                return Err(IngestError::new(Location::Start, kind));
+            }
             let d = microstrain::BinaryDecoder::new(peeked);
             (
                 Decoder::Binary(d),
                 Format::MicroStrain,
                 (AccelUnit::G, GyroUnit::Rad),
             )
+        } else if let Some(map) = &opts.columns {
+            let d = columns::ColumnsDecoder::open(peeked, map, opts)?;
+            let native = (AccelUnit::Mps2, GyroUnit::Rad);
+            (Decoder::Columns(Box::new(d)), Format::Columns, native)
         } else {
-            let d = text::TextDecoder::open(peeked, opts.format).map_err(|e| {
+            let d = text::TextDecoder::open(peeked, opts.format, opts.skip_rows).map_err(|e| {
                 // Text that is not UTF-8 under `Auto` is most likely binary with a bad start.
                 match e.kind {
-                    IngestErrorKind::NotText if opts.format == Format::Auto => {
-                        IngestError::new(Location::Start, IngestErrorKind::UnknownBinary)
-                    }
+                    IngestErrorKind::NotText if opts.format == Format::Auto => IngestError::new(
+                        Location::Start,
+                        IngestErrorKind::UnknownBinary {
+                            caller: opts.caller,
+                        },
+                    ),
                     _ => e,
                 }
             })?;
@@ -237,7 +276,9 @@ impl<R: BufRead> SampleReader<R> {
             decoder,
             format,
             units,
-            validator: validate::Validator::new(units),
+            time_si: opts.time_unit.map_or(1.0, TimeUnit::to_si),
+            validator: validate::Validator::new(units, opts.time_unit.map_or(1.0, TimeUnit::to_si)),
+            caller: opts.caller,
             report: Report::default(),
             done: false,
             last: Location::Start,
@@ -270,10 +311,48 @@ impl<R: BufRead> SampleReader<R> {
         std::mem::take(&mut self.report.warnings)
     }
 
+    /// Whether the walk's units look wrong, judged from the samples still to come: called
+    /// when the filter found no initial standstill, which a gyro in °/s read as rad/s causes
+    /// (its noise looks like motion) before any swing shows the mistake. Reads on at most
+    /// [`UNITS_LOOKAHEAD`] samples: a swing above [`MAX_FOOT_RATE_RAD_S`] means °/s, and a
+    /// sample the checks refuse with a unit hint is its own answer. `None`: the units are
+    /// not to blame, as far as the walk shows.
+    pub fn units_verdict(&mut self) -> Option<IngestError> {
+        if self.units.1 != GyroUnit::Rad {
+            return None;
+        }
+        let mut peak = (0.0_f64, self.last);
+        for _ in 0..UNITS_LOOKAHEAD {
+            match self.next()? {
+                Ok(s) if s.gyro.norm() > peak.0 => peak = (s.gyro.norm(), self.last),
+                Ok(_) => {}
+                Err(e) => {
+                    let hint = matches!(
+                        e.kind,
+                        IngestErrorKind::ImplausibleGyro { unit: Some(_), .. }
+                            | IngestErrorKind::ImplausibleAccel { unit: Some(_), .. }
+                    );
+                    return hint.then_some(e);
+                }
+            }
+        }
+        (peak.0 > MAX_FOOT_RATE_RAD_S).then(|| {
+            let evidence = format!(
+                "they peak at {:.1} rad/s, and a foot turns at up to about 15 rad/s",
+                peak.0
+            );
+            let kind = IngestErrorKind::GyroLooksLikeDeg {
+                evidence,
+                caller: self.caller,
+            };
+            IngestError::new(peak.1, kind)
+        })
+    }
+
     fn fail(&mut self, e: IngestError) -> Option<Result<ImuSample, IngestError>> {
         self.done = true;
         self.validator.clear();
-        Some(Err(e))
+        Some(Err(e.for_caller(self.caller)))
     }
 }
 
@@ -293,6 +372,7 @@ impl<R: BufRead> Iterator for SampleReader<R> {
             let next = match &mut self.decoder {
                 Decoder::Text(d) => d.next_raw(),
                 Decoder::Binary(d) => d.next_raw(&mut self.report),
+                Decoder::Columns(d) => d.next_raw(&mut self.report),
             };
             match next {
                 None => {
@@ -304,8 +384,8 @@ impl<R: BufRead> Iterator for SampleReader<R> {
                 Some(Err(e)) => return self.fail(e),
                 Some(Ok(raw)) => {
                     let (ka, kg) = (self.units.0.to_si(), self.units.1.to_si());
-                    let s =
-                        ImuSample::new(raw.t, raw.accel.map(|a| a * ka), raw.gyro.map(|w| w * kg));
+                    let t = raw.t * self.time_si;
+                    let s = ImuSample::new(t, raw.accel.map(|a| a * ka), raw.gyro.map(|w| w * kg));
                     if let Err(e) = self.validator.push(raw.location, s, &mut self.report) {
                         return self.fail(e);
                     }
@@ -349,7 +429,10 @@ mod tests {
         let e = SampleReader::new(&[0xC2u8, 0xFF, 0x00, 0x9F][..], &IngestOptions::default())
             .err()
             .unwrap();
-        assert!(matches!(e.kind, IngestErrorKind::UnknownBinary), "{e}");
+        assert!(
+            matches!(e.kind, IngestErrorKind::UnknownBinary { .. }),
+            "{e}"
+        );
     }
 
     #[test]

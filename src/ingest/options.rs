@@ -6,6 +6,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use super::G;
+use super::mapping::{ColumnMap, Delimiter, TimeUnit};
 
 /// A file format, or `Auto` to recognise it from the content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -22,10 +23,12 @@ pub enum Format {
     MicroStrain,
     #[serde(rename = "sensorconnect")]
     SensorConnect,
+    /// The layout declared with [`IngestOptions::columns`].
+    Columns,
 }
 
 impl Format {
-    pub const ALL: [Format; 7] = [
+    pub const ALL: [Format; 8] = [
         Format::Auto,
         Format::Csv,
         Format::Xio,
@@ -33,6 +36,7 @@ impl Format {
         Format::OpenShoe,
         Format::MicroStrain,
         Format::SensorConnect,
+        Format::Columns,
     ];
 
     /// The name used on the command line and in the API.
@@ -45,6 +49,7 @@ impl Format {
             Format::OpenShoe => "openshoe",
             Format::MicroStrain => "microstrain",
             Format::SensorConnect => "sensorconnect",
+            Format::Columns => "columns",
         }
     }
 
@@ -58,6 +63,7 @@ impl Format {
             Format::OpenShoe => "OpenShoe/MicroStrain text log",
             Format::MicroStrain => "MicroStrain 3DM-GX3-25 binary stream",
             Format::SensorConnect => "SensorConnect CSV export",
+            Format::Columns => "delimited text file with declared columns",
         }
     }
 
@@ -197,6 +203,95 @@ pub struct IngestOptions {
     pub accel_unit: Option<AccelUnit>,
     /// `None`: the format's own unit (canonical CSV: rad/s). `Some` overrides it.
     pub gyro_unit: Option<GyroUnit>,
+    /// A declared layout: which field holds which value. Reads the file as
+    /// [`Format::Columns`] (the format must be `Auto` or `Columns`).
+    #[serde(default)]
+    pub columns: Option<ColumnMap>,
+    /// `None`: the format's own (seconds for every text layout). Not for binary input.
+    #[serde(default)]
+    pub time_unit: Option<TimeUnit>,
+    /// Field delimiter of a declared layout (default comma); only with `columns`.
+    #[serde(default)]
+    pub delimiter: Option<Delimiter>,
+    /// Lines to drop before the header (or, with indexes only, before the data).
+    #[serde(default)]
+    pub skip_rows: u64,
+    /// Whose options these are, for the words of the messages; not part of a setting.
+    #[serde(skip)]
+    pub caller: Caller,
+}
+
+/// Who gives the options, so that a message names each the way its caller writes it: a flag
+/// on the command line, a query parameter or metadata field over HTTP, a field of a live
+/// `start`'s settings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Caller {
+    #[default]
+    Cli,
+    Http,
+    Live,
+}
+
+impl Caller {
+    /// Option `name` (as the API spells it, `gyro_unit`) alone: `--gyro-unit`, `gyro_unit`,
+    /// `"gyro_unit"`.
+    pub fn name(self, name: &str) -> String {
+        match self {
+            Caller::Cli => format!("--{}", name.replace('_', "-")),
+            Caller::Http => name.to_string(),
+            Caller::Live => format!("\"{name}\""),
+        }
+    }
+
+    /// Option `name` set to `value`: `--gyro-unit deg`, `gyro_unit=deg`, `"gyro_unit":"deg"`.
+    pub fn set(self, name: &str, value: &str) -> String {
+        match self {
+            Caller::Cli => format!("--{} {value}", name.replace('_', "-")),
+            Caller::Http => format!("{name}={value}"),
+            Caller::Live => format!("\"{name}\":\"{value}\""),
+        }
+    }
+}
+
+impl IngestOptions {
+    /// Options that cannot go together, said in the caller's words.
+    pub fn check(&self) -> Result<(), String> {
+        let c = self.caller;
+        match (self.format, &self.columns) {
+            (Format::Auto | Format::Columns, Some(_)) | (_, None) => {}
+            (f, Some(_)) => {
+                return Err(format!(
+                    "{} declares the layout, so it cannot be read as {}; leave {}",
+                    c.name("columns"),
+                    c.set("format", f.name()),
+                    c.set("format", "auto"),
+                ));
+            }
+        }
+        if self.format == Format::Columns && self.columns.is_none() {
+            return Err(format!(
+                "{} needs {}",
+                c.set("format", "columns"),
+                c.set("columns", "t=…,ax=…,ay=…,az=…,gx=…,gy=…,gz=…")
+            ));
+        }
+        if self.delimiter.is_some() && self.columns.is_none() {
+            return Err(format!(
+                "{} is for a layout declared with {} (known layouts know their own)",
+                c.name("delimiter"),
+                c.name("columns")
+            ));
+        }
+        if self.format == Format::MicroStrain && (self.skip_rows > 0 || self.time_unit.is_some()) {
+            return Err(format!(
+                "{} and {} are for text files, not {}",
+                c.name("skip_rows"),
+                c.name("time_unit"),
+                c.set("format", "microstrain")
+            ));
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
@@ -216,7 +311,7 @@ mod tests {
         }
         assert_eq!(
             "xls".parse::<Format>().unwrap_err().to_string(),
-            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect)"
+            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns)"
         );
         assert_eq!("G".parse::<AccelUnit>(), Ok(AccelUnit::G));
     }

@@ -4,7 +4,7 @@
 use std::io::{BufRead, ErrorKind};
 
 use super::error::{IngestError, IngestErrorKind, Location, excerpt};
-use super::{AccelUnit, Format, GyroUnit, Raw};
+use super::{AccelUnit, Caller, Format, GyroUnit, Raw};
 
 /// Longest line accepted. Real rows are under 300 bytes (OpenShoe's 17 fields are the widest);
 /// a longer "line" is a binary file or a missing line end, and must not grow a buffer forever.
@@ -27,6 +27,11 @@ impl<R: BufRead> LineReader<R> {
             line_no: 0,
             failed: false,
         }
+    }
+
+    /// The input, positioned after the last line read.
+    pub fn into_inner(self) -> R {
+        self.inner
     }
 
     /// The next line, or `None` at the end of the input (or after an error).
@@ -253,8 +258,13 @@ pub(crate) struct TextDecoder<R> {
 impl<R: BufRead> TextDecoder<R> {
     /// Read the header (line by line, skipping blank lines and a UTF-8 byte-order mark) and
     /// find the layout; `requested` is the format the caller asked for, or `Auto`.
-    pub fn open(input: R, requested: Format) -> Result<Self, IngestError> {
+    pub fn open(input: R, requested: Format, skip_rows: u64) -> Result<Self, IngestError> {
         let mut lines = LineReader::new(input);
+        for _ in 0..skip_rows {
+            if lines.next_line().transpose()?.is_none() {
+                break;
+            }
+        }
         let (line_no, header) = next_nonblank(&mut lines)?
             .ok_or_else(|| IngestError::new(Location::Start, IngestErrorKind::Empty))?;
         let mut header = header
@@ -296,6 +306,7 @@ impl<R: BufRead> TextDecoder<R> {
                     requested,
                     found: layout.format,
                     header,
+                    caller: Caller::Cli,
                 },
             ));
         }
@@ -432,7 +443,7 @@ mod tests {
 
     #[test]
     fn headerless_data_gets_a_hint() {
-        let e = TextDecoder::open(&b"0.1,0,0,9.8,0,0,0\n"[..], Format::Auto)
+        let e = TextDecoder::open(&b"0.1,0,0,9.8,0,0,0\n"[..], Format::Auto, 0)
             .err()
             .map(|e| e.to_string())
             .unwrap_or_default();

@@ -10,7 +10,7 @@ use std::collections::VecDeque;
 use nav::ImuSample;
 
 use super::error::{IngestError, IngestErrorKind, Location, TimePair};
-use super::{AccelUnit, G, GyroUnit, Report};
+use super::{AccelUnit, Caller, G, GyroUnit, Report, TimeUnit};
 
 /// Samples held back to estimate the nominal period: 50 periods, as the median needs.
 pub const WINDOW: usize = 51;
@@ -33,10 +33,22 @@ pub const MAX_GYRO_RAD_S: f64 = 50.0;
 pub const AT_REST_SPREAD: f64 = 0.05;
 /// Fewest samples from which rest and its magnitude are judged.
 pub const MIN_SAMPLES_AT_REST: usize = 10;
+/// At rest, the RMS of the change in angular rate from one sample to the next is the gyro's
+/// white noise: under 0.035 rad/s in every walk of the development set (0.009 to 0.032), and
+/// about 0.2 for a gyro in °/s read as rad/s (the x-io walk: 0.22). A foot's own motion is
+/// smooth at these rates, so jitter over this at rest means °/s. The aligner would take that
+/// noise for motion (0.2 rad/s) and report "no initial standstill" instead.
+pub const MAX_GYRO_JITTER_AT_REST_RAD_S: f64 = 0.1;
+/// A walking or running foot turns at up to about 15 rad/s (14.1 in the fastest run of the
+/// development set); rates peaking above this in a walk read as rad/s are °/s.
+pub const MAX_FOOT_RATE_RAD_S: f64 = 20.0;
 
 /// The shared checks, and the queue of samples that passed them.
+#[derive(Debug, Clone)]
 pub(crate) struct Validator {
     units: (AccelUnit, GyroUnit),
+    /// Factor from the time column's unit to seconds (1 unless declared).
+    time_si: f64,
     prev: Option<ImuSample>,
     window: VecDeque<(Location, ImuSample)>,
     ready: VecDeque<(Location, ImuSample)>,
@@ -47,9 +59,10 @@ pub(crate) struct Validator {
 }
 
 impl Validator {
-    pub fn new(units: (AccelUnit, GyroUnit)) -> Self {
+    pub fn new(units: (AccelUnit, GyroUnit), time_si: f64) -> Self {
         Self {
             units,
+            time_si,
             prev: None,
             window: VecDeque::with_capacity(WINDOW),
             ready: VecDeque::with_capacity(WINDOW),
@@ -141,29 +154,7 @@ impl Validator {
         let Some(&(first_at, _)) = self.window.front() else {
             return Ok(());
         };
-        let mut periods: Vec<f64> = self
-            .window
-            .iter()
-            .zip(self.window.iter().skip(1))
-            .map(|((_, a), (_, b))| b.t - a.t)
-            .collect();
-        if !periods.is_empty() {
-            periods.sort_by(f64::total_cmp);
-            let median = periods[periods.len() / 2];
-            self.nominal_period = Some(median);
-            let rate_hz = 1.0 / median;
-            if periods.len() >= MIN_PERIODS_FOR_RATE
-                && !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz)
-            {
-                let kind = IngestErrorKind::ImplausibleRate {
-                    rate_hz,
-                    periods: periods.len(),
-                    min_hz: MIN_RATE_HZ,
-                    max_hz: MAX_RATE_HZ,
-                };
-                return Err(IngestError::new(first_at, kind));
-            }
-        }
+        self.nominal_period = self.check_rate()?;
         self.check_units_at_rest(first_at, report)?;
         let window = std::mem::take(&mut self.window);
         let mut prev_t = None;
@@ -175,6 +166,52 @@ impl Validator {
             self.ready.push_back((at, s));
         }
         Ok(())
+    }
+
+    /// The median period of the samples held back, refused if its rate is implausible once
+    /// there are [`MIN_PERIODS_FOR_RATE`] periods to judge by. A live walk asks after each
+    /// batch, before the window is full, so that a 10 Hz stream is refused at its first
+    /// batches rather than at its end.
+    pub fn check_rate(&self) -> Result<Option<f64>, IngestError> {
+        let Some(&(first_at, _)) = self.window.front() else {
+            return Ok(self.nominal_period);
+        };
+        let mut periods: Vec<f64> = self
+            .window
+            .iter()
+            .zip(self.window.iter().skip(1))
+            .map(|((_, a), (_, b))| b.t - a.t)
+            .collect();
+        if periods.is_empty() {
+            return Ok(None);
+        }
+        periods.sort_by(f64::total_cmp);
+        let median = periods[periods.len() / 2];
+        let rate_hz = 1.0 / median;
+        if periods.len() >= MIN_PERIODS_FOR_RATE && !(MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate_hz)
+        {
+            // A time column in ms read as s shows a rate a thousand times too low: name the
+            // unit that brings it into the bounds, if one does.
+            let time_unit = TimeUnit::ALL.into_iter().find(|u| {
+                let k = self.time_si / u.to_si();
+                k > 1.5 && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&(rate_hz * k))
+            });
+            let kind = IngestErrorKind::ImplausibleRate {
+                rate_hz,
+                periods: periods.len(),
+                min_hz: MIN_RATE_HZ,
+                max_hz: MAX_RATE_HZ,
+                time_unit,
+                caller: Caller::Cli,
+            };
+            return Err(IngestError::new(first_at, kind));
+        }
+        Ok(Some(median))
+    }
+
+    /// Whether the window has been judged (every later sample passes straight through).
+    pub fn primed(&self) -> bool {
+        self.primed
     }
 
     fn check_gap(&mut self, at: Location, prev_t: f64, t: f64, report: &mut Report) {
@@ -213,12 +250,18 @@ impl Validator {
             // Read as m/s², a file in g shows |a| ≈ 1 m/s² ≈ 0.1 g.
             AccelUnit::Mps2 if (0.05..0.2).contains(&in_g) => Err(IngestError::new(
                 at,
-                IngestErrorKind::AccelLooksLikeG { magnitude: mean },
+                IngestErrorKind::AccelLooksLikeG {
+                    magnitude: mean,
+                    caller: Caller::Cli,
+                },
             )),
             // Read as g, a file in m/s² shows |a| ≈ 9.8 g.
             AccelUnit::G if (5.0..20.0).contains(&in_g) => Err(IngestError::new(
                 at,
-                IngestErrorKind::AccelLooksLikeMps2 { magnitude: in_g },
+                IngestErrorKind::AccelLooksLikeMps2 {
+                    magnitude: in_g,
+                    caller: Caller::Cli,
+                },
             )),
             _ => {
                 if !(0.5..2.0).contains(&in_g) {
@@ -230,34 +273,53 @@ impl Validator {
                         ),
                     );
                 }
-                Ok(())
+                // The accelerometer's units first: a file wrong in both hears of it first.
+                self.check_gyro_at_rest(at)
             }
         }
+    }
+
+    /// A gyro in °/s read as rad/s, told by its noise at rest (see
+    /// [`MAX_GYRO_JITTER_AT_REST_RAD_S`]).
+    fn check_gyro_at_rest(&self, at: Location) -> Result<(), IngestError> {
+        if self.units.1 == GyroUnit::Rad {
+            let jumps: Vec<f64> = self
+                .window
+                .iter()
+                .zip(self.window.iter().skip(1))
+                .map(|((_, a), (_, b))| (b.gyro - a.gyro).norm_squared())
+                .collect();
+            let jitter = (jumps.iter().sum::<f64>() / jumps.len().max(1) as f64).sqrt();
+            if jitter > MAX_GYRO_JITTER_AT_REST_RAD_S {
+                let evidence = format!(
+                    "at rest the rate jumps by {jitter:.2} rad/s (RMS) from one sample to the \
+                     next, more than any gyro's noise ({MAX_GYRO_JITTER_AT_REST_RAD_S} rad/s)"
+                );
+                let caller = Caller::Cli;
+                let kind = IngestErrorKind::GyroLooksLikeDeg { evidence, caller };
+                return Err(IngestError::new(at, kind));
+            }
+        }
+        Ok(())
     }
 
     fn implausible(&self, s: &ImuSample) -> Option<IngestErrorKind> {
         let a = s.accel.norm();
         if a > MAX_ACCEL_G * G {
-            let hint = match self.units.0 {
-                AccelUnit::G => "; is the file in m/s²? (pass --accel-unit mps2)",
-                AccelUnit::Mps2 => "",
-            };
             return Some(IngestErrorKind::ImplausibleAccel {
                 mps2: a,
                 limit_g: MAX_ACCEL_G,
-                hint,
+                unit: (self.units.0 == AccelUnit::G).then_some("mps2"),
+                caller: Caller::Cli,
             });
         }
         let w = s.gyro.norm();
         if w > MAX_GYRO_RAD_S {
-            let hint = match self.units.1 {
-                GyroUnit::Rad => "; is the file in °/s? (pass --gyro-unit deg)",
-                GyroUnit::Deg => "",
-            };
             return Some(IngestErrorKind::ImplausibleGyro {
                 rad_s: w,
                 limit: MAX_GYRO_RAD_S,
-                hint,
+                unit: (self.units.1 == GyroUnit::Rad).then_some("deg"),
+                caller: Caller::Cli,
             });
         }
         None
@@ -287,7 +349,7 @@ fn non_finite(s: &ImuSample) -> Option<IngestErrorKind> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{IngestOptions, SampleReader};
+    use super::super::{Caller, IngestOptions, SampleReader};
 
     fn csv(rows: impl Iterator<Item = String>) -> String {
         let mut s = "t,ax,ay,az,gx,gy,gz\n".to_string();
@@ -341,8 +403,59 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "line 2: sample rate 1.0 Hz (median of the first 19 sample periods) is outside 20 Hz \
-             to 5000 Hz; is the time column in seconds?"
+             to 5000 Hz; is the time column in ms? pass --time-unit ms"
         );
+        // 10 Hz in seconds: no unit brings it into the bounds.
+        let input = csv((0..20).map(|i| still(f64::from(i) * 0.1)));
+        let e = SampleReader::new(input.as_bytes(), &IngestOptions::default())
+            .unwrap()
+            .find_map(Result::err)
+            .unwrap();
+        assert!(
+            e.to_string()
+                .ends_with("a foot-mounted IMU must sample at least that fast to see each stance"),
+            "{e}"
+        );
+    }
+
+    /// A still gyro's noise in °/s, read as rad/s, is refused as such, in the caller's words,
+    /// before the filter could take it for motion; the same noise in rad/s passes.
+    #[test]
+    fn gyro_noise_in_degrees_at_rest_names_the_unit() {
+        let noisy = |scale: f64| {
+            csv((0..60).map(move |i| {
+                let w = if i % 2 == 0 { 0.2 } else { -0.2 } * scale;
+                format!("{},0,0.1,9.8,{w},{},0\n", f64::from(i) * 0.01, -w)
+            }))
+        };
+        let read = |input: String, caller| {
+            let opts = IngestOptions {
+                caller,
+                ..Default::default()
+            };
+            SampleReader::new(input.as_bytes(), &opts)
+                .unwrap()
+                .find_map(Result::err)
+                .map(|e| e.to_string())
+        };
+        let e = read(noisy(1.0), Caller::Cli).unwrap();
+        assert!(
+            e.starts_with("line 2: the angular rates look like °/s, not rad/s: at rest the rate jumps by 0.57 rad/s"),
+            "{e}"
+        );
+        assert!(e.ends_with("; pass --gyro-unit deg"), "{e}");
+        assert!(
+            read(noisy(1.0), Caller::Http)
+                .unwrap()
+                .ends_with("; pass gyro_unit=deg")
+        );
+        assert!(
+            read(noisy(1.0), Caller::Live)
+                .unwrap()
+                .ends_with("; pass \"gyro_unit\":\"deg\"")
+        );
+        // The same noise in rad/s of a gyro in °/s (0.2 °/s) is a gyro's noise.
+        assert_eq!(read(noisy(std::f64::consts::PI / 180.0), Caller::Cli), None);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! Blocking and CPU-bound: the worker calls it on tokio's blocking pool.
 
 use crate::cli::WalkSettings;
-use crate::ingest::{SampleReader, read_reference};
+use crate::ingest::{Caller, SampleReader, read_reference};
 use crate::process::{self, ProcessError};
 use nav::pipeline::{Estimate, Footfall, Sink};
 
@@ -79,7 +79,9 @@ pub struct JobSettings {
 pub fn run(upload: &[u8], reference: Option<&[u8]>, settings: &str) -> Result<Output, RunError> {
     let job: JobSettings = serde_json::from_str(settings)
         .map_err(|e| RunError::Internal(format!("stored settings unreadable: {e}")))?;
-    let settings = job.walk.to_settings(job.fit_heading);
+    let mut settings = job.walk.to_settings(job.fit_heading);
+    // The session's error is read over HTTP: its fixes are named as query parameters.
+    settings.ingest.caller = Caller::Http;
     let bad = |e: ProcessError| RunError::Bad(e.to_string());
     let reference = match reference {
         None => None,

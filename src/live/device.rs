@@ -310,8 +310,13 @@ impl Device {
         if parsed.job.fit_heading {
             return Err("start setting fit_heading: a live walk has no reference track".into());
         }
-        if settings.contains_key("format") {
-            return Err("start setting format: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit and gyro_unit".into());
+        if let Some(k) = ["format", "columns", "delimiter", "skip_rows"]
+            .into_iter()
+            .find(|k| settings.contains_key(*k))
+        {
+            return Err(format!(
+                "start setting {k}: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit, gyro_unit and time_unit"
+            ));
         }
         parsed.job.walk.format = crate::ingest::Format::Csv;
         let store = &self.state.store;
@@ -362,8 +367,12 @@ impl Device {
         match taken {
             // The ack says only that the batch is stored: its positions follow as the
             // walk's runner makes them.
-            Ok(Taken::New | Taken::Repeat) => {
-                self.ack(seq, read).await;
+            Ok(Taken::New { dropped }) => {
+                self.ack(seq, dropped, read).await;
+                Ok(Next::Go)
+            }
+            Ok(Taken::Repeat) => {
+                self.ack(seq, 0, read).await;
                 Ok(Next::Go)
             }
             Err(Refused::Bad(detail)) => Err(format!("batch {seq}: {detail}")),
@@ -383,9 +392,9 @@ impl Device {
         Next::Close(close::WALK_FAILED, truncate(&detail))
     }
 
-    /// Acknowledge batch `seq`, read at `read`.
-    async fn ack(&mut self, seq: i64, read: Instant) {
-        self.send(ServerMsg::Ack { seq }).await;
+    /// Acknowledge batch `seq`, read at `read`, of which `dropped` exact repeats were left out.
+    async fn ack(&mut self, seq: i64, dropped: usize, read: Instant) {
+        self.send(ServerMsg::Ack { seq, dropped }).await;
         self.state.telemetry.live_ack(read.elapsed());
     }
 

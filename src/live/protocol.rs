@@ -96,12 +96,26 @@ pub struct Position {
 #[derive(Debug, Clone, Serialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ServerMsg<'a> {
-    Started { session_id: &'a str },
-    Ack { seq: i64 },
+    Started {
+        session_id: &'a str,
+    },
+    /// `dropped`: rows of the batch identical to the one before them, left out as an
+    /// upload leaves them out.
+    Ack {
+        seq: i64,
+        dropped: usize,
+    },
     Position(Position),
-    Ended { session_id: &'a str },
-    Resumed { session_id: &'a str, last_seq: i64 },
-    Error { detail: &'a str },
+    Ended {
+        session_id: &'a str,
+    },
+    Resumed {
+        session_id: &'a str,
+        last_seq: i64,
+    },
+    Error {
+        detail: &'a str,
+    },
 }
 
 impl ServerMsg<'_> {

@@ -11,6 +11,7 @@
 
 use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
+use crate::ingest::BatchChecks;
 use crate::jobs::run::JobSettings;
 use crate::store::{SessionRow, Store, StoreError, decode_batch as decode, encode_batch as encode};
 use nav::imu::ImuSample;
@@ -43,6 +44,8 @@ pub struct Live {
     pub holder: watch::Sender<u64>,
     /// Its batches have become the session's upload: nothing more is taken.
     pub ended: bool,
+    /// The checks an upload's samples pass, a batch at a time (ingest's, not a copy).
+    checks: BatchChecks,
 }
 
 impl std::fmt::Debug for Live {
@@ -68,8 +71,8 @@ pub enum Refused {
 /// What a batch did.
 #[derive(Debug)]
 pub enum Taken {
-    /// Stored now, and handed to the runner.
-    New,
+    /// Stored now, and handed to the runner; `dropped` exact repeats were left out.
+    New { dropped: usize },
     /// Already stored (a resend after a dropped connection): acknowledged again, not run.
     Repeat,
 }
@@ -146,6 +149,7 @@ struct Engine {
     /// Factors from the declared units to m/s² and rad/s, as ingest applies them.
     accel_si: f64,
     gyro_si: f64,
+    time_si: f64,
     emitter: Emitter,
 }
 
@@ -166,6 +170,7 @@ impl Engine {
             pipeline: Pipeline::new(settings.nav).map_err(|e| e.to_string())?,
             accel_si: job.walk.accel_unit.map_or(1.0, |u| u.to_si()),
             gyro_si: job.walk.gyro_unit.map_or(1.0, |u| u.to_si()),
+            time_si: job.walk.time_unit.map_or(1.0, |u| u.to_si()),
             emitter: Emitter {
                 frame: Some(frame),
                 ..Emitter::default()
@@ -177,7 +182,7 @@ impl Engine {
     fn run(&mut self, rows: &[[f64; ROW]]) -> Result<Vec<Position>, String> {
         for r in rows {
             let s = ImuSample::new(
-                r[0],
+                r[0] * self.time_si,
                 [
                     r[1] * self.accel_si,
                     r[2] * self.accel_si,
@@ -210,10 +215,25 @@ impl Live {
     /// `owner`'s walk with `row`'s settings, at its start, with its runner started.
     pub fn new(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
         let engine = Engine::new(row)?;
-        Ok(Self::with(row, owner, engine, Arc::new(Track::new()), ctx))
+        let checks = checks(row)?;
+        Ok(Self::with(
+            row,
+            owner,
+            engine,
+            Arc::new(Track::new()),
+            checks,
+            ctx,
+        ))
     }
 
-    fn with(row: &SessionRow, owner: i64, engine: Engine, track: Arc<Track>, ctx: &Ctx) -> Self {
+    fn with(
+        row: &SessionRow,
+        owner: i64,
+        engine: Engine,
+        track: Arc<Track>,
+        checks: BatchChecks,
+        ctx: &Ctx,
+    ) -> Self {
         let (feed, rx) = mpsc::channel(FEED);
         tokio::spawn(run(
             Box::new(engine),
@@ -231,6 +251,7 @@ impl Live {
             track,
             holder: watch::channel(0).0,
             ended: false,
+            checks,
         }
     }
 
@@ -238,30 +259,35 @@ impl Live {
     /// again, its positions kept for watchers, nothing sent.
     pub async fn rebuild(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
         let mut engine = Engine::new(row)?;
+        let mut checks = checks(row)?;
         let batches = ctx
             .store
             .batches(&row.id)
             .await
             .map_err(|e| e.to_string())?;
-        let (engine, positions, last) = tokio::task::spawn_blocking(move || {
+        let (engine, checks, positions, last) = tokio::task::spawn_blocking(move || {
             let mut positions = Vec::new();
             // The last batch's seq and its last sample time: where the stream goes on.
             let mut last = None;
             for (seq, blob) in batches {
                 let rows = decode(&blob);
+                // They passed when they came: this only brings the checks up to date.
+                let _ = checks.batch(&rows.iter().map(|r| r.to_vec()).collect::<Vec<_>>());
                 let ps = engine
                     .run(&rows)
                     .map_err(|e| format!("stored batch {seq}: {e}"))?;
                 positions.extend(ps);
-                last = Some((seq, rows.last().map(|r| r[0])));
+                // A batch of nothing but repeats leaves the last time where it was.
+                let t = rows.last().map(|r| r[0]);
+                last = Some((seq, t.or(last.and_then(|(_, t)| t))));
             }
-            Ok::<_, String>((engine, positions, last))
+            Ok::<_, String>((engine, checks, positions, last))
         })
         .await
         .map_err(|e| format!("rebuilding the walk: {e}"))??;
         let track = Arc::new(Track::new());
         track.publish(&positions);
-        let mut live = Self::with(row, owner, engine, track, ctx);
+        let mut live = Self::with(row, owner, engine, track, checks, ctx);
         if let Some((seq, last_t)) = last {
             live.last_seq = seq;
             live.last_t = last_t;
@@ -292,19 +318,22 @@ impl Live {
                 self.last_seq + 1
             )));
         }
-        let rows = self.check(rows).map_err(Refused::Bad)?;
-        writer
-            .append(&self.id, seq, encode(&rows))
-            .await
-            .map_err(Refused::Store)?;
+        let before = self.checks.clone();
+        let checked = self.check(rows).map_err(Refused::Bad)?;
+        let (rows, dropped) = (checked.rows, checked.dropped);
+        if let Err(e) = writer.append(&self.id, seq, encode(&rows)).await {
+            // Not taken: the checks forget it, so that its resend is judged as new.
+            self.checks = before;
+            return Err(Refused::Store(e));
+        }
         self.last_seq = seq;
-        self.last_t = rows.last().map(|r| r[0]);
+        self.last_t = rows.last().map(|r| r[0]).or(self.last_t);
         // A full feed (the filter is FEED batches behind) waits here: memory stays bounded
         // and the device is slowed, not dropped.
         if self.feed.send(Feed::Rows(rows)).await.is_err() {
             return Err(Refused::Fatal("the walk's filter has stopped".into()));
         }
-        Ok(Taken::New)
+        Ok(Taken::New { dropped })
     }
 
     /// Once every batch taken so far has run (its positions are on the track).
@@ -322,9 +351,9 @@ impl Live {
         }
     }
 
-    /// Rows of seven finite numbers, times increasing from the last batch's: what fails here
-    /// never reaches the filter.
-    fn check(&self, rows: &[Vec<f64>]) -> Result<Vec<[f64; ROW]>, String> {
+    /// The batch through ingest's checks (the ones an upload passes): what fails here never
+    /// reaches the filter, and is not acknowledged.
+    fn check(&mut self, rows: &[Vec<f64>]) -> Result<crate::ingest::Checked, String> {
         if rows.is_empty() {
             return Err("the batch has no samples".into());
         }
@@ -334,31 +363,15 @@ impl Live {
                 rows.len()
             ));
         }
-        let mut last = self.last_t;
-        let mut out = Vec::with_capacity(rows.len());
-        for (i, r) in rows.iter().enumerate() {
-            let Ok(r) = <[f64; ROW]>::try_from(r.as_slice()) else {
-                return Err(format!(
-                    "sample {i}: {} values; each is [t, ax, ay, az, gx, gy, gz]",
-                    r.len()
-                ));
-            };
-            if let Some(j) = r.iter().position(|v| !v.is_finite()) {
-                return Err(format!("sample {i}: value {j} is not a finite number"));
-            }
-            if let Some(prev) = last
-                && r[0] <= prev
-            {
-                return Err(format!(
-                    "sample {i}: t = {} does not come after the previous sample's {prev}",
-                    r[0]
-                ));
-            }
-            last = Some(r[0]);
-            out.push(r);
-        }
-        Ok(out)
+        self.checks.batch(rows)
     }
+}
+
+/// The checks for a walk with `row`'s settings.
+fn checks(row: &SessionRow) -> Result<BatchChecks, String> {
+    let job: JobSettings = serde_json::from_str(&row.settings)
+        .map_err(|e| format!("stored settings unreadable: {e}"))?;
+    Ok(BatchChecks::new(&job.walk.to_settings(false).ingest))
 }
 
 /// Rows that an aligned walk's runner filters on its own task (~0.4 ms at most); a longer

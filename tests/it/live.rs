@@ -533,11 +533,11 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": backwards}),
-            "does not come after",
+            "time goes backwards",
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": &rows[..BATCH]}),
-            "does not come after",
+            "time goes backwards",
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": [["a", 0, 0, 0, 0, 0, 0]]}),

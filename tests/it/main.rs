@@ -4,10 +4,12 @@
 mod cli;
 mod common;
 mod experiment;
+mod ingest_columns;
 mod ingest_props;
 mod ingest_real;
 mod ingest_sensorconnect;
 mod live;
+mod live_checks;
 mod real_walks;
 mod service_bad_input;
 mod service_binary;
