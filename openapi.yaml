@@ -145,6 +145,13 @@ paths:
           in: query
           schema: { type: number, exclusiveMinimum: 0, maximum: 1 }
         - { name: no_smoothing, in: query, schema: { type: boolean, default: false } }
+        - name: loop
+          in: query
+          description: |
+            The walk ends where it started: `rpe_m` is then its return error. Without it (and
+            without a reference track) the metrics' `closed_loop` is false and `rpe_m` is
+            only the end point's distance from the start.
+          schema: { type: boolean, default: false }
         - name: gyro_bias_start
           in: query
           schema: { enum: [standstill, zero], default: standstill }
@@ -472,7 +479,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -524,7 +531,7 @@ components:
         process --fit-heading`; it needs the `reference` part). `null` is "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
         columns: { type: [string, "null"] }
@@ -544,6 +551,7 @@ components:
         detector_full_weight_below: { type: [number, "null"], exclusiveMinimum: 0 }
         detector_window_s: { type: [number, "null"], exclusiveMinimum: 0, maximum: 1 }
         no_smoothing: { type: [boolean, "null"] }
+        loop: { type: [boolean, "null"] }
         gyro_bias_start: { enum: [standstill, zero, null] }
         gyro_bias_sigma_deg_s: { type: [number, "null"], minimum: 0 }
         fit_heading: { type: [boolean, "null"] }

@@ -201,6 +201,11 @@ pub struct WalkSettings {
     /// Give the forward filter's track, not the smoothed one (live tracking gives this one).
     #[arg(long)]
     pub no_smoothing: bool,
+    /// The walk ends where it started: `rpe_m` is then its return error (a closed loop's
+    /// figure); otherwise it is only where the walk ended, as far from the start.
+    #[arg(long = "loop", id = "loop")]
+    #[serde(default, rename = "loop")]
+    pub closed_loop: bool,
     /// Where the gyro bias estimate starts: the mean of the first standstill (its still part),
     /// or zero (trusting a factory calibration).
     #[arg(long, value_enum, default_value = "standstill")]
@@ -354,6 +359,7 @@ impl WalkSettings {
             },
             nav,
             fit_heading,
+            closed_loop: self.closed_loop,
         }
     }
 }

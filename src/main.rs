@@ -197,13 +197,22 @@ fn print_summary(file: &Path, s: &Summary, json: bool) -> io::Result<()> {
         s.steps,
         100.0 * s.zupt_fraction
     )?;
-    writeln!(
-        out,
-        "  distance {:.2} m, return position error {:.3} m ({})",
-        s.distance_m,
-        s.rpe_m,
-        s.rpe_percent.map_or("-".into(), |p| format!("{p:.2} %"))
-    )?;
+    let percent = s.rpe_percent.map_or("-".into(), |p| format!("{p:.2} %"));
+    if s.closed_loop {
+        writeln!(
+            out,
+            "  distance {:.2} m, return position error {:.3} m ({percent})",
+            s.distance_m, s.rpe_m
+        )?;
+    } else {
+        // Only a loop's end is known to be its start: elsewhere this is no error.
+        writeln!(
+            out,
+            "  distance {:.2} m, end point {:.3} m from the start ({percent} of the distance; \
+             pass --loop for a walk that returns to its start)",
+            s.distance_m, s.rpe_m
+        )?;
+    }
     if s.mean_hpe_m.is_some() {
         writeln!(
             out,

@@ -18,6 +18,8 @@ pub struct Settings {
     /// Fit the initial heading (one rotation about the start) before comparing with the
     /// reference track (field note 7).
     pub fit_heading: bool,
+    /// The walk is declared a closed loop (`--loop`, `loop=true`).
+    pub closed_loop: bool,
 }
 
 /// Why a walk could not be processed.
@@ -115,6 +117,9 @@ pub struct Summary {
     /// Return position error: horizontal distance from start to end.
     pub rpe_m: f64,
     pub rpe_percent: Option<f64>,
+    /// Whether `rpe_m` is a closed loop's return error (the walk was declared a loop, or a
+    /// reference track was given) or only the end point's distance from the start.
+    pub closed_loop: bool,
     /// Against the reference track (all `null` without one).
     pub mean_hpe_m: Option<f64>,
     pub max_hpe_m: Option<f64>,
@@ -237,6 +242,7 @@ pub fn run<R: BufRead>(
         distance_m: walk.distance_m,
         rpe_m: walk.rpe_m,
         rpe_percent: walk.rpe_percent,
+        closed_loop: settings.closed_loop || reference.is_some(),
         mean_hpe_m: refm.map(|r| r.mean_hpe_m),
         max_hpe_m: refm.map(|r| r.max_hpe_m),
         max_pe_north_m: refm.map(|r| r.max_pe_north_m),

@@ -176,7 +176,7 @@ enum Kind {
     Integer,
 }
 
-const BOOLEANS: [&str; 3] = ["no_earth_rate", "no_smoothing", "fit_heading"];
+const BOOLEANS: [&str; 4] = ["no_earth_rate", "no_smoothing", "fit_heading", "loop"];
 const INTEGERS: [&str; 1] = ["skip_rows"];
 const TEXTS: [&str; 11] = [
     "format",

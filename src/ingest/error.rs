@@ -102,6 +102,8 @@ pub const ACCEPTED_LAYOUTS: &str = "canonical CSV with header `t,ax,ay,az,gx,gy,
      PyShoe CSV with header `t_s,ax_mps2,…,gz_radps[,…]`; \
      MicroStrain SensorConnect CSV export with header `Time,NODE:scaledAccelX,…,NODE:scaledGyroZ` \
      or `…:estCompensatedAccelX,…,:estAngularRateZ` (optionally after a `DATA_START` preamble); \
+     PX4 sensor_combined CSV (ulog2csv) with `timestamp,gyro_rad[0],…,accelerometer_m_s2[2]` (µs, m/s², rad/s); \
+     Movella DOT CSV export with its `sep=,`/`DeviceTag:` preamble and `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_Z` (µs, m/s², °/s); \
      OpenShoe/MicroStrain text log with a `Header:` line; \
      MicroStrain 3DM-GX3-25 binary stream of 0xC2/0xCB records";
 

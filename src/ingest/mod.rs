@@ -43,6 +43,9 @@
 //! | `openshoe`    | `Inertial data.` / `Header:` lines, 0xcb rows   | epoch s, g, rad/s  |
 //! | `microstrain` | first byte 0xC2/0xCB with a valid checksum      | 16 µs ticks, g, rad/s |
 //! | `sensorconnect` | `Time,NODE:scaledAccelX,…` or `…:estCompensatedAccelX,…`, optional `DATA_START` preamble | s, g or m/s², rad/s |
+//! | `px4`         | `timestamp,gyro_rad[0],…,accelerometer_m_s2[0],…` (ulog2csv `sensor_combined`) | µs, m/s², rad/s |
+//! | `movella`     | `sep=,`/`DeviceTag:` preamble, `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X,…` | µs (u32, unwrapped), m/s², °/s |
+//! | `columns`     | declared by [`IngestOptions::columns`] (the `csv` crate)     | declared           |
 //!
 //! `auto` peeks at the first bytes: a valid binary record means `microstrain`, anything else is
 //! read as text and told apart by its header. [`IngestOptions::accel_unit`] and
@@ -70,9 +73,11 @@ mod csv;
 mod error;
 mod mapping;
 mod microstrain;
+mod movella;
 mod openshoe;
 mod options;
 mod peek;
+mod px4;
 mod pyshoe;
 mod reference;
 mod sensorconnect;
@@ -232,6 +237,8 @@ impl<R: BufRead> SampleReader<R> {
         if peeked.head.is_empty() {
             return Err(IngestError::new(Location::Start, IngestErrorKind::Empty));
         }
+        // The time column's own unit, as the layout states it (seconds unless it says).
+        let mut native_time = TimeUnit::S;
         let (decoder, format, native) = if binary {
             if opts.time_unit.is_some() {
                 let m = format!(
@@ -266,6 +273,7 @@ impl<R: BufRead> SampleReader<R> {
             })?;
             let layout = d.layout();
             let (format, native) = (layout.format, (layout.accel_unit, layout.gyro_unit));
+            native_time = layout.time_unit;
             (Decoder::Text(Box::new(d)), format, native)
         };
         let units = (
@@ -276,8 +284,11 @@ impl<R: BufRead> SampleReader<R> {
             decoder,
             format,
             units,
-            time_si: opts.time_unit.map_or(1.0, TimeUnit::to_si),
-            validator: validate::Validator::new(units, opts.time_unit.map_or(1.0, TimeUnit::to_si)),
+            time_si: opts.time_unit.unwrap_or(native_time).to_si(),
+            validator: validate::Validator::new(
+                units,
+                opts.time_unit.unwrap_or(native_time).to_si(),
+            ),
             caller: opts.caller,
             report: Report::default(),
             done: false,

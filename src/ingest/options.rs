@@ -23,12 +23,14 @@ pub enum Format {
     MicroStrain,
     #[serde(rename = "sensorconnect")]
     SensorConnect,
+    Px4,
+    Movella,
     /// The layout declared with [`IngestOptions::columns`].
     Columns,
 }
 
 impl Format {
-    pub const ALL: [Format; 8] = [
+    pub const ALL: [Format; 10] = [
         Format::Auto,
         Format::Csv,
         Format::Xio,
@@ -36,6 +38,8 @@ impl Format {
         Format::OpenShoe,
         Format::MicroStrain,
         Format::SensorConnect,
+        Format::Px4,
+        Format::Movella,
         Format::Columns,
     ];
 
@@ -49,6 +53,8 @@ impl Format {
             Format::OpenShoe => "openshoe",
             Format::MicroStrain => "microstrain",
             Format::SensorConnect => "sensorconnect",
+            Format::Px4 => "px4",
+            Format::Movella => "movella",
             Format::Columns => "columns",
         }
     }
@@ -63,6 +69,8 @@ impl Format {
             Format::OpenShoe => "OpenShoe/MicroStrain text log",
             Format::MicroStrain => "MicroStrain 3DM-GX3-25 binary stream",
             Format::SensorConnect => "SensorConnect CSV export",
+            Format::Px4 => "PX4 sensor_combined CSV (ulog2csv)",
+            Format::Movella => "Movella DOT CSV export",
             Format::Columns => "delimited text file with declared columns",
         }
     }
@@ -311,7 +319,7 @@ mod tests {
         }
         assert_eq!(
             "xls".parse::<Format>().unwrap_err().to_string(),
-            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, columns)"
+            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns)"
         );
         assert_eq!("G".parse::<AccelUnit>(), Ok(AccelUnit::G));
     }

@@ -4,7 +4,7 @@
 use std::io::{BufRead, ErrorKind};
 
 use super::error::{IngestError, IngestErrorKind, Location, excerpt};
-use super::{AccelUnit, Caller, Format, GyroUnit, Raw};
+use super::{AccelUnit, Caller, Format, GyroUnit, Raw, TimeUnit};
 
 /// Longest line accepted. Real rows are under 300 bytes (OpenShoe's 17 fields are the widest);
 /// a longer "line" is a binary file or a missing line end, and must not grow a buffer forever.
@@ -115,6 +115,10 @@ pub(crate) struct TextLayout {
     pub names: [String; 7],
     pub accel_unit: AccelUnit,
     pub gyro_unit: GyroUnit,
+    /// The time column's unit (seconds but for PX4's µs and Movella's µs).
+    pub time_unit: TimeUnit,
+    /// A counter time that wraps: the span (in the time column's unit) it wraps after.
+    pub time_wraps: Option<f64>,
     /// A field that must hold a fixed tag (OpenShoe's record type `0xcb`).
     pub tag: Option<(usize, &'static str)>,
     /// Empty, or for each field the value whose validity flag it holds (SensorConnect's
@@ -144,6 +148,8 @@ impl TextLayout {
             names: indices.map(|i| header_names[i].to_string()),
             accel_unit: units.0,
             gyro_unit: units.1,
+            time_unit: TimeUnit::S,
+            time_wraps: None,
             tag: None,
             flags: Vec::new(),
         }
@@ -253,6 +259,8 @@ pub(crate) struct TextDecoder<R> {
     /// Where the header line is, and its text cut for quoting.
     header_at: Location,
     header: String,
+    /// For a time that wraps: the last raw time, and the wraps added so far.
+    wrap: (Option<f64>, f64),
 }
 
 impl<R: BufRead> TextDecoder<R> {
@@ -272,7 +280,11 @@ impl<R: BufRead> TextDecoder<R> {
             .unwrap_or(&header)
             .to_string();
         let mut at = Location::Line(line_no);
-        let layout = if super::openshoe::is_preamble(&header) {
+        let layout = if super::movella::is_preamble(&header) {
+            let (line_no, names, layout) = super::movella::after_preamble(&mut lines, at)?;
+            (at, header) = (Location::Line(line_no), names);
+            layout
+        } else if super::openshoe::is_preamble(&header) {
             // OpenShoe logs open with a title line; the column names follow on a `Header:` line.
             let (line_no, names) = next_nonblank(&mut lines)?.ok_or_else(|| {
                 IngestError::new(
@@ -315,6 +327,7 @@ impl<R: BufRead> TextDecoder<R> {
             layout,
             header_at: at,
             header,
+            wrap: (None, 0.0),
         })
     }
 
@@ -331,6 +344,21 @@ impl<R: BufRead> TextDecoder<R> {
         self.header.clone()
     }
 
+    /// A counter time that went back by more than half its span has wrapped once more. Time
+    /// going back by less is left alone, for the checks to refuse.
+    fn unwrap_time(&mut self, t: f64) -> f64 {
+        let Some(span) = self.layout.time_wraps else {
+            return t;
+        };
+        if let Some(last) = self.wrap.0
+            && t < last - span / 2.0
+        {
+            self.wrap.1 += span;
+        }
+        self.wrap.0 = Some(t);
+        t + self.wrap.1
+    }
+
     /// The next data row, in the file's own units.
     pub fn next_raw(&mut self) -> Option<Result<Raw, IngestError>> {
         loop {
@@ -345,7 +373,7 @@ impl<R: BufRead> TextDecoder<R> {
             return Some(match parse_row(&self.layout, line) {
                 Ok(v) => Ok(Raw {
                     location,
-                    t: v[0],
+                    t: self.unwrap_time(v[0]),
                     accel: [v[1], v[2], v[3]],
                     gyro: [v[4], v[5], v[6]],
                 }),
@@ -377,6 +405,7 @@ pub(crate) fn recognise(header: &str) -> Result<TextLayout, IngestErrorKind> {
         .or_else(|| super::xio::recognise(&names))
         .or_else(|| super::pyshoe::recognise(&names))
         .or_else(|| super::sensorconnect::recognise(&names))
+        .or_else(|| super::px4::recognise(&names))
     {
         return Ok(layout);
     }

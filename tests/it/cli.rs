@@ -290,11 +290,23 @@ fn the_summary_reads_well() {
     for needle in [
         "samples",
         "distance",
-        "return position error",
+        "end point",
+        "m from the start",
         "gyro bias",
         "rotation none",
     ] {
         assert!(text.contains(needle), "{needle:?} in\n{text}");
+    }
+    assert!(!text.contains("return position error"), "{text}");
+    // Declared a loop, the same figure is its return error, and the JSON says which.
+    let out = pednav(&["process", imu.to_str().unwrap(), "--loop"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("return position error"), "{text}");
+    for (args, closed) in [(&[][..], false), (&["--loop"][..], true)] {
+        let mut a = vec!["process", imu.to_str().unwrap(), "--json"];
+        a.extend_from_slice(args);
+        let v: serde_json::Value = serde_json::from_slice(&pednav(&a).stdout).unwrap();
+        assert_eq!(v["closed_loop"], closed, "{args:?}");
     }
 }
 
