@@ -5,6 +5,7 @@ mod cli;
 mod common;
 mod experiment;
 mod ingest_columns;
+mod ingest_layouts;
 mod ingest_props;
 mod ingest_real;
 mod ingest_sensorconnect;
