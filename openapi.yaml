@@ -90,7 +90,41 @@ paths:
           schema: { type: string, minLength: 1, maxLength: 255, pattern: "^[!-~]+$" }
         - { $ref: "#/components/parameters/format" }
         - { name: accel_unit, in: query, schema: { enum: [mps2, g] } }
-        - { name: gyro_unit, in: query, schema: { enum: [rad, deg] } }
+        - name: gyro_unit
+          in: query
+          description: |
+            Units are told, not guessed, but checked: at the first standstill |accel| near
+            1 m/s² means g and near 9.8 g means m/s²; gyro noise at rest jumping by over
+            0.1 rad/s from sample to sample, or swings above 20 rad/s, mean °/s; a sample rate
+            outside 20 Hz to 5 kHz that a `time_unit` would bring inside names it. The walk
+            is then refused (422, or the session's `error`) naming the parameter to pass, as
+            `gyro_unit=deg`.
+          schema: { enum: [rad, deg] }
+        - name: columns
+          in: query
+          description: |
+            Declares the layout of a walk no known layout matches, as `pednav process
+            --columns`: `t=Time,ax=Acc_X,ay=Acc_Y,az=Acc_Z,gx=Gyr_X,gy=Gyr_Y,gz=Gyr_Z`, header
+            names (found ignoring case) or 1-based field indexes; the format is then `columns`
+            (`format` must be `auto` or `columns`). Units are m/s² and rad/s unless
+            `accel_unit`/`gyro_unit` say otherwise, checked at the first standstill.
+          schema: { type: string }
+        - name: time_unit
+          in: query
+          description: Unit of the time column (every known text layout is in seconds).
+          schema: { enum: [s, ms, us, ns] }
+        - name: delimiter
+          in: query
+          description: |
+            Field delimiter of a `columns` layout: comma (the default), semicolon, tab, space
+            (runs of spaces are one delimiter), pipe, or one character.
+          schema: { type: string }
+        - name: skip_rows
+          in: query
+          description: |
+            Lines to drop before the header (a preamble); with `columns` of indexes only,
+            before the first data row.
+          schema: { type: integer, minimum: 0, default: 0 }
         - name: rotation
           in: query
           schema: { enum: [none, auto, continuous, back-and-forth], default: auto }
@@ -125,6 +159,13 @@ paths:
           in: query
           schema: { type: number, exclusiveMinimum: 0, maximum: 1 }
         - { name: no_smoothing, in: query, schema: { type: boolean, default: false } }
+        - name: loop
+          in: query
+          description: |
+            The walk ends where it started: `rpe_m` is then its return error. Without it (and
+            without a reference track) the metrics' `closed_loop` is false and `rpe_m` is
+            only the end point's distance from the start.
+          schema: { type: boolean, default: false }
         - name: gyro_bias_start
           in: query
           schema: { enum: [standstill, zero], default: standstill }
@@ -476,7 +517,14 @@ paths:
         footfall and, while moving, at the first sample of each tenth of a second of walk
         time, following its batch's ack), `LiveResumed`, `LiveEnded` (the session is then
         processed as an upload), `LiveCancelled` and `LiveError` (a bad message; the walk
-        goes on). Close codes: 1000 after `ended` or `cancelled`, and the answer to a
+        goes on). `LiveStart` declares the sample units with `accel_unit`, `gyro_unit` and
+        `time_unit` (no `format`, `columns`, `delimiter` or `skip_rows`: live rows are always
+        [t, ax, ay, az, gx, gy, gz]). A batch passes the checks of an uploaded file before its
+        ack (finite, under 50 g and 50 rad/s, time increasing, a rate of 20 Hz to 5 kHz from
+        the walk's first 11 samples on, the units at the first standstill), or none of it is
+        taken and `LiveError` names the walk's sample and the start field that fixes it
+        (`"gyro_unit":"deg"`); `LiveAck`'s `dropped` counts the rows identical to the row
+        before them, left out as an upload leaves them out. Close codes: 1000 after `ended` or `cancelled`, and the answer to a
         client's Close frame; 1009 a message over 1 MiB; 4001 the filter refused the walk
         (the session is failed); 4003 another connection resumed the walk; 4008 fell more
         than 1,024 messages behind the walk; 4010 nothing heard for 45 s (the server pings
@@ -594,7 +642,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -618,9 +666,10 @@ components:
     LiveStart:
       x-from: device
       description: |
-        Begin a walk. `settings` are the upload's (`Settings`), `accel_unit` and `gyro_unit`
-        declaring the sample units; neither `format` (the rows have one layout) nor
-        `fit_heading` (there is no reference track).
+        Begin a walk. `settings` are the upload's (`Settings`), `accel_unit`, `gyro_unit` and
+        `time_unit` declaring the sample units; neither `format`, `columns`, `delimiter` nor
+        `skip_rows` (the rows have one layout), nor `fit_heading` (there is no reference
+        track).
       type: object
       additionalProperties: false
       required: [type]
@@ -684,13 +733,16 @@ components:
         session_id: { type: string }
     LiveAck:
       x-from: server
-      description: Batch `seq` is stored on disk.
+      description: |
+        Batch `seq` is stored on disk; `dropped` of its rows were identical to the row before
+        them and left out, as an upload leaves them out.
       type: object
       additionalProperties: false
-      required: [type, seq]
+      required: [type, seq, dropped]
       properties:
         type: { const: ack }
         seq: { type: integer }
+        dropped: { type: integer, minimum: 0 }
     LivePosition:
       x-from: server
       description: |
@@ -799,9 +851,13 @@ components:
         "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
+        columns: { type: [string, "null"] }
+        time_unit: { enum: [s, ms, us, ns, null] }
+        delimiter: { type: [string, "null"] }
+        skip_rows: { type: [integer, "null"], minimum: 0 }
         rotation: { enum: [none, auto, continuous, back-and-forth, null] }
         rotation_rate_deg_s: { type: [number, "null"], minimum: 0.001, exclusiveMaximum: 572.95 }
         rotation_span_deg: { type: [number, "null"], minimum: 0.001, maximum: 720 }
@@ -815,6 +871,7 @@ components:
         detector_full_weight_below: { type: [number, "null"], exclusiveMinimum: 0 }
         detector_window_s: { type: [number, "null"], exclusiveMinimum: 0, maximum: 1 }
         no_smoothing: { type: [boolean, "null"] }
+        loop: { type: [boolean, "null"] }
         gyro_bias_start: { enum: [standstill, zero, null] }
         gyro_bias_sigma_deg_s: { type: [number, "null"], minimum: 0 }
         fit_heading: { type: [boolean, "null"] }

@@ -106,8 +106,11 @@ pub enum ServerMsg<'a> {
     Started {
         session_id: &'a str,
     },
+    /// `dropped`: rows of the batch identical to the one before them, left out as an
+    /// upload leaves them out.
     Ack {
         seq: i64,
+        dropped: usize,
     },
     Position(Position),
     Ended {

@@ -527,9 +527,9 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
             "start setting fit_heading: it needs a reference track",
         ),
         (
-            // The settings a live walk takes, without the two it refuses.
+            // The settings a live walk takes, without the layout and fit_heading it refuses.
             bad(r#"{"type":"start","settings":{"colour":"red"}}"#),
-            "accepted: accel_unit, gyro_unit, rotation,",
+            "accepted: accel_unit, gyro_unit, time_unit, rotation,",
         ),
         (
             Message::Binary(vec![1u8, 2, 3].into()),
@@ -579,11 +579,11 @@ async fn each_bad_message_gets_its_error_and_the_stream_goes_on() {
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": backwards}),
-            "does not come after",
+            "time goes backwards",
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": &rows[..BATCH]}),
-            "does not come after",
+            "time goes backwards",
         ),
         (
             json!({"type": "samples", "seq": 2, "samples": [["a", 0, 0, 0, 0, 0, 0]]}),

@@ -156,7 +156,7 @@ fn every_server_message() -> Vec<ServerMsg<'static>> {
     };
     let all = vec![
         ServerMsg::Started { session_id: "s" },
-        ServerMsg::Ack { seq: 4 },
+        ServerMsg::Ack { seq: 4, dropped: 0 },
         ServerMsg::Position(p),
         ServerMsg::Ended { session_id: "s" },
         ServerMsg::Cancelled {
