@@ -23,8 +23,16 @@ const MOTION_ACCEL: f64 = 0.6;
 /// Samples before the motion test starts, so the running means have settled.
 const SETTLE_SAMPLES: usize = 16;
 /// The foot starts moving before the thresholds trip: leave this much of the end of the
-/// standstill out of the statistics [s].
+/// standstill out of the statistics [s] …
 const BACK_OFF_S: f64 = 0.1;
+/// … but at most this share of it, so that a short standstill (some walks give 0.2 s of quiet
+/// before they move) still leaves something to level on.
+const BACK_OFF_SHARE: f64 = 0.25;
+
+/// How much of the end of a standstill of `len` seconds to leave out.
+fn back_off(len: f64) -> f64 {
+    BACK_OFF_S.min(BACK_OFF_SHARE * len.max(0.0))
+}
 /// Below this mean rate about y a platform is not taken as turning [rad/s] (0.2 °/s, the
 /// GX3-25's bias specification, paper §3.1); the lowest rate the paper uses is 0.6 °/s.
 const MIN_PLATFORM_RATE: f64 = 0.0035;
@@ -131,13 +139,32 @@ pub struct Alignment {
     pub rotation_detected: Option<bool>,
 }
 
-/// Collects the first standstill.
+/// A sample this far from nominal gravity [m/s²] or turning this fast [rad/s] cannot start a
+/// standstill: the first samples of one must look at rest before any mean is taken (the walk
+/// may begin mid-stride). Generous, as uncalibrated sensors read 0.98–1.02 g (field note 2)
+/// and a rotating platform turns at up to 0.1 rad/s.
+const START_ACCEL: f64 = 1.0;
+const START_RATE: f64 = MOTION_RATE;
+/// Motion must last this long to end a standstill [s]: a knock of one or a few samples (x-io's
+/// long walk has a 7.5 ms one 0.28 s into a 10 s standstill) is not a step, whose swing lasts
+/// hundreds of milliseconds above the motion thresholds.
+const MOTION_PERSIST_S: f64 = 0.03;
+
+/// Collects the first standstill: the first stretch of at least `min_standstill_s` at rest. A
+/// walk that starts moving, or whose first quiet stretch is too short, is searched on: it
+/// aligns at its first long stance, and the track starts there.
 #[derive(Debug, Clone, Default)]
 pub struct Aligner {
     buf: Vec<ImuSample>,
     sum_w: Vector3<f64>,
     sum_fn: f64,
     done: bool,
+    /// The first sample of the current run of moving samples, if one is going on.
+    moving_since: Option<f64>,
+    /// The first sample seen, and the latest: the span searched.
+    searched: Option<(f64, f64)>,
+    /// When motion that persisted ended the standstill.
+    moved_at: Option<f64>,
 }
 
 impl Aligner {
@@ -145,19 +172,55 @@ impl Aligner {
         Self::default()
     }
 
-    /// Add a sample. Returns true once the standstill has ended (this sample moved) or has
-    /// lasted `max_alignment_s`; the sample is kept either way, to be replayed.
+    fn restart(&mut self) {
+        self.buf.clear();
+        self.sum_w = Vector3::zeros();
+        self.sum_fn = 0.0;
+        self.moving_since = None;
+    }
+
+    /// Add a sample. Returns true once the standstill has ended (motion has persisted for
+    /// `MOTION_PERSIST_S`) or has lasted `max_alignment_s`; the sample is kept either way, to be
+    /// replayed.
     pub fn push(&mut self, s: ImuSample, cfg: &Config) -> bool {
+        if self.done {
+            self.buf.push(s);
+            return true;
+        }
+        let searched = self.searched.get_or_insert((s.t, s.t));
+        searched.1 = s.t;
         let n = self.buf.len();
-        if n >= SETTLE_SAMPLES {
+        if n < SETTLE_SAMPLES {
+            // Settling: every sample must look at rest on its own, or the search goes on.
+            let g = crate::earth::STANDARD_GRAVITY;
+            if s.gyro.norm() > START_RATE || (s.accel.norm() - g).abs() > START_ACCEL {
+                self.restart();
+                return false;
+            }
+        } else {
             let mean_w = self.sum_w / n as f64;
             let mean_f = self.sum_fn / n as f64;
             // Deviation from the mean, but about y only the magnitude: a platform that
             // reverses during the standstill is not motion.
             let mut dw = s.gyro - mean_w;
             dw.y = s.gyro.y.abs() - (mean_w.y.abs());
-            if dw.norm() > MOTION_RATE || (s.accel.norm() - mean_f).abs() > MOTION_ACCEL {
-                self.done = true;
+            let moving = dw.norm() > MOTION_RATE || (s.accel.norm() - mean_f).abs() > MOTION_ACCEL;
+            match (moving, self.moving_since) {
+                (false, _) => self.moving_since = None,
+                (true, None) => self.moving_since = Some(s.t),
+                (true, Some(t0)) if s.t - t0 >= MOTION_PERSIST_S => {
+                    // The standstill ended at t0. Long enough to align on? Else search on.
+                    let first = self.buf[0].t;
+                    let kept = t0 - first - back_off(t0 - first);
+                    if kept >= cfg.min_standstill_s {
+                        self.done = true;
+                        self.moved_at = Some(t0);
+                    } else {
+                        self.restart();
+                        return false;
+                    }
+                }
+                (true, Some(_)) => {}
             }
         }
         self.sum_w += s.gyro;
@@ -177,36 +240,34 @@ impl Aligner {
 
     /// Align on what was collected; returns the alignment and the samples to replay.
     pub fn finish(self, cfg: &Config) -> Result<(Alignment, Vec<ImuSample>), Error> {
+        let (from_s, to_s) = self.searched.unwrap_or((0.0, 0.0));
+        let none = Error::NoStandstill {
+            min_s: cfg.min_standstill_s,
+            from_s,
+            to_s,
+        };
         let buf = self.buf;
         let (first, last) = match (buf.first(), buf.last()) {
             (Some(f), Some(l)) => (*f, *l),
+            _ if self.searched.is_some() => return Err(none),
             _ => return Err(Error::Empty),
         };
-        // The standstill proper: up to the sample that moved, less the back-off.
-        let moved_t = if self.done && buf.len() > 1 {
-            last.t
-        } else {
-            last.t + 1e-9
-        };
-        let end_t = if self.done && last.t - first.t < cfg.max_alignment_s {
-            moved_t - BACK_OFF_S
-        } else {
-            moved_t
+        // The standstill proper: up to the motion that ended it, less the back-off; all of it
+        // when it lasted `max_alignment_s` or the walk ended standing.
+        let end_t = match self.moved_at {
+            Some(t0) => t0 - back_off(t0 - first.t),
+            None => last.t + 1e-9,
         };
         let mut n = buf.iter().take_while(|s| s.t <= end_t).count();
-        if self.done && last.t - first.t < cfg.max_alignment_s {
+        if self.moved_at.is_some() {
             // Keep the cut only if what remains is still a standstill to align on.
             let q = quiet_end(&buf[..n]);
             if q >= 8 && buf[q - 1].t - first.t >= cfg.min_standstill_s {
                 n = q;
             }
         }
-        let seen = end_t - first.t;
-        if n < 8 || seen < cfg.min_standstill_s {
-            return Err(Error::NoStandstill {
-                min_s: cfg.min_standstill_s,
-                seen_s: seen.max(0.0),
-            });
+        if n < 8 || end_t - first.t < cfg.min_standstill_s {
+            return Err(none);
         }
         let still = &buf[..n];
         let nf = n as f64;
@@ -290,10 +351,7 @@ impl Aligner {
             f0 += r_b0_bk * w[1].accel;
         }
         f0 /= nf;
-        let mut q0 = level(&f0, cfg.heading).ok_or(Error::NoStandstill {
-            min_s: cfg.min_standstill_s,
-            seen_s: 0.0,
-        })?;
+        let mut q0 = level(&f0, cfg.heading).ok_or(none)?;
         if cfg.earth_rate {
             // The standstill mean includes Earth rate; the bias is what remains.
             let w_ie_b = q0.inverse() * crate::earth::earth_rate_ned(cfg.latitude);

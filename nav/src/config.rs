@@ -140,7 +140,7 @@ impl Default for Config {
             rotation: Rotation::Auto,
             detector: DetectorConfig::default(),
             filter: FilterConfig::default(),
-            min_standstill_s: 0.3,
+            min_standstill_s: 0.1,
             max_alignment_s: 30.0,
             min_stance_s: 0.06,
             smoothing: false,

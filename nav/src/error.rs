@@ -4,11 +4,11 @@ use thiserror::Error;
 
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum Error {
-    /// The walk never stood still long enough to align.
+    /// The walk never stood still long enough to align, anywhere in the span searched.
     #[error(
-        "no initial standstill: the sensor must stand still for at least {min_s} s at the start (it moved after {seen_s:.3} s)"
+        "no standstill to align on: the sensor never stood still for {min_s} s between t = {from_s:.3} s and t = {to_s:.3} s"
     )]
-    NoStandstill { min_s: f64, seen_s: f64 },
+    NoStandstill { min_s: f64, from_s: f64, to_s: f64 },
     /// A sample the pipeline cannot use (non-finite, time not increasing).
     #[error("sample {index} (t = {t}): {reason}")]
     BadSample { index: u64, t: f64, reason: String },

@@ -233,7 +233,6 @@ struct Runner {
     steps: u64,
     min_stance_s: f64,
     last_statistic: f64,
-    zupt_full_weight_below: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
 }
@@ -503,7 +502,6 @@ impl Runner {
             steps: 0,
             min_stance_s: cfg.min_stance_s,
             last_statistic: f64::NAN,
-            zupt_full_weight_below: dc.full_weight_below,
             smoother: cfg.smoothing.then(Smoother::default),
             platform: (rotating && al.rotation_detected == Some(true)).then(|| PlatformWatch {
                 rate: al.platform_rate,
@@ -553,12 +551,12 @@ impl Runner {
         let mut update = None;
         if d.stance {
             // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
-            let scale = (d.statistic / self.zupt_full_weight_below).max(1.0);
+            let scale = (d.statistic / d.full_weight_below).max(1.0);
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
             self.correct(&u.dx);
             update = Some((u.k, u.s_inv_y));
             if let Some(w) = &mut self.platform
-                && d.statistic < self.zupt_full_weight_below
+                && d.statistic < d.full_weight_below
             {
                 w.core_sample(s.t, s.gyro.y);
             }

@@ -70,6 +70,14 @@ pub struct DetectorConfig {
     pub sigma_a: f64,
     /// Reference gyro noise 1σ that scales the statistic [rad/s].
     pub sigma_g: f64,
+    /// The gait-following part (field note 8): the threshold and the full-weight level are
+    /// raised to `gait_ratio` times the lowest statistic of the last `gait_window_s`, when that
+    /// is above them, by at most `gait_max_raise`. See [`GaitLevel`].
+    pub gait_window_s: f64,
+    /// How far above the recent stance floor a stance may reach (a ratio of statistics).
+    pub gait_ratio: f64,
+    /// The most the gait may raise the threshold by (a factor; 1 turns gait following off).
+    pub gait_max_raise: f64,
 }
 
 impl Default for DetectorConfig {
@@ -86,6 +94,9 @@ impl Default for DetectorConfig {
             full_weight_below: 1.0e3,
             sigma_a: 0.01,
             sigma_g: f64::to_radians(0.1),
+            gait_window_s: 1.2,
+            gait_ratio: 10f64.powf(0.8),
+            gait_max_raise: 10f64.powf(1.5),
         }
     }
 }
@@ -100,15 +111,18 @@ impl DetectorConfig {
     /// MV 150 (0.069 / 0.067 m, 0.055 m), MAG 100 (0.097 / 0.075 m, 0.031 m; 150 gives
     /// 0.030 / 0.048 m).
     pub fn for_kind(kind: DetectorKind) -> Self {
-        let (threshold, full_weight_below) = match kind {
-            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3),
-            DetectorKind::Mv => (150.0, 150.0),
-            DetectorKind::Mag => (100.0, 100.0),
+        // The gait's reach was measured on SHOE's scale (ARED is its gyro term, on the same
+        // scale); MV and MAG, which see the accelerometer alone, keep their fixed thresholds.
+        let (threshold, full_weight_below, gait_max_raise) = match kind {
+            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3, 10f64.powf(1.5)),
+            DetectorKind::Mv => (150.0, 150.0, 1.0),
+            DetectorKind::Mag => (100.0, 100.0, 1.0),
         };
         Self {
             kind,
             threshold,
             full_weight_below,
+            gait_max_raise,
             ..Self::default()
         }
     }
@@ -132,6 +146,18 @@ impl DetectorConfig {
         }
         if !(self.sigma_g.is_finite() && self.sigma_g > 0.0) {
             return Err(bad("detector_sigma_g", "must be > 0"));
+        }
+        if !(self.gait_window_s.is_finite()
+            && self.gait_window_s > 0.0
+            && self.gait_window_s <= 10.0)
+        {
+            return Err(bad("detector_gait_window_s", "must be in (0, 10] s"));
+        }
+        if !(self.gait_ratio.is_finite() && self.gait_ratio >= 1.0) {
+            return Err(bad("detector_gait_ratio", "must be ≥ 1"));
+        }
+        if !(self.gait_max_raise.is_finite() && self.gait_max_raise >= 1.0) {
+            return Err(bad("detector_gait_max_raise", "must be ≥ 1"));
         }
         Ok(())
     }
@@ -170,6 +196,68 @@ pub struct Decision {
     pub sample: ImuSample,
     pub stance: bool,
     pub statistic: f64,
+    /// The full-weight level in force for this sample (raised with the threshold by the
+    /// gait, see [`GaitLevel`]).
+    pub full_weight_below: f64,
+}
+
+/// The floor of the statistic over the last stride or so, which sets how quiet a stance of
+/// the current gait gets (field note 8, issue 12). In a walk the foot comes to rest and the
+/// SHOE statistic of a stance bottoms out at 10^3–10^4.5 on the reference scale; in a run the
+/// foot never quite stops and it bottoms out at 10^4.9–10^6, while swings stay near 10^7.5
+/// for both. A fixed threshold between walking's floor and its swing (10^5) misses most running
+/// stances, one above running's floor adds false stances to a walk. The floor itself is what
+/// follows the gait: a stance is where the statistic stays within `gait_ratio` of the lowest
+/// value of the last `gait_window_s` (one stride at the slowest running cadence), never below
+/// the configured threshold and never above `max_threshold`. The window's minimum is kept
+/// with a monotonic queue: constant memory, O(1) per sample.
+#[derive(Debug, Clone)]
+struct GaitLevel {
+    window: u64,
+    ratio: f64,
+    base: f64,
+    max: f64,
+    /// (sample counter, statistic), statistics increasing from front to back.
+    mins: VecDeque<(u64, f64)>,
+    count: u64,
+}
+
+impl GaitLevel {
+    fn new(cfg: &DetectorConfig, dt: f64) -> Self {
+        let window = (cfg.gait_window_s / dt).round();
+        let window = if window.is_finite() && window >= 1.0 {
+            window.min(1.0e6) as u64
+        } else {
+            1
+        };
+        Self {
+            window,
+            ratio: cfg.gait_ratio,
+            base: cfg.threshold,
+            max: cfg.threshold * cfg.gait_max_raise,
+            mins: VecDeque::new(),
+            count: 0,
+        }
+    }
+
+    /// Take the next statistic; returns the factor (≥ 1) the threshold is raised by.
+    fn push(&mut self, statistic: f64) -> f64 {
+        let k = self.count;
+        self.count += 1;
+        while self.mins.back().is_some_and(|&(_, v)| v >= statistic) {
+            self.mins.pop_back();
+        }
+        self.mins.push_back((k, statistic));
+        while self
+            .mins
+            .front()
+            .is_some_and(|&(i, _)| i + self.window <= k)
+        {
+            self.mins.pop_front();
+        }
+        let floor = self.mins.front().map_or(statistic, |&(_, v)| v);
+        (self.ratio * floor).clamp(self.base, self.max) / self.base
+    }
 }
 
 /// The streaming detector: push samples, get decisions half a window later.
@@ -177,6 +265,8 @@ pub struct Decision {
 pub struct Detector {
     kind: DetectorKind,
     threshold: f64,
+    full_weight_below: f64,
+    gait: GaitLevel,
     cal: Calibration,
     window: usize,
     buf: VecDeque<ImuSample>,
@@ -190,6 +280,8 @@ impl Detector {
         Self {
             kind: cfg.kind,
             threshold: cfg.threshold,
+            full_weight_below: cfg.full_weight_below,
+            gait: GaitLevel::new(cfg, dt),
             cal,
             window,
             buf: VecDeque::with_capacity(window),
@@ -257,12 +349,14 @@ impl Detector {
         sum / n
     }
 
-    fn decide(&self, i: usize, lo: usize, hi: usize) -> Decision {
+    fn decide(&mut self, i: usize, lo: usize, hi: usize) -> Decision {
         let statistic = self.statistic(lo, hi);
+        let raise = self.gait.push(statistic);
         Decision {
             sample: self.buf[i],
-            stance: statistic < self.threshold,
+            stance: statistic < self.threshold * raise,
             statistic,
+            full_weight_below: self.full_weight_below * raise,
         }
     }
 

@@ -270,13 +270,25 @@ fn a_gap_the_strapdown_cannot_bridge_names_its_line() {
     expect_bad_input(&out, &path, &["line 402", "gap of 1.000 s"]);
 }
 
-/// A walk that never stands still cannot be aligned: bad input, and the message says why.
+/// A walk that never stands still cannot be aligned: bad input, and the message says why and
+/// over which span it searched. (A walk that merely starts moving aligns at its first stance:
+/// nav's `start` tests.) Here the sensor turns at 1 rad/s the whole time.
 #[test]
 fn a_walk_without_a_standstill_is_refused() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let imu = simulate(dir.path(), &["--standstill-s", "0"]);
-    let out = pednav(&["process", imu.to_str().unwrap()]);
-    expect_bad_input(&out, &imu, &["standstill"]);
+    let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+    for k in 0..400 {
+        let t = k as f64 * 0.005;
+        csv += &format!("{t},0,0,9.81,0,0,1\n");
+    }
+    let path = dir.path().join("turning.csv");
+    std::fs::write(&path, csv).unwrap();
+    let out = pednav(&["process", path.to_str().unwrap()]);
+    expect_bad_input(
+        &out,
+        &path,
+        &["standstill", "between t = 0.000 s and t = 1.995 s"],
+    );
 }
 
 /// The human-readable summary names the walk and its main figures.

@@ -272,7 +272,10 @@ fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
     ]));
     assert_eq!(num(&rates["setup"], "gyro_noise_deg_rt_s"), 0.03, "{rates}");
     assert_eq!(num(&rates["setup"], "sample_rate_hz"), 100.0, "{rates}");
-    // So much noise that the aligner finds no standstill: the run and the reason are named.
+    // So much noise that the aligner finds no standstill (at 100 Hz, 2 °/√s is 20 °/s per
+    // sample, above the aligner's 11 °/s motion level on nearly every sample; at 0.5 °/√s the
+    // aligner, which now waits for motion that persists, finds one): the run and the reason
+    // are named.
     let out = pednav(&[
         "experiment",
         "rates",
@@ -281,7 +284,7 @@ fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
         "--duration-s",
         "60",
         "--gyro-noise-deg-rt-s",
-        "0.5",
+        "2",
     ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
