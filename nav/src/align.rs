@@ -109,6 +109,88 @@ fn quiet_end(still: &[ImuSample]) -> usize {
     n
 }
 
+/// How far the gravity direction turned in the sensor frame between the first and the last
+/// third of a standstill.
+struct TiltSeen {
+    /// The angle [rad] …
+    angle: f64,
+    /// … between the thirds' centres this far apart [s] …
+    span_s: f64,
+    /// … each third the mean of this many samples …
+    samples: usize,
+    /// … of a specific force this noisy, relative to its magnitude.
+    noise: f64,
+}
+
+/// How much of a standstill's mean rate is the gyro's bias (field note 9, issue 12).
+///
+/// A still sensor's mean rate is its bias, known to the white noise over the samples. A foot
+/// that fidgets turns for real, and its mean rate is then motion, not bias: many recordings
+/// turn at 0.5–3 °/s in their "standstill", ten times a MEMS gyro's bias. The motion shows in
+/// two ways the bias cannot: the gravity direction turns in the sensor frame (by what the
+/// rate about the horizontal axes integrates to), and the means of 0.1 s blocks scatter more
+/// than the noise allows. The larger of the two rates is taken as the motion's size ρ, which
+/// the mean cannot tell from a bias about any axis (the vertical one included, which gravity
+/// cannot check). The standstill then gives the bias as a measurement `mean ± √(σ²/n + ρ²)`,
+/// combined with what the sensor can plausibly have, zero ± `plausible` (a raw MEMS gyro's
+/// turn-on bias, 0.3–1 °/s for the GX5-25): a clean standstill keeps its mean (the biased
+/// sensor is believed), a moving one is pulled towards zero, and either way the prior 1σ says
+/// how well the bias is known. Returns the bias and its 1σ [rad/s].
+fn weigh_standstill(
+    still: &[ImuSample],
+    mean: Vector3<f64>,
+    tilt: &TiltSeen,
+    plausible: f64,
+) -> (Vector3<f64>, f64) {
+    let n = still.len();
+    let span = still[n - 1].t - still[0].t;
+    let m = if span > 0.0 {
+        ((ONSET_BLOCK_S / span) * n as f64).round().max(4.0) as usize
+    } else {
+        n
+    };
+    let nb = n / m.max(1);
+    let raw_mean = still.iter().map(|s| s.gyro).sum::<Vector3<f64>>() / n as f64;
+    // White noise from the scatter inside blocks; the motion from the blocks' scatter beyond it.
+    let (mut within, mut between) = (0.0, 0.0);
+    for b in 0..nb {
+        let block = &still[b * m..(b + 1) * m];
+        let bm = block.iter().map(|s| s.gyro).sum::<Vector3<f64>>() / m as f64;
+        within += block
+            .iter()
+            .map(|s| (s.gyro - bm).norm_squared())
+            .sum::<f64>();
+        between += (bm - raw_mean).norm_squared();
+    }
+    let (var_w, rho_blocks) = if nb >= 2 {
+        let var_w = within / (3.0 * (nb * m - nb) as f64);
+        let var_b = between / (3.0 * (nb - 1) as f64);
+        (var_w, (var_b - var_w / m as f64).max(0.0).sqrt())
+    } else {
+        let var = still
+            .iter()
+            .map(|s| (s.gyro - raw_mean).norm_squared())
+            .sum::<f64>()
+            / (3.0 * n as f64);
+        (var, 0.0)
+    };
+    // The tilt two thirds' mean directions show from noise alone (3σ of their difference).
+    let tilt_noise = 3.0 * std::f64::consts::SQRT_2 * tilt.noise / (tilt.samples as f64).sqrt();
+    let rho_tilt = if tilt.span_s > 0.0 {
+        (tilt.angle * tilt.angle - tilt_noise * tilt_noise)
+            .max(0.0)
+            .sqrt()
+            / tilt.span_s
+    } else {
+        0.0
+    };
+    let rho = rho_blocks.max(rho_tilt);
+    let var_m = var_w / n as f64 + rho * rho;
+    let var_p = plausible * plausible;
+    let w = var_p / (var_p + var_m);
+    (mean * w, (w * var_m).sqrt())
+}
+
 /// What the alignment found, reported with the results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Alignment {
@@ -362,6 +444,17 @@ impl Aligner {
             };
         }
         q0 = UnitQuaternion::new_normalize(q0.into_inner());
+        let (gyro_bias, gyro_bias_sigma) = if rotating {
+            (gyro_bias, sigma_g / nf.sqrt())
+        } else {
+            let tilt = TiltSeen {
+                angle: turn_seen,
+                span_s: span_t,
+                samples: third.max(1),
+                noise: sigma_a / g_ref,
+            };
+            weigh_standstill(still, gyro_bias, &tilt, cfg.filter.gyro_bias_plausible)
+        };
         let alignment = Alignment {
             t_start: first.t,
             t_end: still[n - 1].t,
@@ -369,7 +462,7 @@ impl Aligner {
             dt,
             q0,
             gyro_bias,
-            gyro_bias_sigma: sigma_g / nf.sqrt(),
+            gyro_bias_sigma,
             g_ref,
             sigma_a,
             sigma_g,

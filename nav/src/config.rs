@@ -70,6 +70,20 @@ pub struct FilterConfig {
     /// Prior 1σ of the residual bias of a factory-calibrated gyro, when the estimate starts at
     /// zero [rad/s].
     pub gyro_bias_calibrated: f64,
+    /// The gyro bias a sensor can plausibly have, 1σ [rad/s]: what the standstill mean is
+    /// weighed against (`align::weigh_standstill`). 0.5 °/s covers the raw turn-on bias of
+    /// the MEMS sensors seen (the GX5-25 reads 0.3–1 °/s at rest) with the GX3-25's 0.2 °/s
+    /// specification well inside it.
+    pub gyro_bias_plausible: f64,
+    /// 1σ of the foot's own turning in a stance's still core, about each axis [rad/s]: the
+    /// noise of the zero-angular-rate update each stance makes of the gyro bias (field note
+    /// 10), beyond the white noise that averaging over the core removes. 0 turns the update
+    /// off. On the development set 0.1 °/s; 0.05 and 0.2 do worse on one source or another.
+    pub stance_rate_sigma: f64,
+    /// A stance whose mean rate is farther than this from the bias estimate, in standard
+    /// deviations of the innovation (a χ² gate, 3 degrees of freedom), is a foot that pivoted
+    /// in stance (walking in circles does), not a bias, and is left out.
+    pub stance_rate_gate: f64,
     /// 1σ of a zero-velocity measurement [m/s].
     pub zupt_sigma: f64,
     /// Initial attitude 1σ, roll/pitch [rad].
@@ -90,6 +104,9 @@ impl Default for FilterConfig {
             gyro_bias_prior: f64::to_radians(0.2),
             gyro_bias_standstill_floor: f64::to_radians(0.05),
             gyro_bias_calibrated: f64::to_radians(0.02),
+            gyro_bias_plausible: f64::to_radians(0.5),
+            stance_rate_sigma: f64::to_radians(0.1),
+            stance_rate_gate: 3.0,
             zupt_sigma: 0.01,
             tilt_prior: f64::to_radians(1.0),
             heading_prior: f64::to_radians(0.1),
@@ -119,7 +136,9 @@ pub struct Config {
     pub min_standstill_s: f64,
     /// Longest part of the first standstill used for alignment [s]; the rest is ZUPT-aided.
     pub max_alignment_s: f64,
-    /// A stance shorter than this does not count as a footfall [s].
+    /// A stance shorter than this does not count as a footfall [s]. A fast walk's stance is
+    /// 40–50 ms long as the detector sees it (SensorConnect walk 35 has five such among its
+    /// 28 strides); flicker at a stance's edges is merged by the 0.1 s minimum swing instead.
     pub min_stance_s: f64,
     /// Smooth each stride once its stance is over ([`crate::smoother`]): estimates then come
     /// out one stride late, and better. Off by default, and off for live tracking, whose
@@ -142,7 +161,7 @@ impl Default for Config {
             filter: FilterConfig::default(),
             min_standstill_s: 0.1,
             max_alignment_s: 30.0,
-            min_stance_s: 0.06,
+            min_stance_s: 0.04,
             smoothing: false,
             max_gap_s: 0.5,
         }
@@ -223,6 +242,21 @@ impl Config {
                 "must be a finite number ≥ 0",
             )?;
         }
+        check(
+            "gyro_bias_plausible",
+            f.gyro_bias_plausible.is_finite() && f.gyro_bias_plausible > 0.0,
+            "must be > 0",
+        )?;
+        check(
+            "stance_rate_sigma",
+            f.stance_rate_sigma.is_finite() && f.stance_rate_sigma >= 0.0,
+            "must be a finite number ≥ 0",
+        )?;
+        check(
+            "stance_rate_gate",
+            f.stance_rate_gate.is_finite() && f.stance_rate_gate > 0.0,
+            "must be > 0",
+        )?;
         check(
             "zupt_sigma",
             f.zupt_sigma.is_finite() && f.zupt_sigma > 0.0,

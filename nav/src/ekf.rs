@@ -49,6 +49,9 @@ pub struct Update {
     pub k: SMatrix<f64, 15, 3>,
     /// `S⁻¹ y`, the innovation weighted by its covariance.
     pub s_inv_y: Vector3<f64>,
+    /// The first of the three states measured (`H` is the identity there): `idx::V` for a
+    /// ZUPT, `idx::BG` for a zero-angular-rate update.
+    pub block: usize,
 }
 
 /// Process noise densities (variance per second) on the diagonal of `Q`.
@@ -122,27 +125,44 @@ impl Ekf {
 
     /// A zero-velocity update whose noise variance is `scale` (≥ 1) times the configured one.
     pub fn zupt_weighted(&mut self, v: &Vector3<f64>, scale: f64, t: f64) -> Result<Update, Error> {
-        use idx::*;
-        let r = self.r * scale;
-        let pv: SMatrix<f64, 15, 3> = self.p.fixed_view::<15, 3>(0, V).into_owned();
-        let s = pv.fixed_view::<3, 3>(V, 0) + Matrix3::identity() * r;
+        // Innovation: measured zero minus predicted velocity, y = 0 − v̂ = H δx + noise.
+        self.update_block(idx::V, &-v, &(Matrix3::identity() * (self.r * scale)), t)
+    }
+
+    /// A zero-angular-rate update (field note 10): the foot is still, so the gyro's mean
+    /// reading less the bias estimate, `y = ω̄ − b̂_g = δb_g + noise`, measures the bias error,
+    /// with noise covariance `r` [rad²/s²].
+    pub fn zaru(&mut self, y: &Vector3<f64>, r: &Matrix3<f64>, t: f64) -> Result<Update, Error> {
+        self.update_block(idx::BG, y, r, t)
+    }
+
+    /// The update of a measurement `y = H δx + noise`, `H` the identity on the three states
+    /// from `block`, noise covariance `r`.
+    fn update_block(
+        &mut self,
+        block: usize,
+        y: &Vector3<f64>,
+        r: &Matrix3<f64>,
+        t: f64,
+    ) -> Result<Update, Error> {
+        let pv: SMatrix<f64, 15, 3> = self.p.fixed_view::<15, 3>(0, block).into_owned();
+        let s = pv.fixed_view::<3, 3>(block, 0) + r;
         let s_inv = s.try_inverse().ok_or(Error::Singular { t })?;
         let k = pv * s_inv;
-        // Innovation: measured zero minus predicted velocity, y = 0 − v̂ = H δx + noise.
-        let y = -v;
         let dx = k * y;
-        // Joseph: (I − K H) P (I − K H)ᵀ + K R Kᵀ, with H P = P[V, :] = pvᵀ.
-        // X (I − K H)ᵀ + K R Kᵀ = X − (X[:, V] − r K) Kᵀ: the Joseph form with its last two
-        // outer products merged (for the optimal gain X[:, V] − r K is zero up to round-off,
-        // which is exactly what the Joseph form keeps from corrupting P).
+        // Joseph: (I − K H) P (I − K H)ᵀ + K R Kᵀ, with H P = P[block, :] = pvᵀ.
+        // X (I − K H)ᵀ + K R Kᵀ = X − (X[:, block] − K R) Kᵀ: the Joseph form with its last
+        // two outer products merged (for the optimal gain X[:, block] − K R is zero up to
+        // round-off, which is exactly what the Joseph form keeps from corrupting P).
         self.p -= k * pv.transpose();
-        let d = self.p.fixed_view::<15, 3>(0, V) - k * r;
+        let d = self.p.fixed_view::<15, 3>(0, block) - k * r;
         self.p -= d * k.transpose();
         symmetrize(&mut self.p);
         Ok(Update {
             dx,
             k,
             s_inv_y: s_inv * y,
+            block,
         })
     }
 

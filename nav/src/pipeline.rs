@@ -16,7 +16,7 @@ use crate::mechanization::{Mechanization, NavState, rotation_increment};
 use crate::rotation::Rotation;
 use crate::smoother::{Record, Smoother};
 use crate::zupt::{Calibration, Decision, Detector};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
 /// The estimate at one sample.
@@ -217,6 +217,44 @@ impl PlatformWatch {
     }
 }
 
+/// Gathers the gyro readings of a stance's still core for a zero-angular-rate update (field
+/// note 10): a fixed IMU's vertical gyro bias is otherwise never corrected after the first
+/// standstill (field note 1), and every stance and later standstill measures it.
+#[derive(Debug, Clone)]
+struct RateWatch {
+    /// Σ (ω − b̂_g − ω_ie) over the core so far, and its count.
+    sum: Vector3<f64>,
+    n: u32,
+    /// Samples of one measurement: a long standstill gives one per this many.
+    chunk: u32,
+    /// Fewest core samples that make a measurement.
+    min: u32,
+    /// White-noise variance of one sample [rad²/s²], and the variance of the foot's own
+    /// turning in a stance core, which no averaging removes.
+    white: f64,
+    motion: f64,
+    /// See `FilterConfig::stance_rate_gate`.
+    gate: f64,
+}
+
+/// A long standstill gives a zero-angular-rate measurement every this long [s] …
+const RATE_CHUNK_S: f64 = 1.0;
+/// … and a stance core shorter than this none [s] (a few samples say nothing).
+const RATE_MIN_S: f64 = 0.05;
+
+impl RateWatch {
+    /// The measurement gathered, if enough of it; starts the next.
+    fn take(&mut self) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let (sum, n) = (self.sum, self.n);
+        self.sum = Vector3::zeros();
+        self.n = 0;
+        (n >= self.min).then(|| {
+            let r = self.white / n as f64 + self.motion;
+            (sum / n as f64, Matrix3::identity() * r)
+        })
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Runner {
     mech: Mechanization,
@@ -235,6 +273,7 @@ struct Runner {
     last_statistic: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
+    zaru: Option<RateWatch>,
 }
 
 #[derive(Debug, Clone)]
@@ -503,6 +542,17 @@ impl Runner {
             min_stance_s: cfg.min_stance_s,
             last_statistic: f64::NAN,
             smoother: cfg.smoothing.then(Smoother::default),
+            // A rotating IMU observes its vertical bias through the turn (paper §2.2), and its
+            // stances turn about y: no zero-angular-rate update there.
+            zaru: (!rotating && f.stance_rate_sigma > 0.0).then(|| RateWatch {
+                sum: Vector3::zeros(),
+                n: 0,
+                chunk: ((RATE_CHUNK_S / al.dt).round() as u32).max(1),
+                min: ((RATE_MIN_S / al.dt).round() as u32).max(1),
+                white: al.sigma_g * al.sigma_g,
+                motion: f.stance_rate_sigma * f.stance_rate_sigma,
+                gate: f.stance_rate_gate,
+            }),
             platform: (rotating && al.rotation_detected == Some(true)).then(|| PlatformWatch {
                 rate: al.platform_rate,
                 ..PlatformWatch::default()
@@ -548,17 +598,40 @@ impl Runner {
         } else {
             None
         };
-        let mut update = None;
+        let mut updates = [None, None];
         if d.stance {
             // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
             let scale = (d.statistic / d.full_weight_below).max(1.0);
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
             self.correct(&u.dx);
-            update = Some((u.k, u.s_inv_y));
+            updates[0] = Some((u.k, u.s_inv_y, u.block));
             if let Some(w) = &mut self.platform
                 && d.statistic < d.full_weight_below
             {
                 w.core_sample(s.t, s.gyro.y);
+            }
+        }
+        if let Some(z) = &mut self.zaru {
+            if d.stance && d.statistic < d.full_weight_below {
+                // A still foot turns with the Earth: that is not bias.
+                let w_ie_b = self.nav.q.inverse() * self.mech.w_ie_n;
+                z.sum += s.gyro - self.gyro_bias - w_ie_b;
+                z.n += 1;
+            }
+            // A measurement at the end of each stance, and every `chunk` samples of a long one.
+            if (!d.stance || z.n >= z.chunk)
+                && let Some((y, r)) = z.take()
+            {
+                // Gate: the innovation's Mahalanobis distance, S = P_bg + R.
+                let s_bg = self.ekf.p.fixed_view::<3, 3>(idx::BG, idx::BG) + r;
+                let d2 = s_bg
+                    .try_inverse()
+                    .map_or(f64::INFINITY, |si| (y.transpose() * si * y)[0]);
+                if d2 <= z.gate * z.gate {
+                    let u = self.ekf.zaru(&y, &r, s.t)?;
+                    self.correct(&u.dx);
+                    updates[1] = Some((u.k, u.s_inv_y, u.block));
+                }
             }
         }
         if !(self
@@ -633,7 +706,7 @@ impl Runner {
                     gyro_bias,
                     p_prior,
                     transition,
-                    update,
+                    updates,
                 });
                 if segment_end || sm.is_full() {
                     sm.flush(|e| sink.estimate(e));

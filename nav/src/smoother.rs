@@ -8,7 +8,7 @@
 //! needs no matrix inverse:
 //!
 //! ```text
-//! λ̃_k = Hᵀ S_k⁻¹ y_k + (I − K_k H)ᵀ λ_k     at a ZUPT (λ̃_k = λ_k otherwise)
+//! λ̃_k = Hᵀ S_k⁻¹ y_k + (I − K_k H)ᵀ λ_k     at an update (λ̃_k = λ_k otherwise)
 //! δx_k = P_k⁻ λ̃_k                            smoothed error, about the prior nominal state
 //! λ_{k−1} = Φ_{k−1}ᵀ λ̃_k
 //! ```
@@ -27,6 +27,9 @@ use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 /// Most samples held for one segment (10 s at 200 Hz); a longer segment is smoothed in parts.
 pub const MAX_SEGMENT: usize = 2048;
 
+/// One update as the backward pass needs it: gain, `S⁻¹ y` and the block `H` measures.
+pub(crate) type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
+
 /// What the forward filter knew at one sample, for the backward pass.
 #[derive(Debug, Clone)]
 pub(crate) struct Record {
@@ -42,8 +45,8 @@ pub(crate) struct Record {
     pub p_prior: Cov,
     /// The step from the previous sample into this one.
     pub transition: Option<(StepTerms, f64)>,
-    /// The ZUPT at this sample: gain and `S⁻¹ y`.
-    pub update: Option<(SMatrix<f64, 15, 3>, Vector3<f64>)>,
+    /// The updates at this sample in the order made (a ZUPT, a zero-angular-rate update).
+    pub updates: [Option<Applied>; 2],
 }
 
 #[derive(Debug, Clone, Default)]
@@ -66,9 +69,11 @@ impl Smoother {
         let mut lambda = State::zeros();
         for r in self.buf.iter_mut().rev() {
             let mut lt = lambda;
-            if let Some((k, s_inv_y)) = &r.update {
-                let ktl = k.transpose() * lambda;
-                let mut lv = lt.fixed_rows_mut::<3>(V);
+            // Updates at one sample are steps with no time between them: undone last first.
+            for (k, s_inv_y, block) in r.updates.iter().rev().flatten() {
+                // Hᵀ S⁻¹ y + (I − K H)ᵀ λ, H the identity on the three states from `block`.
+                let ktl = k.transpose() * lt;
+                let mut lv = lt.fixed_rows_mut::<3>(*block);
                 lv += s_inv_y - ktl;
             }
             let dx = r.p_prior * lt;

@@ -74,7 +74,9 @@ pub struct DetectorConfig {
     /// raised to `gait_ratio` times the lowest statistic of the last `gait_window_s`, when that
     /// is above them, by at most `gait_max_raise`. See [`GaitLevel`].
     pub gait_window_s: f64,
-    /// How far above the recent stance floor a stance may reach (a ratio of statistics).
+    /// How far above the recent stance floor a stance may reach (a ratio of statistics): 10,
+    /// a decade. 10^0.8 missed the short stances of a walk that speeds up (SensorConnect 35:
+    /// 26 of 28 strides, 28 at 10); the swing's own dips stay above a decade over the floor.
     pub gait_ratio: f64,
     /// The most the gait may raise the threshold by (a factor; 1 turns gait following off).
     pub gait_max_raise: f64,
@@ -95,7 +97,7 @@ impl Default for DetectorConfig {
             sigma_a: 0.01,
             sigma_g: f64::to_radians(0.1),
             gait_window_s: 1.2,
-            gait_ratio: 10f64.powf(0.8),
+            gait_ratio: 10.0,
             gait_max_raise: 10f64.powf(1.5),
         }
     }
@@ -485,6 +487,66 @@ mod tests {
             }
         }
         assert_eq!(n_stance, n);
+    }
+
+    /// A simulated gait at 200 Hz: `strides` strides of a stance whose foot still turns at
+    /// `stance_rate` and a swing at 8 rad/s with a dip to `dip_rate` mid-swing (where a real
+    /// swing's statistic dips too). Returns the stance runs the default detector finds.
+    fn stances_found(stance_s: f64, swing_s: f64, stance_rate: f64, dip_rate: f64) -> usize {
+        let dt = 0.005;
+        let c = Calibration {
+            sigma_a: 0.01,
+            sigma_g: f64::to_radians(0.1),
+            g_ref: 9.8,
+            gyro_offset: Vector3::zeros(),
+            platform_rate: 0.0,
+        };
+        let mut d = Detector::new(&DetectorConfig::default(), c, dt);
+        let (mut runs, mut was) = (0, false);
+        let mut count = |dec: Decision| {
+            if dec.stance && !was {
+                runs += 1;
+            }
+            was = dec.stance;
+        };
+        let period = stance_s + swing_s;
+        let strides = 12;
+        let n = (strides as f64 * period / dt) as usize;
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let phase = t % period;
+            let rate = if phase < stance_s {
+                stance_rate
+            } else {
+                let u = (phase - stance_s) / swing_s;
+                if (0.45..0.55).contains(&u) {
+                    dip_rate
+                } else {
+                    8.0
+                }
+            };
+            // The rate about y, alternating in sign sample to sample: the statistic sees its
+            // energy, the accelerometer term stays at rest.
+            let w = if k % 2 == 0 { rate } else { -rate };
+            if let Some(dec) = d.push(ImuSample::new(t, [0.0, 0.0, 9.8], [0.0, w, 0.0])) {
+                count(dec);
+            }
+        }
+        d.flush(&mut count);
+        runs
+    }
+
+    /// Known answers (issue 12, field note 8). A run: the foot never quite stops, its stance
+    /// statistic bottoms out near 10^5.5 (1 rad/s on the reference scale), above the fixed
+    /// threshold of 10^5 that missed every one of them; the gait-following threshold finds
+    /// all twelve. A walk: a still stance (10^3) and a swing that dips to 10^6.1 mid-way
+    /// (2 rad/s): twelve stances, and the dip is not one.
+    #[test]
+    fn every_stance_of_a_simulated_run_and_walk_is_found_and_no_other() {
+        assert_eq!(stances_found(0.12, 0.45, 1.0, 8.0), 12, "run");
+        assert_eq!(stances_found(0.5, 0.6, 0.05, 2.0), 12, "walk");
+        // A run whose swing dips as low as its stance cannot be told apart: more than twelve.
+        assert!(stances_found(0.12, 0.45, 1.0, 1.0) > 12);
     }
 
     #[test]

@@ -38,7 +38,8 @@ const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
 const XIO: &str = "xio/short_walk.csv";
 
 /// x-io's short walk, a closed loop of about 24 m. Issue target 0.08 m; x-io's own algorithm
-/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.046 m.
+/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.071 m (0.046 m before issue 12's
+/// stance updates).
 #[test]
 fn xio_short_walk_closes_within_8_cm() {
     const TARGET_M: f64 = 0.08;
@@ -52,7 +53,7 @@ fn xio_short_walk_closes_within_8_cm() {
 }
 
 /// PyShoe's VICON trial: mean 2-D error against the VICON track after fitting the heading.
-/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.034 m smoothed, 0.035 m with the
+/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.032 m smoothed, 0.033 m with the
 /// forward filter alone (`--no-smoothing`, what live tracking gives). The reference leaves out
 /// the 77 rows where VICON lost the marker (tests/data/README.md).
 #[test]
@@ -72,7 +73,8 @@ fn pyshoe_vicon_mean_error_within_4_cm() {
 }
 
 /// OpenShoe's run 44, a closed loop of about 77 m (returned within ±1 cm). Issue target
-/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.043 m. The mean of a 1.8 s standstill carries
+/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.087 m (0.043 m before issue 12, partly luck).
+/// The mean of a 1.8 s standstill carries
 /// about ±0.015 °/s of vertical-bias error, worth about ±0.07 m on this loop, so 0.043 m
 /// means "comfortably under 0.10 m", no more.
 #[test]
@@ -101,4 +103,72 @@ fn every_detector_works_on_every_walk() {
             assert!(pct < 1.0, "{file} with {detector}: {pct} %");
         }
     }
+}
+
+/// Issue 12, start-up: VICON trial 2017-11-22-11-51-23 (its first 12 s) gives only about
+/// 0.2 s of quiet before the foot moves. Main refused it ("no initial standstill": 0.3 s were
+/// needed, and one sample of motion ended the standstill). Now 0.1 s is enough to level, and
+/// the trial follows VICON: 0.062 m mean after the heading fit (issue target for VICON: none
+/// above 0.40 m, mean 0.10 m).
+#[test]
+fn a_walk_with_a_fifth_of_a_second_of_quiet_is_aligned() {
+    let vicon = data("pyshoe-vicon/2017-11-22-11-51-23_first12s_vicon.csv");
+    let v = process(
+        "pyshoe-vicon/2017-11-22-11-51-23_first12s.csv",
+        &["--reference", vicon.to_str().unwrap(), "--fit-heading"],
+    );
+    assert!(num(&v, "mean_hpe_m") <= 0.10, "{v}");
+    assert!(num(&v, "max_hpe_m") <= 0.40, "{v}");
+}
+
+/// Issue 12, gait: VICON trial 2017-12-15-18-03-05 is a run. At the fixed SHOE threshold of
+/// 10^5 a running stance, whose statistic bottoms out at 10^4.9–10^6, is mostly missed (main:
+/// metres of error on the running trials, up to 10.6 m). The threshold now follows the
+/// stride's floor: 26 footfalls, 0.216 m mean after the heading fit (issue: none above
+/// 0.40 m).
+#[test]
+fn a_running_trial_keeps_its_stances() {
+    let vicon = data("pyshoe-vicon/2017-12-15-18-03-05_vicon.csv");
+    let v = process(
+        "pyshoe-vicon/2017-12-15-18-03-05.csv",
+        &["--reference", vicon.to_str().unwrap(), "--fit-heading"],
+    );
+    assert!(num(&v, "mean_hpe_m") <= 0.40, "{v}");
+    assert!(num(&v, "steps") >= 24.0, "{v}");
+}
+
+/// A copy of a walk file with some of its rows changed, in the test's own temporary folder.
+fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile::TempDir, PathBuf) {
+    let text = std::fs::read_to_string(data(file)).expect("test data");
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    edit(&mut lines);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join(name);
+    std::fs::write(&path, lines.join("\n") + "\n").expect("write");
+    (dir, path)
+}
+
+/// Issue 12, start-up: a knock in the standstill. x-io's long walk stands still for 10 s but
+/// one accelerometer sample 0.28 s in (a 7.5 ms knock) ended main's standstill, leaving
+/// 0.18 s, and the walk was refused. The same knock (three samples at 2.5 times the specific
+/// force) is put into the short walk's standstill: motion must now last 30 ms to end a
+/// standstill, so the walk aligns on its standstill and closes as without the knock
+/// (0.064 m; 0.071 m unknocked; x-io's own 0.082 m).
+#[test]
+fn a_knock_in_the_standstill_does_not_end_it() {
+    let (_dir, path) = edited(XIO, "knocked.csv", |lines| {
+        for line in lines.iter_mut().skip(1) {
+            let mut f: Vec<String> = line.split(',').map(str::to_string).collect();
+            let t: f64 = f[0].parse().expect("time");
+            if (0.28..0.2875).contains(&t) {
+                for x in &mut f[4..7] {
+                    *x = (x.parse::<f64>().expect("accel") * 2.5).to_string();
+                }
+            }
+            *line = f.join(",");
+        }
+    });
+    let v = process(path.to_str().unwrap(), &[]);
+    assert!(num(&v["alignment"], "duration_s") > 10.0, "{v}");
+    assert!(num(&v, "rpe_m") <= 0.08, "{v}");
 }

@@ -173,6 +173,8 @@ pub fn filter(setup: &Setup, rotation: Rotation) -> Config {
         smoothing: false,
         ..Config::default()
     };
+    // ZUPTs alone, as the paper's filter (§2.2): see `walks::filter`.
+    cfg.filter.stance_rate_sigma = 0.0;
     let sensor = sensor(setup);
     cfg.filter.accel_noise = sensor.accel_noise_density;
     cfg.filter.gyro_noise = sensor.gyro_noise_density;

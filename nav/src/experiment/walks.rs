@@ -94,13 +94,16 @@ pub fn simulation(setup: &Setup, seed: u64, method: Method) -> SimConfig {
 }
 
 /// The filter: `pednav process`'s defaults (smoothing on, the gyro bias started from the
-/// standstill mean, as both of the paper's datasets were, §4), told the platform's scheme.
+/// standstill mean, as both of the paper's datasets were, §4), told the platform's scheme, and
+/// with ZUPTs alone as the paper's (§2.2): the stances' zero-angular-rate updates, which give
+/// a fixed IMU its vertical bias too, are off, so that what is compared is the rotation.
 pub fn filter(method: Method) -> Config {
-    let cfg = Config {
+    let mut cfg = Config {
         rotation: method.rotation(),
         smoothing: true,
         ..Config::default()
     };
+    cfg.filter.stance_rate_sigma = 0.0;
     debug_assert_eq!(cfg.filter.gyro_bias_init, GyroBiasInit::Standstill);
     cfg
 }

@@ -140,8 +140,11 @@ fn rotation_makes_the_z_bias_observable_on_the_office_walk() {
 
         // What the filter itself observes: the bias starts at zero, as without a standstill
         // (the default starts it at the standstill mean, which the simulated walk makes exact).
+        // ZUPTs alone, as the paper's fixed IMU: the stances' zero-angular-rate updates
+        // would give it its vertical bias too (they are what the real walks get).
         let mut zero_start = Config::default();
         zero_start.filter.gyro_bias_init = nav::config::GyroBiasInit::Zero;
+        zero_start.filter.stance_rate_sigma = 0.0;
         let fixed = run(office(seed, Rotation::None), zero_start);
         let fixed_pct = fixed.metrics.rpe_percent.expect("distance");
         assert!(
@@ -204,7 +207,11 @@ fn z_bias_converges_at_rest_for_every_scheme_and_rate() {
             r.z_bias_sigma_deg_s
         );
     }
-    let fixed = run(at_rest(Rotation::None, 600.0), zero_start(Rotation::None));
+    // ZUPTs alone, as the paper's (its Fig. 5): at rest the zero-angular-rate update pins a
+    // fixed IMU's z bias as well (`a_fixed_imu_at_rest_is_pinned_by_its_standstill` below).
+    let mut paper_fixed = zero_start(Rotation::None);
+    paper_fixed.filter.stance_rate_sigma = 0.0;
+    let fixed = run(at_rest(Rotation::None, 600.0), paper_fixed);
     let dz = fixed.z_bias_est_deg_s - fixed.z_bias_true_deg_s;
     assert!(
         dz.abs() > 0.1,
@@ -407,4 +414,28 @@ fn smoothing_improves_the_track_and_keeps_the_end() {
         (end_f - end_s).norm() < 1e-9,
         "ends differ: {end_f:?} vs {end_s:?}"
     );
+}
+
+/// Field note 10: every standstill is a zero-angular-rate measurement. A fixed IMU standing
+/// still for 60 s with its z bias started at zero (0.2 °/s spread): with ZUPTs alone it never
+/// sees the bias (above), with the default zero-angular-rate updates it is pinned.
+#[test]
+fn a_fixed_imu_at_rest_is_pinned_by_its_standstill() {
+    let sim = SimConfig {
+        rounds: 0,
+        initial_standstill_s: 60.0,
+        final_standstill_s: 0.0,
+        rotation: Rotation::None,
+        errors: ImuErrorModel {
+            gyro_bias: Some([0.1 * DEG, -0.1 * DEG, Z_BIAS_DEG_S * DEG]),
+            ..ImuErrorModel::default()
+        },
+        ..SimConfig::default()
+    };
+    let mut cfg = Config::default();
+    cfg.filter.gyro_bias_init = GyroBiasInit::Zero;
+    cfg.filter.gyro_bias_calibrated = 0.2 * DEG;
+    let r = run(sim, cfg);
+    let dz = r.z_bias_est_deg_s - r.z_bias_true_deg_s;
+    assert!(dz.abs() < 0.01, "off by {dz} °/s");
 }
