@@ -23,8 +23,16 @@ const MOTION_ACCEL: f64 = 0.6;
 /// Samples before the motion test starts, so the running means have settled.
 const SETTLE_SAMPLES: usize = 16;
 /// The foot starts moving before the thresholds trip: leave this much of the end of the
-/// standstill out of the statistics [s].
+/// standstill out of the statistics [s] …
 const BACK_OFF_S: f64 = 0.1;
+/// … but at most this share of it, so that a short standstill (some walks give 0.2 s of quiet
+/// before they move) still leaves something to level on.
+const BACK_OFF_SHARE: f64 = 0.25;
+
+/// How much of the end of a standstill of `len` seconds to leave out.
+fn back_off(len: f64) -> f64 {
+    BACK_OFF_S.min(BACK_OFF_SHARE * len.max(0.0))
+}
 /// Below this mean rate about y a platform is not taken as turning [rad/s] (0.2 °/s, the
 /// GX3-25's bias specification, paper §3.1); the lowest rate the paper uses is 0.6 °/s.
 const MIN_PLATFORM_RATE: f64 = 0.0035;
@@ -101,6 +109,88 @@ fn quiet_end(still: &[ImuSample]) -> usize {
     n
 }
 
+/// How far the gravity direction turned in the sensor frame between the first and the last
+/// third of a standstill.
+struct TiltSeen {
+    /// The angle [rad] …
+    angle: f64,
+    /// … between the thirds' centres this far apart [s] …
+    span_s: f64,
+    /// … each third the mean of this many samples …
+    samples: usize,
+    /// … of a specific force this noisy, relative to its magnitude.
+    noise: f64,
+}
+
+/// How much of a standstill's mean rate is the gyro's bias (field note 9, issue 12).
+///
+/// A still sensor's mean rate is its bias, known to the white noise over the samples. A foot
+/// that fidgets turns for real, and its mean rate is then motion, not bias: many recordings
+/// turn at 0.5–3 °/s in their "standstill", ten times a MEMS gyro's bias. The motion shows in
+/// two ways the bias cannot: the gravity direction turns in the sensor frame (by what the
+/// rate about the horizontal axes integrates to), and the means of 0.1 s blocks scatter more
+/// than the noise allows. The larger of the two rates is taken as the motion's size ρ, which
+/// the mean cannot tell from a bias about any axis (the vertical one included, which gravity
+/// cannot check). The standstill then gives the bias as a measurement `mean ± √(σ²/n + ρ²)`,
+/// combined with what the sensor can plausibly have, zero ± `plausible` (a raw MEMS gyro's
+/// turn-on bias, 0.3–1 °/s for the GX5-25): a clean standstill keeps its mean (the biased
+/// sensor is believed), a moving one is pulled towards zero, and either way the prior 1σ says
+/// how well the bias is known. Returns the bias and its 1σ [rad/s].
+fn weigh_standstill(
+    still: &[ImuSample],
+    mean: Vector3<f64>,
+    tilt: &TiltSeen,
+    plausible: f64,
+) -> (Vector3<f64>, f64) {
+    let n = still.len();
+    let span = still[n - 1].t - still[0].t;
+    let m = if span > 0.0 {
+        ((ONSET_BLOCK_S / span) * n as f64).round().max(4.0) as usize
+    } else {
+        n
+    };
+    let nb = n / m.max(1);
+    let raw_mean = still.iter().map(|s| s.gyro).sum::<Vector3<f64>>() / n as f64;
+    // White noise from the scatter inside blocks; the motion from the blocks' scatter beyond it.
+    let (mut within, mut between) = (0.0, 0.0);
+    for b in 0..nb {
+        let block = &still[b * m..(b + 1) * m];
+        let bm = block.iter().map(|s| s.gyro).sum::<Vector3<f64>>() / m as f64;
+        within += block
+            .iter()
+            .map(|s| (s.gyro - bm).norm_squared())
+            .sum::<f64>();
+        between += (bm - raw_mean).norm_squared();
+    }
+    let (var_w, rho_blocks) = if nb >= 2 {
+        let var_w = within / (3.0 * (nb * m - nb) as f64);
+        let var_b = between / (3.0 * (nb - 1) as f64);
+        (var_w, (var_b - var_w / m as f64).max(0.0).sqrt())
+    } else {
+        let var = still
+            .iter()
+            .map(|s| (s.gyro - raw_mean).norm_squared())
+            .sum::<f64>()
+            / (3.0 * n as f64);
+        (var, 0.0)
+    };
+    // The tilt two thirds' mean directions show from noise alone (3σ of their difference).
+    let tilt_noise = 3.0 * std::f64::consts::SQRT_2 * tilt.noise / (tilt.samples as f64).sqrt();
+    let rho_tilt = if tilt.span_s > 0.0 {
+        (tilt.angle * tilt.angle - tilt_noise * tilt_noise)
+            .max(0.0)
+            .sqrt()
+            / tilt.span_s
+    } else {
+        0.0
+    };
+    let rho = rho_blocks.max(rho_tilt);
+    let var_m = var_w / n as f64 + rho * rho;
+    let var_p = plausible * plausible;
+    let w = var_p / (var_p + var_m);
+    (mean * w, (w * var_m).sqrt())
+}
+
 /// What the alignment found, reported with the results.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Alignment {
@@ -131,13 +221,32 @@ pub struct Alignment {
     pub rotation_detected: Option<bool>,
 }
 
-/// Collects the first standstill.
+/// A sample this far from nominal gravity [m/s²] or turning this fast [rad/s] cannot start a
+/// standstill: the first samples of one must look at rest before any mean is taken (the walk
+/// may begin mid-stride). Generous, as uncalibrated sensors read 0.98–1.02 g (field note 2)
+/// and a rotating platform turns at up to 0.1 rad/s.
+const START_ACCEL: f64 = 1.0;
+const START_RATE: f64 = MOTION_RATE;
+/// Motion must last this long to end a standstill [s]: a knock of one or a few samples (x-io's
+/// long walk has a 7.5 ms one 0.28 s into a 10 s standstill) is not a step, whose swing lasts
+/// hundreds of milliseconds above the motion thresholds.
+const MOTION_PERSIST_S: f64 = 0.03;
+
+/// Collects the first standstill: the first stretch of at least `min_standstill_s` at rest. A
+/// walk that starts moving, or whose first quiet stretch is too short, is searched on: it
+/// aligns at its first long stance, and the track starts there.
 #[derive(Debug, Clone, Default)]
 pub struct Aligner {
     buf: Vec<ImuSample>,
     sum_w: Vector3<f64>,
     sum_fn: f64,
     done: bool,
+    /// The first sample of the current run of moving samples, if one is going on.
+    moving_since: Option<f64>,
+    /// The first sample seen, and the latest: the span searched.
+    searched: Option<(f64, f64)>,
+    /// When motion that persisted ended the standstill.
+    moved_at: Option<f64>,
 }
 
 impl Aligner {
@@ -145,19 +254,55 @@ impl Aligner {
         Self::default()
     }
 
-    /// Add a sample. Returns true once the standstill has ended (this sample moved) or has
-    /// lasted `max_alignment_s`; the sample is kept either way, to be replayed.
+    fn restart(&mut self) {
+        self.buf.clear();
+        self.sum_w = Vector3::zeros();
+        self.sum_fn = 0.0;
+        self.moving_since = None;
+    }
+
+    /// Add a sample. Returns true once the standstill has ended (motion has persisted for
+    /// `MOTION_PERSIST_S`) or has lasted `max_alignment_s`; the sample is kept either way, to be
+    /// replayed.
     pub fn push(&mut self, s: ImuSample, cfg: &Config) -> bool {
+        if self.done {
+            self.buf.push(s);
+            return true;
+        }
+        let searched = self.searched.get_or_insert((s.t, s.t));
+        searched.1 = s.t;
         let n = self.buf.len();
-        if n >= SETTLE_SAMPLES {
+        if n < SETTLE_SAMPLES {
+            // Settling: every sample must look at rest on its own, or the search goes on.
+            let g = crate::earth::STANDARD_GRAVITY;
+            if s.gyro.norm() > START_RATE || (s.accel.norm() - g).abs() > START_ACCEL {
+                self.restart();
+                return false;
+            }
+        } else {
             let mean_w = self.sum_w / n as f64;
             let mean_f = self.sum_fn / n as f64;
             // Deviation from the mean, but about y only the magnitude: a platform that
             // reverses during the standstill is not motion.
             let mut dw = s.gyro - mean_w;
             dw.y = s.gyro.y.abs() - (mean_w.y.abs());
-            if dw.norm() > MOTION_RATE || (s.accel.norm() - mean_f).abs() > MOTION_ACCEL {
-                self.done = true;
+            let moving = dw.norm() > MOTION_RATE || (s.accel.norm() - mean_f).abs() > MOTION_ACCEL;
+            match (moving, self.moving_since) {
+                (false, _) => self.moving_since = None,
+                (true, None) => self.moving_since = Some(s.t),
+                (true, Some(t0)) if s.t - t0 >= MOTION_PERSIST_S => {
+                    // The standstill ended at t0. Long enough to align on? Else search on.
+                    let first = self.buf[0].t;
+                    let kept = t0 - first - back_off(t0 - first);
+                    if kept >= cfg.min_standstill_s {
+                        self.done = true;
+                        self.moved_at = Some(t0);
+                    } else {
+                        self.restart();
+                        return false;
+                    }
+                }
+                (true, Some(_)) => {}
             }
         }
         self.sum_w += s.gyro;
@@ -177,36 +322,34 @@ impl Aligner {
 
     /// Align on what was collected; returns the alignment and the samples to replay.
     pub fn finish(self, cfg: &Config) -> Result<(Alignment, Vec<ImuSample>), Error> {
+        let (from_s, to_s) = self.searched.unwrap_or((0.0, 0.0));
+        let none = Error::NoStandstill {
+            min_s: cfg.min_standstill_s,
+            from_s,
+            to_s,
+        };
         let buf = self.buf;
         let (first, last) = match (buf.first(), buf.last()) {
             (Some(f), Some(l)) => (*f, *l),
+            _ if self.searched.is_some() => return Err(none),
             _ => return Err(Error::Empty),
         };
-        // The standstill proper: up to the sample that moved, less the back-off.
-        let moved_t = if self.done && buf.len() > 1 {
-            last.t
-        } else {
-            last.t + 1e-9
-        };
-        let end_t = if self.done && last.t - first.t < cfg.max_alignment_s {
-            moved_t - BACK_OFF_S
-        } else {
-            moved_t
+        // The standstill proper: up to the motion that ended it, less the back-off; all of it
+        // when it lasted `max_alignment_s` or the walk ended standing.
+        let end_t = match self.moved_at {
+            Some(t0) => t0 - back_off(t0 - first.t),
+            None => last.t + 1e-9,
         };
         let mut n = buf.iter().take_while(|s| s.t <= end_t).count();
-        if self.done && last.t - first.t < cfg.max_alignment_s {
+        if self.moved_at.is_some() {
             // Keep the cut only if what remains is still a standstill to align on.
             let q = quiet_end(&buf[..n]);
             if q >= 8 && buf[q - 1].t - first.t >= cfg.min_standstill_s {
                 n = q;
             }
         }
-        let seen = end_t - first.t;
-        if n < 8 || seen < cfg.min_standstill_s {
-            return Err(Error::NoStandstill {
-                min_s: cfg.min_standstill_s,
-                seen_s: seen.max(0.0),
-            });
+        if n < 8 || end_t - first.t < cfg.min_standstill_s {
+            return Err(none);
         }
         let still = &buf[..n];
         let nf = n as f64;
@@ -290,10 +433,7 @@ impl Aligner {
             f0 += r_b0_bk * w[1].accel;
         }
         f0 /= nf;
-        let mut q0 = level(&f0, cfg.heading).ok_or(Error::NoStandstill {
-            min_s: cfg.min_standstill_s,
-            seen_s: 0.0,
-        })?;
+        let mut q0 = level(&f0, cfg.heading).ok_or(none)?;
         if cfg.earth_rate {
             // The standstill mean includes Earth rate; the bias is what remains.
             let w_ie_b = q0.inverse() * crate::earth::earth_rate_ned(cfg.latitude);
@@ -304,6 +444,17 @@ impl Aligner {
             };
         }
         q0 = UnitQuaternion::new_normalize(q0.into_inner());
+        let (gyro_bias, gyro_bias_sigma) = if rotating {
+            (gyro_bias, sigma_g / nf.sqrt())
+        } else {
+            let tilt = TiltSeen {
+                angle: turn_seen,
+                span_s: span_t,
+                samples: third.max(1),
+                noise: sigma_a / g_ref,
+            };
+            weigh_standstill(still, gyro_bias, &tilt, cfg.filter.gyro_bias_plausible)
+        };
         let alignment = Alignment {
             t_start: first.t,
             t_end: still[n - 1].t,
@@ -311,7 +462,7 @@ impl Aligner {
             dt,
             q0,
             gyro_bias,
-            gyro_bias_sigma: sigma_g / nf.sqrt(),
+            gyro_bias_sigma,
             g_ref,
             sigma_a,
             sigma_g,

@@ -70,6 +70,16 @@ pub struct DetectorConfig {
     pub sigma_a: f64,
     /// Reference gyro noise 1σ that scales the statistic [rad/s].
     pub sigma_g: f64,
+    /// The gait-following part (field note 8): the threshold and the full-weight level are
+    /// raised to `gait_ratio` times the lowest statistic of the last `gait_window_s`, when that
+    /// is above them, by at most `gait_max_raise`. See [`GaitLevel`].
+    pub gait_window_s: f64,
+    /// How far above the recent stance floor a stance may reach (a ratio of statistics): 10,
+    /// a decade. 10^0.8 missed the short stances of a walk that speeds up (SensorConnect 35:
+    /// 26 of 28 strides, 28 at 10); the swing's own dips stay above a decade over the floor.
+    pub gait_ratio: f64,
+    /// The most the gait may raise the threshold by (a factor; 1 turns gait following off).
+    pub gait_max_raise: f64,
 }
 
 impl Default for DetectorConfig {
@@ -86,6 +96,9 @@ impl Default for DetectorConfig {
             full_weight_below: 1.0e3,
             sigma_a: 0.01,
             sigma_g: f64::to_radians(0.1),
+            gait_window_s: 1.2,
+            gait_ratio: 10.0,
+            gait_max_raise: 10f64.powf(1.5),
         }
     }
 }
@@ -100,15 +113,18 @@ impl DetectorConfig {
     /// MV 150 (0.069 / 0.067 m, 0.055 m), MAG 100 (0.097 / 0.075 m, 0.031 m; 150 gives
     /// 0.030 / 0.048 m).
     pub fn for_kind(kind: DetectorKind) -> Self {
-        let (threshold, full_weight_below) = match kind {
-            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3),
-            DetectorKind::Mv => (150.0, 150.0),
-            DetectorKind::Mag => (100.0, 100.0),
+        // The gait's reach was measured on SHOE's scale (ARED is its gyro term, on the same
+        // scale); MV and MAG, which see the accelerometer alone, keep their fixed thresholds.
+        let (threshold, full_weight_below, gait_max_raise) = match kind {
+            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3, 10f64.powf(1.5)),
+            DetectorKind::Mv => (150.0, 150.0, 1.0),
+            DetectorKind::Mag => (100.0, 100.0, 1.0),
         };
         Self {
             kind,
             threshold,
             full_weight_below,
+            gait_max_raise,
             ..Self::default()
         }
     }
@@ -132,6 +148,18 @@ impl DetectorConfig {
         }
         if !(self.sigma_g.is_finite() && self.sigma_g > 0.0) {
             return Err(bad("detector_sigma_g", "must be > 0"));
+        }
+        if !(self.gait_window_s.is_finite()
+            && self.gait_window_s > 0.0
+            && self.gait_window_s <= 10.0)
+        {
+            return Err(bad("detector_gait_window_s", "must be in (0, 10] s"));
+        }
+        if !(self.gait_ratio.is_finite() && self.gait_ratio >= 1.0) {
+            return Err(bad("detector_gait_ratio", "must be ≥ 1"));
+        }
+        if !(self.gait_max_raise.is_finite() && self.gait_max_raise >= 1.0) {
+            return Err(bad("detector_gait_max_raise", "must be ≥ 1"));
         }
         Ok(())
     }
@@ -170,6 +198,68 @@ pub struct Decision {
     pub sample: ImuSample,
     pub stance: bool,
     pub statistic: f64,
+    /// The full-weight level in force for this sample (raised with the threshold by the
+    /// gait, see [`GaitLevel`]).
+    pub full_weight_below: f64,
+}
+
+/// The floor of the statistic over the last stride or so, which sets how quiet a stance of
+/// the current gait gets (field note 8, issue 12). In a walk the foot comes to rest and the
+/// SHOE statistic of a stance bottoms out at 10^3–10^4.5 on the reference scale; in a run the
+/// foot never quite stops and it bottoms out at 10^4.9–10^6, while swings stay near 10^7.5
+/// for both. A fixed threshold between walking's floor and its swing (10^5) misses most running
+/// stances, one above running's floor adds false stances to a walk. The floor itself is what
+/// follows the gait: a stance is where the statistic stays within `gait_ratio` of the lowest
+/// value of the last `gait_window_s` (one stride at the slowest running cadence), never below
+/// the configured threshold and never above `max_threshold`. The window's minimum is kept
+/// with a monotonic queue: constant memory, O(1) per sample.
+#[derive(Debug, Clone)]
+struct GaitLevel {
+    window: u64,
+    ratio: f64,
+    base: f64,
+    max: f64,
+    /// (sample counter, statistic), statistics increasing from front to back.
+    mins: VecDeque<(u64, f64)>,
+    count: u64,
+}
+
+impl GaitLevel {
+    fn new(cfg: &DetectorConfig, dt: f64) -> Self {
+        let window = (cfg.gait_window_s / dt).round();
+        let window = if window.is_finite() && window >= 1.0 {
+            window.min(1.0e6) as u64
+        } else {
+            1
+        };
+        Self {
+            window,
+            ratio: cfg.gait_ratio,
+            base: cfg.threshold,
+            max: cfg.threshold * cfg.gait_max_raise,
+            mins: VecDeque::new(),
+            count: 0,
+        }
+    }
+
+    /// Take the next statistic; returns the factor (≥ 1) the threshold is raised by.
+    fn push(&mut self, statistic: f64) -> f64 {
+        let k = self.count;
+        self.count += 1;
+        while self.mins.back().is_some_and(|&(_, v)| v >= statistic) {
+            self.mins.pop_back();
+        }
+        self.mins.push_back((k, statistic));
+        while self
+            .mins
+            .front()
+            .is_some_and(|&(i, _)| i + self.window <= k)
+        {
+            self.mins.pop_front();
+        }
+        let floor = self.mins.front().map_or(statistic, |&(_, v)| v);
+        (self.ratio * floor).clamp(self.base, self.max) / self.base
+    }
 }
 
 /// The streaming detector: push samples, get decisions half a window later.
@@ -177,6 +267,8 @@ pub struct Decision {
 pub struct Detector {
     kind: DetectorKind,
     threshold: f64,
+    full_weight_below: f64,
+    gait: GaitLevel,
     cal: Calibration,
     window: usize,
     buf: VecDeque<ImuSample>,
@@ -190,6 +282,8 @@ impl Detector {
         Self {
             kind: cfg.kind,
             threshold: cfg.threshold,
+            full_weight_below: cfg.full_weight_below,
+            gait: GaitLevel::new(cfg, dt),
             cal,
             window,
             buf: VecDeque::with_capacity(window),
@@ -257,12 +351,14 @@ impl Detector {
         sum / n
     }
 
-    fn decide(&self, i: usize, lo: usize, hi: usize) -> Decision {
+    fn decide(&mut self, i: usize, lo: usize, hi: usize) -> Decision {
         let statistic = self.statistic(lo, hi);
+        let raise = self.gait.push(statistic);
         Decision {
             sample: self.buf[i],
-            stance: statistic < self.threshold,
+            stance: statistic < self.threshold * raise,
             statistic,
+            full_weight_below: self.full_weight_below * raise,
         }
     }
 
@@ -391,6 +487,66 @@ mod tests {
             }
         }
         assert_eq!(n_stance, n);
+    }
+
+    /// A simulated gait at 200 Hz: `strides` strides of a stance whose foot still turns at
+    /// `stance_rate` and a swing at 8 rad/s with a dip to `dip_rate` mid-swing (where a real
+    /// swing's statistic dips too). Returns the stance runs the default detector finds.
+    fn stances_found(stance_s: f64, swing_s: f64, stance_rate: f64, dip_rate: f64) -> usize {
+        let dt = 0.005;
+        let c = Calibration {
+            sigma_a: 0.01,
+            sigma_g: f64::to_radians(0.1),
+            g_ref: 9.8,
+            gyro_offset: Vector3::zeros(),
+            platform_rate: 0.0,
+        };
+        let mut d = Detector::new(&DetectorConfig::default(), c, dt);
+        let (mut runs, mut was) = (0, false);
+        let mut count = |dec: Decision| {
+            if dec.stance && !was {
+                runs += 1;
+            }
+            was = dec.stance;
+        };
+        let period = stance_s + swing_s;
+        let strides = 12;
+        let n = (strides as f64 * period / dt) as usize;
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let phase = t % period;
+            let rate = if phase < stance_s {
+                stance_rate
+            } else {
+                let u = (phase - stance_s) / swing_s;
+                if (0.45..0.55).contains(&u) {
+                    dip_rate
+                } else {
+                    8.0
+                }
+            };
+            // The rate about y, alternating in sign sample to sample: the statistic sees its
+            // energy, the accelerometer term stays at rest.
+            let w = if k % 2 == 0 { rate } else { -rate };
+            if let Some(dec) = d.push(ImuSample::new(t, [0.0, 0.0, 9.8], [0.0, w, 0.0])) {
+                count(dec);
+            }
+        }
+        d.flush(&mut count);
+        runs
+    }
+
+    /// Known answers (issue 12, field note 8). A run: the foot never quite stops, its stance
+    /// statistic bottoms out near 10^5.5 (1 rad/s on the reference scale), above the fixed
+    /// threshold of 10^5 that missed every one of them; the gait-following threshold finds
+    /// all twelve. A walk: a still stance (10^3) and a swing that dips to 10^6.1 mid-way
+    /// (2 rad/s): twelve stances, and the dip is not one.
+    #[test]
+    fn every_stance_of_a_simulated_run_and_walk_is_found_and_no_other() {
+        assert_eq!(stances_found(0.12, 0.45, 1.0, 8.0), 12, "run");
+        assert_eq!(stances_found(0.5, 0.6, 0.05, 2.0), 12, "walk");
+        // A run whose swing dips as low as its stance cannot be told apart: more than twelve.
+        assert!(stances_found(0.12, 0.45, 1.0, 1.0) > 12);
     }
 
     #[test]
