@@ -10,12 +10,12 @@ use pednav::cli::{
 use pednav::ingest::{SampleReader, read_reference};
 use pednav::output::{FullOutput, TrajectoryCsv};
 use pednav::process::{self, ProcessError, Summary};
-use std::cell::Cell;
 use std::fs::File;
 use std::io::{self, BufReader, IsTerminal, Read, Write};
 use std::path::Path;
 use std::process::ExitCode;
-use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// Bad input: the user can act on the message.
@@ -58,16 +58,16 @@ impl From<anyhow::Error> for Failure {
     }
 }
 
-/// Counts the bytes read, for the progress line.
+/// Counts the bytes read, for the progress line (shared: the file is read on its own thread).
 struct Counting<R> {
     inner: R,
-    count: Rc<Cell<u64>>,
+    count: Arc<AtomicU64>,
 }
 
 impl<R: Read> Read for Counting<R> {
     fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
         let n = self.inner.read(buf)?;
-        self.count.set(self.count.get() + n as u64);
+        self.count.fetch_add(n as u64, Ordering::Relaxed);
         Ok(n)
     }
 }
@@ -75,7 +75,7 @@ impl<R: Read> Read for Counting<R> {
 /// A progress line on stderr, at most twice a second, for files of more than a few MB when
 /// stderr is a terminal.
 struct Progress {
-    read: Rc<Cell<u64>>,
+    read: Arc<AtomicU64>,
     total: u64,
     started: Instant,
     last: Instant,
@@ -95,7 +95,7 @@ impl Sink for Progress {
         {
             self.last = now;
             self.shown = true;
-            let pct = 100.0 * self.read.get() as f64 / self.total.max(1) as f64;
+            let pct = 100.0 * self.read.load(Ordering::Relaxed) as f64 / self.total.max(1) as f64;
             eprint!("\r{pct:5.1} %  {} samples", self.samples);
         }
     }
@@ -121,7 +121,7 @@ fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
         .map_err(|e| Failure::Bad(BadInput(e.to_string())))?;
     let file = File::open(&args.file).map_err(|e| bad(&args.file, e))?;
     let total = file.metadata().map(|m| m.len()).unwrap_or(0);
-    let read = Rc::new(Cell::new(0));
+    let read = Arc::new(AtomicU64::new(0));
     let input = BufReader::with_capacity(
         1 << 16,
         Counting {

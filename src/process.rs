@@ -4,6 +4,7 @@
 
 use crate::ingest::{IngestError, IngestOptions, Location, ReferencePoint, SampleReader, Warning};
 use nav::config::Config;
+use nav::imu::ImuSample;
 use nav::metrics::{RefPoint, ReferenceComparison, WalkAccumulator};
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink, Stance};
 use nav::rotation::Rotation;
@@ -182,10 +183,27 @@ impl<S: Sink> Sink for Fan<'_, S> {
     }
 }
 
+/// Samples handed from the reading thread to the filter at a time: large enough that the
+/// channel costs nothing per sample, small enough that the filter starts at once.
+const CHUNK: usize = 4096;
+/// Chunks in flight: the reader runs at most this far ahead (about 1 MB of samples).
+const CHUNKS_AHEAD: usize = 4;
+
+/// What the reading thread hands the filter: samples with where each was read, and the error
+/// that ended the input, if one did (after the samples before it).
+struct Chunk {
+    samples: Vec<(ImuSample, Location)>,
+    error: Option<IngestError>,
+}
+
 /// Run the pipeline over every sample of `reader`, sending every estimate, footfall and stance
 /// to `sink` as it goes, and return the summary. Memory stays flat however long the walk
 /// (the reference track, if any, is held whole: it is the caller's to bound).
-pub fn run<R: BufRead>(
+///
+/// The input is read and parsed on a thread of its own, a bounded channel ahead of the
+/// filter, which runs on the caller's thread: on two cores the wall time is the slower of
+/// the two stages, not their sum. An error stops both at the sample it names.
+pub fn run<R: BufRead + Send>(
     mut reader: SampleReader<R>,
     settings: &Settings,
     reference: Option<&[ReferencePoint]>,
@@ -197,15 +215,59 @@ pub fn run<R: BufRead>(
         reference: reference.map(|r| ReferenceComparison::new(ref_points(r))),
         user: sink,
     };
-    // Not a `for` loop: the body asks the reader where the sample came from.
-    while let Some(sample) = reader.next() {
-        pipeline
-            .push(sample?, &mut fan)
-            .map_err(|error| ProcessError::NavAt {
-                location: reader.last_location(),
-                error,
-            })?;
-    }
+    let mut reader = std::thread::scope(|scope| -> Result<SampleReader<R>, ProcessError> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Chunk>(CHUNKS_AHEAD);
+        let producer = scope.spawn(move || {
+            let mut chunk = Vec::with_capacity(CHUNK);
+            // Not a `for` loop: each sample takes the location the reader gives it.
+            while let Some(sample) = reader.next() {
+                match sample {
+                    Ok(s) => chunk.push((s, reader.last_location())),
+                    Err(e) => {
+                        // The filter stopping first drops the receiver; nothing is lost then.
+                        let _ = tx.send(Chunk {
+                            samples: chunk,
+                            error: Some(e),
+                        });
+                        return reader;
+                    }
+                }
+                if chunk.len() == CHUNK {
+                    let full = std::mem::replace(&mut chunk, Vec::with_capacity(CHUNK));
+                    if tx
+                        .send(Chunk {
+                            samples: full,
+                            error: None,
+                        })
+                        .is_err()
+                    {
+                        return reader;
+                    }
+                }
+            }
+            let _ = tx.send(Chunk {
+                samples: chunk,
+                error: None,
+            });
+            reader
+        });
+        for chunk in &rx {
+            for (sample, location) in chunk.samples {
+                // Returning drops `rx`, so a reader blocked on a full channel ends too.
+                pipeline
+                    .push(sample, &mut fan)
+                    .map_err(|error| ProcessError::NavAt { location, error })?;
+            }
+            if let Some(e) = chunk.error {
+                return Err(e.into());
+            }
+        }
+        drop(rx);
+        // A panic on the reading thread is a bug; carry it on here rather than hide it.
+        Ok(producer
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+    })?;
     pipeline.finish(&mut fan)?;
     let warnings: Vec<Warning> = reader.take_warnings();
 
@@ -274,4 +336,82 @@ pub fn run<R: BufRead>(
             warnings: warnings.iter().map(|w| w.to_string()).collect(),
         },
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Counts the estimates it is sent.
+    #[derive(Default)]
+    struct Count(u64);
+
+    impl Sink for Count {
+        fn estimate(&mut self, _e: &Estimate) {
+            self.0 += 1;
+        }
+    }
+
+    /// `rows` rows of a sensor standing still at 200 Hz from `first`, canonical CSV.
+    fn standing(first: usize, rows: usize) -> String {
+        (first..first + rows)
+            .map(|i| format!("{:.3},0.01,-0.02,9.81,0.001,0,0.002\n", i as f64 * 0.005))
+            .collect()
+    }
+
+    fn run_csv(csv: &str) -> (Result<Summary, ProcessError>, u64) {
+        let reader = SampleReader::new(csv.as_bytes(), &IngestOptions::default()).unwrap();
+        let mut count = Count::default();
+        let result = run(reader, &Settings::default(), None, &mut count);
+        (result, count.0)
+    }
+
+    /// The reading thread runs chunks ahead of the filter: a bad row several chunks in is
+    /// still reported at its own line, and only after every sample before it was filtered.
+    #[test]
+    fn a_bad_row_chunks_in_is_reported_at_its_line_after_the_samples_before_it() {
+        let good = 3 * CHUNK + 17;
+        let header = "t,ax,ay,az,gx,gy,gz\n";
+        let whole = format!("{header}{}", standing(0, good));
+        let (ok, _) = run_csv(&whole);
+        assert_eq!(
+            ok.expect("the good rows alone process").samples,
+            good as u64
+        );
+        // What the filter gives for the good rows fed one by one, unfinished (as a walk that
+        // fails is left).
+        let mut sequential = Count::default();
+        let mut pipeline = Pipeline::new(Config::default()).unwrap();
+        let reader = SampleReader::new(whole.as_bytes(), &IngestOptions::default()).unwrap();
+        for sample in reader {
+            pipeline.push(sample.unwrap(), &mut sequential).unwrap();
+        }
+
+        let bad = format!(
+            "{header}{}x,1,2,3,4,5,6\n{}",
+            standing(0, good),
+            standing(good, 50)
+        );
+        let (err, before) = run_csv(&bad);
+        match err {
+            Err(ProcessError::Ingest(e)) => {
+                assert_eq!(e.location, Location::Line(good as u64 + 2), "{e}");
+            }
+            other => panic!("expected the bad row's error, got {other:?}"),
+        }
+        assert_eq!(
+            before, sequential.0,
+            "every sample before the bad row reached the filter"
+        );
+    }
+
+    /// A bad row in the first chunk (the reader has not filled one yet) stops the walk too.
+    #[test]
+    fn a_bad_row_in_the_first_chunk_is_reported() {
+        let csv = format!("t,ax,ay,az,gx,gy,gz\n{}0.5,1,2\n", standing(0, 10));
+        match run_csv(&csv).0 {
+            Err(ProcessError::Ingest(e)) => assert_eq!(e.location, Location::Line(12), "{e}"),
+            other => panic!("expected the short row's error, got {other:?}"),
+        }
+    }
 }

@@ -19,7 +19,9 @@
 //! observe (Eq. 4–5): that coupling in `F` is all the rotation needs.
 //!
 //! Cost per sample is constant; the products below exploit the block structure of `F` and
-//! `H`, so a prediction is ~1,000 multiplications instead of two dense 15×15 products.
+//! `H` and the symmetry of `P` (only its upper triangle is computed, then mirrored), so a
+//! prediction is eighteen 3×3 products (~500 multiplications) instead of two dense 15×15
+//! products (~6,700).
 
 use crate::attitude::skew;
 use crate::error::Error;
@@ -79,38 +81,65 @@ impl Ekf {
 
     /// Propagate `P` over one mechanization step: `P ← Φ P Φᵀ + Q dt` with `Φ = I + F dt`.
     ///
-    /// Done in place, block by block. `Φ P` changes only the row blocks p, v and θ:
-    /// `P_p ← P_p + dt P_v`, `P_v ← P_v + dt (A P_θ + B P_a)`, `P_θ ← P_θ + dt B P_g` with
-    /// `A = −[f_n×]` and `B = −C_b^n`; taken in that order each reads only rows not yet
-    /// overwritten. `(Φ P) Φᵀ` does the same to the column blocks with `Aᵀ` and `Bᵀ`.
+    /// Block by block, on the upper triangle only (`P` is symmetric; the lower triangle is its
+    /// mirror, so no separate symmetrisation is needed). With `A = −[f_n×] dt`, `B = −C_b^n dt`,
+    /// `M = Φ P` changes only the row blocks p, v and θ:
+    ///
+    /// ```text
+    /// M_pj = P_pj + dt P_vj,   M_vj = P_vj + A P_θj + B P_aj,   M_θj = P_θj + B P_gj
+    /// ```
+    ///
+    /// and `P' = M Φᵀ` only the column blocks p, v and θ of `M`:
+    /// `P'_ip = M_ip + dt M_iv`, `P'_iv = M_iv + M_iθ Aᵀ + M_ia Bᵀ`, `P'_iθ = M_iθ + M_ig Bᵀ`.
+    /// Of these, the upper triangle needs eighteen 3×3 products (the dense form: two 15×15).
     pub fn predict(&mut self, terms: &StepTerms, dt: f64) {
         use idx::*;
         let a = -skew(&terms.f_n) * dt;
         let b = -terms.c_nb * dt;
+        let at = a.transpose();
+        let bt = b.transpose();
         let p = &mut self.p;
-        // Row blocks of Φ P.
-        let v_rows: SMatrix<f64, 3, 15> = p.fixed_view::<3, 15>(V, 0).into_owned();
-        p.fixed_view_mut::<3, 15>(P, 0).add_assign(&(v_rows * dt));
-        let th_rows: SMatrix<f64, 3, 15> = p.fixed_view::<3, 15>(TH, 0).into_owned();
-        let dv = a * th_rows + b * p.fixed_view::<3, 15>(BA, 0);
-        p.fixed_view_mut::<3, 15>(V, 0).add_assign(&dv);
-        let dth = b * p.fixed_view::<3, 15>(BG, 0);
-        p.fixed_view_mut::<3, 15>(TH, 0).add_assign(&dth);
-        // Column blocks of (Φ P) Φᵀ.
-        let v_cols: SMatrix<f64, 15, 3> = p.fixed_view::<15, 3>(0, V).into_owned();
-        p.fixed_view_mut::<15, 3>(0, P).add_assign(&(v_cols * dt));
-        let th_cols: SMatrix<f64, 15, 3> = p.fixed_view::<15, 3>(0, TH).into_owned();
-        let dv = th_cols * a.transpose() + p.fixed_view::<15, 3>(0, BA) * b.transpose();
-        p.fixed_view_mut::<15, 3>(0, V).add_assign(&dv);
-        let dth = p.fixed_view::<15, 3>(0, BG) * b.transpose();
-        p.fixed_view_mut::<15, 3>(0, TH).add_assign(&dth);
+        let blk = |p: &Cov, i: usize, j: usize| -> Matrix3<f64> {
+            p.fixed_view::<3, 3>(i, j).into_owned()
+        };
+        // Row blocks of M = Φ P that the upper triangle of P' reads.
+        let m_row_p = |p: &Cov, j: usize| blk(p, P, j) + blk(p, V, j) * dt;
+        let m_row_v = |p: &Cov, j: usize| blk(p, V, j) + a * blk(p, TH, j) + b * blk(p, BA, j);
+        let m_row_th = |p: &Cov, j: usize| blk(p, TH, j) + b * blk(p, BG, j);
+        let (m_pp, m_pv, m_pth, m_pa, m_pg) = (
+            m_row_p(p, P),
+            m_row_p(p, V),
+            m_row_p(p, TH),
+            m_row_p(p, BA),
+            m_row_p(p, BG),
+        );
+        let (m_vv, m_vth, m_va, m_vg) = (
+            m_row_v(p, V),
+            m_row_v(p, TH),
+            m_row_v(p, BA),
+            m_row_v(p, BG),
+        );
+        let (m_thth, m_tha, m_thg) = (m_row_th(p, TH), m_row_th(p, BA), m_row_th(p, BG));
+        // The upper triangle of P' = M Φᵀ, mirrored; (a,a), (a,g) and (g,g) are unchanged.
+        // Diagonal blocks are symmetric in exact arithmetic and averaged with their transpose
+        // so that round-off cannot make them otherwise.
+        let q = self.q;
+        put_diagonal(p, P, m_pp + m_pv * dt, 0.0);
+        put_diagonal(p, V, m_vv + m_vth * at + m_va * bt, q.vel * dt);
+        put_diagonal(p, TH, m_thth + m_thg * bt, q.att * dt);
+        put(p, P, V, m_pv + m_pth * at + m_pa * bt);
+        put(p, P, TH, m_pth + m_pg * bt);
+        put(p, P, BA, m_pa);
+        put(p, P, BG, m_pg);
+        put(p, V, TH, m_vth + m_vg * bt);
+        put(p, V, BA, m_va);
+        put(p, V, BG, m_vg);
+        put(p, TH, BA, m_tha);
+        put(p, TH, BG, m_thg);
         for i in 0..3 {
-            p[(V + i, V + i)] += self.q.vel * dt;
-            p[(TH + i, TH + i)] += self.q.att * dt;
-            p[(BA + i, BA + i)] += self.q.accel_bias * dt;
-            p[(BG + i, BG + i)] += self.q.gyro_bias * dt;
+            p[(BA + i, BA + i)] += q.accel_bias * dt;
+            p[(BG + i, BG + i)] += q.gyro_bias * dt;
         }
-        symmetrize(p);
     }
 
     /// Zero-velocity update with the predicted velocity `v`: returns the error estimate `δx̂`
@@ -131,14 +160,45 @@ impl Ekf {
         // Innovation: measured zero minus predicted velocity, y = 0 − v̂ = H δx + noise.
         let y = -v;
         let dx = k * y;
-        // Joseph: (I − K H) P (I − K H)ᵀ + K R Kᵀ, with H P = P[V, :] = pvᵀ.
-        // X (I − K H)ᵀ + K R Kᵀ = X − (X[:, V] − r K) Kᵀ: the Joseph form with its last two
-        // outer products merged (for the optimal gain X[:, V] − r K is zero up to round-off,
-        // which is exactly what the Joseph form keeps from corrupting P).
-        self.p -= k * pv.transpose();
-        let d = self.p.fixed_view::<15, 3>(0, V) - k * r;
-        self.p -= d * k.transpose();
-        symmetrize(&mut self.p);
+        // Joseph: (I − K H) P (I − K H)ᵀ + K R Kᵀ with H P = pvᵀ, which expands to
+        // P − K pvᵀ − pv Kᵀ + K S Kᵀ (S = H P Hᵀ + R): for the optimal gain the last two terms
+        // cancel up to round-off, which is exactly what the Joseph form keeps from corrupting
+        // P. Written as P − K pvᵀ − D Kᵀ with D = pv − K S, and evaluated on the upper triangle
+        // only, then mirrored: every term is symmetric, so P stays exactly so.
+        let d = pv - k * s;
+        let a: &mut [f64; N * N] = self
+            .p
+            .as_mut_slice()
+            .try_into()
+            .expect("a 15×15 matrix has 225 entries");
+        // Column-major: entry (i, m) of a 15×3 matrix is at m·15 + i, so for each column j of
+        // P the loop over i runs along contiguous memory. Whole columns, with a fixed trip
+        // count, vectorise (the triangle alone, measured, does not and costs more); the mirror
+        // of the upper triangle then overwrites the lower one.
+        let as45 = |m: &SMatrix<f64, 15, 3>| -> [f64; 3 * N] {
+            m.as_slice()
+                .try_into()
+                .expect("a 15×3 matrix has 45 entries")
+        };
+        let (ks, pvs, ds) = (as45(&k), as45(&pv), as45(&d));
+        for j in 0..N {
+            let (pv_j, k_j) = (
+                [pvs[j], pvs[N + j], pvs[2 * N + j]],
+                [ks[j], ks[N + j], ks[2 * N + j]],
+            );
+            for i in 0..=j {
+                let mut x = a[j * N + i];
+                for m in 0..3 {
+                    x -= ks[m * N + i] * pv_j[m] + ds[m * N + i] * k_j[m];
+                }
+                a[j * N + i] = x;
+            }
+        }
+        for j in 0..N {
+            for i in 0..j {
+                a[i * N + j] = a[j * N + i];
+            }
+        }
         Ok(Update {
             dx,
             k,
@@ -174,23 +234,21 @@ impl Ekf {
     }
 }
 
-/// Average `P` with its transpose in place: round-off must not make it asymmetric. Over the
-/// column-major storage as a fixed-size array, so the compiler drops the bounds checks (the
-/// whole-matrix `(P + Pᵀ)/2` measured 15 % slower in the pipeline benchmark).
+/// Write the off-diagonal block `(i, j)` of a symmetric matrix and its mirror `(j, i)`.
 #[inline]
-fn symmetrize(p: &mut Cov) {
-    const N: usize = idx::N;
-    let a: &mut [f64; N * N] = p
-        .as_mut_slice()
-        .try_into()
-        .expect("a 15×15 matrix has 225 entries");
-    for j in 0..N {
-        for i in 0..j {
-            let m = 0.5 * (a[j * N + i] + a[i * N + j]);
-            a[j * N + i] = m;
-            a[i * N + j] = m;
-        }
+fn put(p: &mut Cov, i: usize, j: usize, m: Matrix3<f64>) {
+    p.fixed_view_mut::<3, 3>(i, j).copy_from(&m);
+    p.fixed_view_mut::<3, 3>(j, i).copy_from(&m.transpose());
+}
+
+/// Write the diagonal block `(i, i)`: `m` made exactly symmetric, plus `noise` on its diagonal.
+#[inline]
+fn put_diagonal(p: &mut Cov, i: usize, m: Matrix3<f64>, noise: f64) {
+    let mut m = (m + m.transpose()) * 0.5;
+    for k in 0..3 {
+        m[(k, k)] += noise;
     }
+    p.fixed_view_mut::<3, 3>(i, i).copy_from(&m);
 }
 
 #[cfg(test)]
