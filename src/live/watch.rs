@@ -141,7 +141,7 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
     loop {
         tokio::select! {
             () = &mut revoked => {
-                w.close(close::REVOKED, REVOKED_REASON.into()).await;
+                w.close(close::REVOKED, REVOKED_REASON).await;
                 return;
             }
             msg = rx.recv() => match msg {
