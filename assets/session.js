@@ -43,8 +43,8 @@ pages.session = async function (root, id) {
   root.append(el('h1', {}, s.name || s.id, ' ', el('span', { class: `status status-${s.status}`, id: 'status' }, s.status)));
   if (s.status !== 'done') {
     if (s.error) root.append(el('p', { class: 'error', role: 'alert' }, s.error));
-    if (s.status === 'running') root.append(el('p', {}, el('a', { href: `#/live/${s.id}` }, 'Watch it live')));
-    if (s.status === 'queued' || s.status === 'running') {
+    if (s.status === 'live') root.append(el('p', {}, el('a', { href: `#/live/${s.id}` }, 'Watch it live')));
+    if (s.status === 'queued' || s.status === 'running' || s.status === 'live') {
       const timer = setTimeout(route, POLL_MS);
       onLeave(() => clearTimeout(timer));
     }

@@ -14,7 +14,7 @@ const UPLOAD_FIELDS = [
   ['gyro_unit', 'Gyro unit', 'from the file'],
 ];
 const ROTATIONS = ['auto', 'none', 'continuous', 'back-and-forth'];
-/** How often a queued or running session is looked at again [ms]. */
+/** How often a queued, running or live session is looked at again [ms]. */
 const POLL_MS = 500;
 /** How often the list is looked at again when nothing in it is under way [ms]. */
 const IDLE_POLL_MS = 2000;
@@ -22,7 +22,7 @@ const IDLE_POLL_MS = 2000;
 pages.sessions = async function (root) {
   const filters = el('form', { class: 'inline card', id: 'filters' },
     el('label', {}, 'Status', el('select', { name: 'status' },
-      ['', 'queued', 'running', 'done', 'failed'].map((s) => el('option', { value: s }, s || 'any')))),
+      ['', 'queued', 'running', 'live', 'done', 'failed'].map((s) => el('option', { value: s }, s || 'any')))),
     el('label', {}, 'Name', el('input', { name: 'name' })),
     el('label', {}, 'Device', el('input', { name: 'device' })),
     el('label', {}, 'Created after', el('input', { name: 'created_after', type: 'datetime-local' })),
@@ -60,7 +60,7 @@ pages.sessions = async function (root) {
       el('button', { id: 'next', disabled: !data.next_cursor, onclick: () => { pageNo++; load(); } }, 'Older →')));
     // A session being processed updates itself to done or failed; new ones (a live walk
     // begun elsewhere) appear within IDLE_POLL_MS.
-    const pending = data.sessions.some((s) => s.status === 'queued' || s.status === 'running');
+    const pending = data.sessions.some((s) => s.status === 'queued' || s.status === 'running' || s.status === 'live');
     timer = setTimeout(load, pending ? POLL_MS : IDLE_POLL_MS);
   };
   filters.addEventListener('submit', (ev) => { ev.preventDefault(); cursors.length = 1; pageNo = 0; load(); });
@@ -85,7 +85,7 @@ function sessionTable(sessions) {
         el('td', { class: 'num' }, m.distance_m === undefined ? '—' : `${fmt.num(m.distance_m)} m`),
         el('td', { class: 'num' }, m.steps === undefined ? '—' : m.steps),
         el('td', { class: 'error' }, s.error || ''),
-        el('td', {}, s.status === 'running' ? el('a', { href: `#/live/${s.id}` }, 'watch live') : ''));
+        el('td', {}, s.status === 'live' ? el('a', { href: `#/live/${s.id}` }, 'watch live') : ''));
     })));
 }
 

@@ -39,10 +39,10 @@ test('a live walk appears, grows, survives a dropped connection and ends', async
   replay.stderr.on('data', (d) => { log += d; });
   const exited = new Promise((r) => replay.on('exit', r));
   try {
-    // The walk shows in the list as running, with a link to watch it.
-    await page.waitForSelector('#sessions tr[data-status=running] a[href^="#/live/"]', { timeout: 20000 });
+    // The walk shows in the list as live, with a link to watch it.
+    await page.waitForSelector('#sessions tr[data-status=live] a[href^="#/live/"]', { timeout: 20000 });
     await shot(page, 'sessions-live');
-    await page.click('#sessions tr[data-status=running] a[href^="#/live/"]');
+    await page.click('#sessions tr[data-status=live] a[href^="#/live/"]');
     await page.waitForSelector('main[data-positions]');
     const count = () => page.evaluate(() => window.pednavLive.positions);
     const first = await count();
