@@ -107,8 +107,12 @@ paths:
             --columns`: `t=Time,ax=Acc_X,ay=Acc_Y,az=Acc_Z,gx=Gyr_X,gy=Gyr_Y,gz=Gyr_Z`, header
             names (found ignoring case) or 1-based field indexes; the format is then `columns`
             (`format` must be `auto` or `columns`). Units are m/s² and rad/s unless
-            `accel_unit`/`gyro_unit` say otherwise, checked at the first standstill.
-          schema: { type: string }
+            `accel_unit`/`gyro_unit` say otherwise, checked at the first standstill. The server
+            takes the seven in any order, with any header name; the pattern gives them in one
+            order, with names of letters, digits and `_.:-`.
+          schema:
+            type: string
+            pattern: "^t=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),ax=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),ay=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),az=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gx=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gy=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gz=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5})$"
         - name: time_unit
           in: query
           description: Unit of the time column (every known text layout is in seconds).
@@ -117,14 +121,17 @@ paths:
           in: query
           description: |
             Field delimiter of a `columns` layout: comma (the default), semicolon, tab, space
-            (runs of spaces are one delimiter), pipe, or one character.
-          schema: { type: string }
+            (runs of spaces are one delimiter), pipe, or one ASCII character that is not a
+            letter, a digit or a line end (`\t` for a tab too).
+          schema:
+            type: string
+            pattern: '^(comma|semicolon|tab|space|pipe|\\t|[\t -/:-@\[-`{-~])$'
         - name: skip_rows
           in: query
           description: |
             Lines to drop before the header (a preamble); with `columns` of indexes only,
             before the first data row.
-          schema: { type: integer, minimum: 0, default: 0 }
+          schema: { type: integer, minimum: 0, maximum: 18446744073709551615, default: 0 }
         - name: rotation
           in: query
           schema: { enum: [none, auto, continuous, back-and-forth], default: auto }
@@ -854,10 +861,15 @@ components:
         format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
-        columns: { type: [string, "null"] }
+        # As the query parameters of the same names (the patterns are stricter than the server).
+        columns:
+          type: [string, "null"]
+          pattern: '^t=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),ax=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),ay=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),az=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gx=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gy=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5}),gz=([A-Za-z_][A-Za-z0-9_.:-]*|[1-9][0-9]{0,5})$'
         time_unit: { enum: [s, ms, us, ns, null] }
-        delimiter: { type: [string, "null"] }
-        skip_rows: { type: [integer, "null"], minimum: 0 }
+        delimiter:
+          type: [string, "null"]
+          pattern: '^(comma|semicolon|tab|space|pipe|\\t|[\t -/:-@\[-`{-~])$'
+        skip_rows: { type: [integer, "null"], minimum: 0, maximum: 18446744073709551615 }
         rotation: { enum: [none, auto, continuous, back-and-forth, null] }
         rotation_rate_deg_s: { type: [number, "null"], minimum: 0.001, exclusiveMaximum: 572.95 }
         rotation_span_deg: { type: [number, "null"], minimum: 0.001, maximum: 720 }
