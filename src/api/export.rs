@@ -13,10 +13,10 @@
 use super::AppState;
 use super::auth::Owner;
 use super::error::{ApiError, ApiResult};
-use super::trajectory::{CHUNK_POINTS, Thin, Track, done_session, parse_every};
+use super::trajectory::{CHUNK_POINTS, Thin, Track, done_session, load_track, parse_every};
 use super::{Route, get};
 use crate::geo::LocalFrame;
-use crate::store::{StoreError, parse_rfc3339, rfc3339};
+use crate::store::{parse_rfc3339, rfc3339};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
@@ -141,16 +141,7 @@ pub async fn respond(
             ),
         ));
     }
-    let (blob, footfalls) = state.store.results(owner, id).await.map_err(|e| match e {
-        StoreError::NotFound => ApiError::no_session(id),
-        e => e.into(),
-    })?;
-    let track = Arc::new(Track {
-        row,
-        every,
-        blob,
-        footfalls: serde_json::from_str(&footfalls).map_err(ApiError::internal)?,
-    });
+    let track = load_track(state, owner, row, every).await?;
     let stream = futures_util::stream::iter(
         chunks(track, format).map(|c| Ok::<_, std::convert::Infallible>(Bytes::from(c))),
     );

@@ -121,6 +121,29 @@ pub(super) struct Track {
     pub(super) footfalls: Vec<StoredFootfall>,
 }
 
+/// A done session's stored results, as a track to stream at every `every`-th point.
+pub(super) async fn load_track(
+    state: &AppState,
+    owner: i64,
+    row: SessionRow,
+    every: usize,
+) -> ApiResult<Arc<Track>> {
+    let (blob, footfalls) = state
+        .store
+        .results(owner, &row.id)
+        .await
+        .map_err(|e| match e {
+            StoreError::NotFound => ApiError::no_session(&row.id),
+            e => e.into(),
+        })?;
+    Ok(Arc::new(Track {
+        footfalls: serde_json::from_str(&footfalls).map_err(ApiError::internal)?,
+        row,
+        every,
+        blob,
+    }))
+}
+
 impl Track {
     fn samples(&self) -> usize {
         self.blob.len() / crate::jobs::run::POINT_BYTES
@@ -333,16 +356,7 @@ async fn respond(
         }
         return Ok(with_type(Body::from(body), false));
     }
-    let (blob, footfalls) = state.store.results(owner, &id).await.map_err(|e| match e {
-        StoreError::NotFound => ApiError::no_session(&id),
-        e => e.into(),
-    })?;
-    let track = Arc::new(Track {
-        row,
-        every,
-        blob,
-        footfalls: serde_json::from_str(&footfalls).map_err(ApiError::internal)?,
-    });
+    let track = load_track(state, owner, row, every).await?;
     // About 190 bytes a point as JSON, 60 as GeoJSON.
     let estimate = track.count() * if form == Form::Points { 190 } else { 60 };
     if estimate <= MAX_CACHED_BODY.min(cache.capacity) {

@@ -1,24 +1,8 @@
 //! Black-box tests of the `pednav` binary: simulate a walk, process it, and feed it bad input.
 
+use crate::common::{json, pednav};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn pednav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pednav"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}: {}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
 
 fn simulate(dir: &Path, extra: &[&str]) -> PathBuf {
     let out = dir.to_str().expect("utf-8 path");

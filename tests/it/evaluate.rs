@@ -2,13 +2,13 @@
 //! truth readers, discovery on a small development set built from `tests/data/`, and the
 //! binary's table and `--json` against `pednav process` on the same walks.
 
+use crate::common::{json, pednav};
 use nav::nalgebra::{Rotation2, Vector2};
 use pednav::evaluate::discover::{self, Found};
 use pednav::evaluate::gcp::{self, Pairing, TrackFrame};
 use pednav::evaluate::truth::{self, ControlPoint};
 use pednav::evaluate::{Truth, Walk};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 /// Closed-form answers computed in f64 over a few dozen points: agreement to 1e-9 m.
 const EXACT_M: f64 = 1e-9;
@@ -300,22 +300,6 @@ fn discovery_follows_the_layout() {
     assert_eq!(one.walks, vec![found.walks[0].clone()]);
     let e = discover::discover(&r("nowhere"), &mut one).unwrap_err();
     assert!(e.ends_with("nowhere: no such file or directory"), "{e}");
-}
-
-fn pednav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pednav"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
 fn num(v: &serde_json::Value) -> f64 {

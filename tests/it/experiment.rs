@@ -2,25 +2,8 @@
 //! figures `--out` writes, and that an experiment's walk is exactly what `pednav process`
 //! gives on the same walk simulated to a file.
 
+use crate::common::{json, pednav};
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn pednav(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pednav"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    assert!(
-        out.status.success(),
-        "exit {:?}: {}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
-}
 
 fn num(v: &serde_json::Value, key: &str) -> f64 {
     v[key]

@@ -2,7 +2,7 @@
 
 #![cfg(unix)]
 
-use crate::common::BIN;
+use crate::common::{BIN, pednav};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
@@ -178,10 +178,6 @@ async fn serve_resolves_a_host_name() {
         .expect("request");
     assert_eq!(health.status(), reqwest::StatusCode::OK);
     assert!(stop(&mut server).success());
-}
-
-fn pednav(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("run pednav")
 }
 
 /// `--help` lists the values a named choice takes, shows the simulator's defaults, and says

@@ -44,14 +44,7 @@ pub(crate) fn settings() -> Value {
 }
 
 pub(crate) async fn connect(server: &Server, path: &str, key: Option<&str>) -> Ws {
-    let url = server.url(path).replacen("http", "ws", 1);
-    let mut req = url.into_client_request().expect("request");
-    req.headers_mut()
-        .insert("sec-websocket-protocol", "pednav.v1".parse().unwrap());
-    if let Some(k) = key {
-        req.headers_mut()
-            .insert("authorization", format!("Bearer {k}").parse().unwrap());
-    }
+    let req = crate::common::ws_request(server, path, key);
     let (ws, resp) = tokio_tungstenite::connect_async(req)
         .await
         .expect("WebSocket handshake");

@@ -192,6 +192,25 @@ pub fn short_walk() -> Vec<u8> {
     std::fs::read(SHORT_WALK).expect("read the x-io walk")
 }
 
+/// Run the built binary with `args`, to its end.
+pub fn pednav(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(BIN)
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+/// The one JSON object a successful run printed on stdout.
+pub fn json(out: &std::process::Output) -> Value {
+    assert!(
+        out.status.success(),
+        "exit {:?}: {}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object on stdout")
+}
+
 /// `pednav process FILE ARGS --json`, parsed.
 pub fn cli_json(file: &str, args: &[&str]) -> Value {
     let out = Command::new(BIN)
@@ -222,4 +241,23 @@ pub async fn accepted(resp: Response) -> (String, Value) {
     let id = body["id"].as_str().expect("id").to_string();
     assert_eq!(location, format!("/v1/sessions/{id}"));
     (id, body)
+}
+
+/// The handshake request for `path` with the pednav.v1 subprotocol and, if given, the key.
+pub fn ws_request(
+    server: &Server,
+    path: &str,
+    key: Option<&str>,
+) -> tokio_tungstenite::tungstenite::handshake::client::Request {
+    let url = server.url(path).replacen("http", "ws", 1);
+    let mut req =
+        tokio_tungstenite::tungstenite::client::IntoClientRequest::into_client_request(url)
+            .expect("request");
+    req.headers_mut()
+        .insert("sec-websocket-protocol", "pednav.v1".parse().unwrap());
+    if let Some(k) = key {
+        req.headers_mut()
+            .insert("authorization", format!("Bearer {k}").parse().unwrap());
+    }
+    req
 }

@@ -1,13 +1,13 @@
 //! Issue 14: the service attacked from outside, each attack bounded in count and time, against
 //! the real server on loopback.
 
+pub use crate::common::ws_request;
 use crate::common::{BIN, Server};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use std::time::Duration;
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
 mod defects;
@@ -20,23 +20,6 @@ pub type Ws = WebSocketStream<MaybeTlsStream<TcpStream>>;
 
 /// How long a test waits for one message before it calls the server stuck.
 pub const WAIT: Duration = Duration::from_secs(30);
-
-/// The handshake request for `path` with the pednav.v1 subprotocol and, if given, the key.
-pub fn ws_request(
-    server: &Server,
-    path: &str,
-    key: Option<&str>,
-) -> tokio_tungstenite::tungstenite::handshake::client::Request {
-    let url = server.url(path).replacen("http", "ws", 1);
-    let mut req = url.into_client_request().expect("request");
-    req.headers_mut()
-        .insert("sec-websocket-protocol", "pednav.v1".parse().unwrap());
-    if let Some(k) = key {
-        req.headers_mut()
-            .insert("authorization", format!("Bearer {k}").parse().unwrap());
-    }
-    req
-}
 
 pub async fn ws(server: &Server, path: &str, key: Option<&str>) -> Ws {
     tokio_tungstenite::connect_async(ws_request(server, path, key))
