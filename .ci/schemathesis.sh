@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Schemathesis against the real server with openapi.yaml: every check, on every operation,
 # with a done session (the x-io walk, given a start point for GPX and KML) to reach the
-# trajectory operations. Exits non-zero on any failure. One worker: with two, one stateful scenario can delete a session another has
+# trajectory operations. Exits non-zero on any failure. Every check is on by default; none is
+# named on the command line (`--checks all`), which would override the per-operation settings of
+# the config files (schemathesis: CLI options take precedence over [[operations]]). One worker: with two, one stateful scenario can delete a session another has
 # just created (ids come from the list), and one run here stopped on a CPython error inside
 # hypothesis ("AST constructor recursion depth mismatch"). Usage: .ci/schemathesis.sh BINARY
 set -euo pipefail
@@ -28,7 +30,7 @@ done
 export PEDNAV_SESSION=$session
 run() { # run CONFIG PHASES
   schemathesis --config-file "$1" run openapi.yaml --url "$base" \
-    -H "Authorization: Bearer $key" --checks all --max-examples "${MAX_EXAMPLES:-100}" \
+    -H "Authorization: Bearer $key" --max-examples "${MAX_EXAMPLES:-100}" \
     --workers 1 --seed "${SEED:-1}" --phases "$2"
 }
 run .ci/schemathesis-seeded.toml examples,coverage,fuzzing
