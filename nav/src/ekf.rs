@@ -43,13 +43,17 @@ pub type Cov = SMatrix<f64, 15, 15>;
 pub type State = SVector<f64, 15>;
 
 /// What a ZUPT did: the error estimate to feed back, and what the smoother needs of it.
+///
+/// An update is made as three scalar updates in turn (see [`Ekf::update_block`]); `k` and
+/// `s_inv_y` hold what each of them used, for [`Ekf::update_transpose`].
 #[derive(Debug, Clone, Copy)]
 pub struct Update {
     /// `δx̂ = K y`.
     pub dx: State,
-    /// The gain `K`.
+    /// Column `m`: the gain of the scalar update of state `block + m`.
     pub k: SMatrix<f64, 15, 3>,
-    /// `S⁻¹ y`, the innovation weighted by its covariance.
+    /// Entry `m`: that scalar update's innovation over its variance, `e_m / s_m` (the
+    /// sequential counterpart of `S⁻¹ y`).
     pub s_inv_y: Vector3<f64>,
     /// The first of the three states measured (`H` is the identity there): `idx::V` for a
     /// ZUPT, `idx::BG` for a zero-angular-rate update.
@@ -155,62 +159,73 @@ impl Ekf {
     /// A zero-velocity update whose noise variance is `scale` (≥ 1) times the configured one.
     pub fn zupt_weighted(&mut self, v: &Vector3<f64>, scale: f64, t: f64) -> Result<Update, Error> {
         // Innovation: measured zero minus predicted velocity, y = 0 − v̂ = H δx + noise.
-        self.update_block(idx::V, &-v, &(Matrix3::identity() * (self.r * scale)), t)
+        self.update_block(idx::V, &-v, &Vector3::repeat(self.r * scale), t)
     }
 
     /// A zero-angular-rate update (field note 10): the foot is still, so the gyro's mean
     /// reading less the bias estimate, `y = ω̄ − b̂_g = δb_g + noise`, measures the bias error,
-    /// with noise covariance `r` [rad²/s²].
-    pub fn zaru(&mut self, y: &Vector3<f64>, r: &Matrix3<f64>, t: f64) -> Result<Update, Error> {
+    /// with noise variances `r` [rad²/s²] about x, y and z (uncorrelated across axes).
+    pub fn zaru(&mut self, y: &Vector3<f64>, r: &Vector3<f64>, t: f64) -> Result<Update, Error> {
         self.update_block(idx::BG, y, r, t)
     }
 
     /// The update of a measurement `y = H δx + noise`, `H` the identity on the three states
-    /// from `block`, noise covariance `r`.
+    /// from `block`, noise variances `r` (a diagonal `R`).
+    ///
+    /// Because `R` is diagonal, the three components are independent measurements, and three
+    /// scalar updates made one after the other (each against the state and `P` the one before
+    /// left) give the block update's `δx̂` and `P` exactly, in exact arithmetic (Bierman 1977,
+    /// §II.4; Maybeck, *Stochastic Models, Estimation and Control* vol. 1, §7.4): no 3×3
+    /// inverse, and each is one rank-one change of `P`. For the one on state `c`, with
+    /// `p = P e_c`, `s = p_c + r_c` and gain `k = p / s`, the Joseph form
+    /// `(I − k e_cᵀ) P (I − k e_cᵀ)ᵀ + k r_c kᵀ` expands to `P − k pᵀ − p kᵀ + k s kᵀ`
+    /// `= P − k dᵀ − p kᵀ` with `d = p − k s` (zero but for round-off, which is what the Joseph
+    /// form keeps from corrupting `P`). The three are made on the upper triangle only (two
+    /// multiplications an entry, 120 entries), then mirrored once, so `P` is exactly symmetric.
     fn update_block(
         &mut self,
         block: usize,
         y: &Vector3<f64>,
-        r: &Matrix3<f64>,
+        r: &Vector3<f64>,
         t: f64,
     ) -> Result<Update, Error> {
-        let pv: SMatrix<f64, 15, 3> = self.p.fixed_view::<15, 3>(0, block).into_owned();
-        let s = pv.fixed_view::<3, 3>(block, 0) + r;
-        let s_inv = s.try_inverse().ok_or(Error::Singular { t })?;
-        let k = pv * s_inv;
-        let dx = k * y;
         const N: usize = idx::N;
-        // Joseph: (I − K H) P (I − K H)ᵀ + K R Kᵀ with H P = pvᵀ, which expands to
-        // P − K pvᵀ − pv Kᵀ + K S Kᵀ (S = H P Hᵀ + R, pv = P Hᵀ): for the optimal gain the last two terms
-        // cancel up to round-off, which is exactly what the Joseph form keeps from corrupting
-        // P. Written as P − K pvᵀ − D Kᵀ with D = pv − K S, and evaluated on the upper triangle
-        // only, then mirrored: every term is symmetric, so P stays exactly so.
-        let d = pv - k * s;
         let a: &mut [f64; N * N] = self
             .p
             .as_mut_slice()
             .try_into()
             .expect("a 15×15 matrix has 225 entries");
-        // Column-major: entry (i, m) of a 15×3 matrix is at m·15 + i. The upper triangle, then
-        // its mirror over the lower one (whole columns, measured, cost more).
-        let as45 = |m: &SMatrix<f64, 15, 3>| -> [f64; 3 * N] {
-            m.as_slice()
-                .try_into()
-                .expect("a 15×3 matrix has 45 entries")
-        };
-        let (ks, pvs, ds) = (as45(&k), as45(&pv), as45(&d));
-        for j in 0..N {
-            let (pv_j, k_j) = (
-                [pvs[j], pvs[N + j], pvs[2 * N + j]],
-                [ks[j], ks[N + j], ks[2 * N + j]],
-            );
-            for i in 0..=j {
-                let mut x = a[j * N + i];
-                for m in 0..3 {
-                    x -= ks[m * N + i] * pv_j[m] + ds[m * N + i] * k_j[m];
-                }
-                a[j * N + i] = x;
+        let mut dx = [0.0; N];
+        let mut gains = [[0.0; N]; 3];
+        let mut weighted = [0.0; 3];
+        for m in 0..3 {
+            let c = block + m;
+            // Column c of P, read from the upper triangle (the lower one is stale until the
+            // mirror below), before P changes.
+            let p: [f64; N] = std::array::from_fn(|i| a[c.max(i) * N + c.min(i)]);
+            let s = p[c] + r[m];
+            // A variance must be positive; zero or not a number leaves no update to make.
+            if !(s > 0.0 && s.is_finite()) {
+                return Err(Error::Singular { t });
             }
+            let inv_s = 1.0 / s;
+            let k = p.map(|x| x * inv_s);
+            let d: [f64; N] = std::array::from_fn(|i| p[i] - k[i] * s);
+            // The innovation against the state the updates before this one left.
+            let e = y[m] - dx[c];
+            for (x, ki) in dx.iter_mut().zip(k) {
+                *x += ki * e;
+            }
+            // Column-major: entry (i, j) is at j·15 + i; the upper triangle is i ≤ j.
+            for (j, col) in a.chunks_exact_mut(N).enumerate() {
+                let col: &mut [f64; N] = col.try_into().expect("a column has 15 entries");
+                let (kj, dj) = (k[j], d[j]);
+                for i in 0..j + 1 {
+                    col[i] -= k[i] * dj + p[i] * kj;
+                }
+            }
+            gains[m] = k;
+            weighted[m] = e * inv_s;
         }
         for j in 0..N {
             for i in 0..j {
@@ -218,11 +233,28 @@ impl Ekf {
             }
         }
         Ok(Update {
-            dx,
-            k,
-            s_inv_y: s_inv * y,
+            dx: State::from(dx),
+            k: SMatrix::<f64, N, 3>::from_fn(|i, m| gains[m][i]),
+            s_inv_y: Vector3::from(weighted),
             block,
         })
+    }
+
+    /// The smoother's step back over an update made by [`Ekf::update_block`] (Bierman's
+    /// `λ̃ = Hᵀ S⁻¹ y + (I − K H)ᵀ λ`), one scalar update at a time, the last one first: for
+    /// the one on state `c`, `λ_c += e/s − kᵀ λ`, with the gain `k` and weighted innovation
+    /// `e/s` that update stored in column `m` of `k` and entry `m` of `s_inv_y`.
+    pub fn update_transpose(
+        k: &SMatrix<f64, 15, 3>,
+        s_inv_y: &Vector3<f64>,
+        block: usize,
+        lambda: &State,
+    ) -> State {
+        let mut out = *lambda;
+        for m in (0..3).rev() {
+            out[block + m] += s_inv_y[m] - k.column(m).dot(&out);
+        }
+        out
     }
 
     /// `Φᵀ λ` for the transition of one mechanization step (`Φ = I + F dt`), without forming
@@ -379,7 +411,53 @@ mod tests {
         assert!((got - phi.transpose() * lambda).norm() < 1e-14);
     }
 
+    /// A random covariance: `L Lᵀ` plus a floor, with state scales as different as a walk's
+    /// (positions and velocities of order one, biases a thousandth of that).
+    fn random_cov(l: &[f64], floor: f64) -> Cov {
+        let scale = |i: usize| if i < 9 { 1.0 } else { 1e-3 };
+        let l = Cov::from_fn(|i, j| l[i * 15 + j] * scale(i));
+        l * l.transpose() + Cov::from_fn(|i, j| if i == j { floor * scale(i) } else { 0.0 })
+    }
+
     proptest! {
+        /// The three scalar updates in turn equal the textbook block update with a diagonal R
+        /// (gain `K = P Hᵀ S⁻¹`, Joseph `P`), and the smoother's step back over them equals
+        /// `Hᵀ S⁻¹ y + (I − K H)ᵀ λ`, on random states.
+        #[test]
+        fn sequential_scalar_updates_equal_the_block_update(
+            l in proptest::collection::vec(-1.0..1.0f64, 225),
+            floor in 1e-6..1.0f64,
+            y in proptest::collection::vec(-1.0..1.0f64, 3),
+            r in proptest::collection::vec(1e-6..1.0f64, 3),
+            lambda in proptest::collection::vec(-10.0..10.0f64, 15),
+            zaru in any::<bool>(),
+        ) {
+            let p = random_cov(&l, floor);
+            let y = Vector3::from_column_slice(&y);
+            let r = Vector3::from_column_slice(&r);
+            let lambda = State::from_column_slice(&lambda);
+            let block = if zaru { idx::BG } else { idx::V };
+            let mut ekf = Ekf::new(p, noise(), 0.01);
+            let u = ekf.update_block(block, &y, &r, 0.0).unwrap();
+
+            let mut h = SMatrix::<f64, 3, 15>::zeros();
+            h.fixed_view_mut::<3, 3>(0, block).copy_from(&Matrix3::identity());
+            let rm = Matrix3::from_diagonal(&r);
+            let s_inv = (h * p * h.transpose() + rm).try_inverse().unwrap();
+            let k = p * h.transpose() * s_inv;
+            let ikh = Cov::identity() - k * h;
+            let want_p = ikh * p * ikh.transpose() + k * rm * k.transpose();
+            let want_dx = k * y;
+            let want_lambda = h.transpose() * (s_inv * y) + ikh.transpose() * lambda;
+            let got_lambda = Ekf::update_transpose(&u.k, &u.s_inv_y, block, &lambda);
+
+            let close = |a: f64, b: f64| a <= 1e-9 * b.max(1e-300);
+            prop_assert!(close((ekf.p - want_p).norm(), want_p.norm()), "P off by {}", (ekf.p - want_p).norm());
+            prop_assert!(close((u.dx - want_dx).norm(), want_dx.norm().max(1e-6)), "dx off by {}", (u.dx - want_dx).norm());
+            prop_assert!(close((got_lambda - want_lambda).norm(), want_lambda.norm()), "λ off by {}", (got_lambda - want_lambda).norm());
+            prop_assert!((ekf.p - ekf.p.transpose()).norm() == 0.0);
+        }
+
         /// P stays symmetric positive semi-definite over random predictions and updates.
         #[test]
         fn covariance_stays_symmetric_psd(

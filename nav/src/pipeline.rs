@@ -628,7 +628,8 @@ impl Runner {
                     .try_inverse()
                     .map_or(f64::INFINITY, |si| (y.transpose() * si * y)[0]);
                 if d2 <= z.gate * z.gate {
-                    let u = self.ekf.zaru(&y, &r, s.t)?;
+                    // `take` gives an isotropic R: its diagonal is all of it.
+                    let u = self.ekf.zaru(&y, &r.diagonal(), s.t)?;
                     self.correct(&u.dx);
                     updates[1] = Some((u.k, u.s_inv_y, u.block));
                 }

@@ -27,7 +27,8 @@ use nalgebra::{SMatrix, UnitQuaternion, Vector3};
 /// Most samples held for one segment (10 s at 200 Hz); a longer segment is smoothed in parts.
 pub const MAX_SEGMENT: usize = 2048;
 
-/// One update as the backward pass needs it: gain, `S⁻¹ y` and the block `H` measures.
+/// One update as the backward pass needs it: the gains and weighted innovations of its three
+/// scalar updates, and the block `H` measures (see [`crate::ekf::Update`]).
 pub(crate) type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 
 /// What the forward filter knew at one sample, for the backward pass.
@@ -72,9 +73,7 @@ impl Smoother {
             // Updates at one sample are steps with no time between them: undone last first.
             for (k, s_inv_y, block) in r.updates.iter().rev().flatten() {
                 // Hᵀ S⁻¹ y + (I − K H)ᵀ λ, H the identity on the three states from `block`.
-                let ktl = k.transpose() * lt;
-                let mut lv = lt.fixed_rows_mut::<3>(*block);
-                lv += s_inv_y - ktl;
+                lt = Ekf::update_transpose(k, s_inv_y, *block, &lt);
             }
             let dx = r.p_prior * lt;
             r.est.p = r.p + dx.fixed_rows::<3>(P);
