@@ -203,8 +203,23 @@ pub(crate) fn parse_number(column: &str, text: &str) -> Result<f64, IngestErrorK
 }
 
 /// Parse a data row into `[t, ax, ay, az, gx, gy, gz]` in the file's own units.
+///
+/// One pass over the fields (splitting a line costs about as much as parsing its numbers):
+/// the first bad field's error is held until the count is known, because a wrong field count
+/// is the error to report before any field's.
 pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], IngestErrorKind> {
-    let found = Fields::new(layout.split, line).count();
+    let mut values = [0.0; 7];
+    let mut found = 0;
+    let mut first_error = None;
+    for (i, field) in Fields::new(layout.split, line).enumerate() {
+        found = i + 1;
+        if first_error.is_none()
+            && i < layout.columns
+            && let Err(e) = parse_field(layout, i, field, &mut values)
+        {
+            first_error = Some(e);
+        }
+    }
     if found < layout.columns {
         // Name the first of the seven values that is missing, if one is.
         let missing = (found..layout.columns).find_map(|i| layout.slots[i]);
@@ -226,30 +241,41 @@ pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], Ing
             expected: layout.columns,
         });
     }
-    let mut values = [0.0; 7];
-    for (i, field) in Fields::new(layout.split, line).enumerate() {
-        if let Some((tag_field, tag)) = layout.tag
-            && tag_field == i
-            && !field.eq_ignore_ascii_case(tag)
-        {
-            return Err(IngestErrorKind::UnexpectedRecord {
-                text: excerpt(field, 20),
-                expected: tag,
-            });
-        }
-        if let Some(value) = layout.slots[i] {
-            values[value] = parse_number(&layout.names[value], field)?;
-        }
-        if let Some(&Some(value)) = layout.flags.get(i)
-            && field != "1"
-        {
-            return Err(IngestErrorKind::FlaggedInvalid {
-                column: layout.names[value].clone(),
-                text: excerpt(field, 20),
-            });
-        }
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(values),
     }
-    Ok(values)
+}
+
+/// Check field `i` of a row (its record tag, its validity flag) and parse it into `values` if
+/// it holds one of the seven.
+fn parse_field(
+    layout: &TextLayout,
+    i: usize,
+    field: &str,
+    values: &mut [f64; 7],
+) -> Result<(), IngestErrorKind> {
+    if let Some((tag_field, tag)) = layout.tag
+        && tag_field == i
+        && !field.eq_ignore_ascii_case(tag)
+    {
+        return Err(IngestErrorKind::UnexpectedRecord {
+            text: excerpt(field, 20),
+            expected: tag,
+        });
+    }
+    if let Some(value) = layout.slots[i] {
+        values[value] = parse_number(&layout.names[value], field)?;
+    }
+    if let Some(&Some(value)) = layout.flags.get(i)
+        && field != "1"
+    {
+        return Err(IngestErrorKind::FlaggedInvalid {
+            column: layout.names[value].clone(),
+            text: excerpt(field, 20),
+        });
+    }
+    Ok(())
 }
 
 /// Rows of a text file whose header has been read.
