@@ -649,7 +649,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -858,7 +858,7 @@ components:
         "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
         # As the query parameters of the same names (the patterns are stricter than the server).

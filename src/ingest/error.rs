@@ -104,6 +104,8 @@ pub const ACCEPTED_LAYOUTS: &str = "canonical CSV with header `t,ax,ay,az,gx,gy,
      or `…:estCompensatedAccelX,…,:estAngularRateZ` (optionally after a `DATA_START` preamble); \
      PX4 sensor_combined CSV (ulog2csv) with `timestamp,gyro_rad[0],…,accelerometer_m_s2[2]` (µs, m/s², rad/s); \
      Movella DOT CSV export with its `sep=,`/`DeviceTag:` preamble and `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_Z` (µs, m/s², °/s); \
+     Xsens MT Manager text export with its `//` preamble and `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_Z` (10 kHz ticks, m/s², rad/s); \
+     Shimmer Consensys CSV export with `\"sep=;\"`, `…_Timestamp_Unix_CAL;…_Accel_LN_X_CAL;…;…_Gyro_Z_CAL;` and a units row; \
      OpenShoe/MicroStrain text log with a `Header:` line; \
      MicroStrain 3DM-GX3-25 binary stream of 0xC2/0xCB records";
 

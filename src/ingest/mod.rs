@@ -45,6 +45,8 @@
 //! | `sensorconnect` | `Time,NODE:scaledAccelX,…` or `…:estCompensatedAccelX,…`, optional `DATA_START` preamble | s, g or m/s², rad/s |
 //! | `px4`         | `timestamp,gyro_rad[0],…,accelerometer_m_s2[0],…` (ulog2csv `sensor_combined`) | µs, m/s², rad/s |
 //! | `movella`     | `sep=,`/`DeviceTag:` preamble, `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X,…` | µs (u32, unwrapped), m/s², °/s |
+//! | `xsens`       | `//` preamble and/or `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X,…` (tab, comma, semicolon or spaces) | 10 kHz ticks (u32, unwrapped) or counter ÷ stated rate, m/s², rad/s (°/s if the preamble says) |
+//! | `shimmer`     | `"sep=;"`, `…_Timestamp_Unix_CAL;…_Accel_LN_X_CAL;…_Gyro_X_CAL;`, units row | from the units row (ms, m/(s²), °/s) |
 //! | `columns`     | declared by [`IngestOptions::columns`] (the `csv` crate)     | declared           |
 //!
 //! `auto` peeks at the first bytes: a valid binary record means `microstrain`, anything else is
@@ -81,10 +83,12 @@ mod px4;
 mod pyshoe;
 mod reference;
 mod sensorconnect;
+mod shimmer;
 mod stream;
 mod text;
 mod validate;
 mod xio;
+mod xsens;
 
 use std::io::BufRead;
 
@@ -381,7 +385,7 @@ impl<R: BufRead> Iterator for SampleReader<R> {
                 return None;
             }
             let next = match &mut self.decoder {
-                Decoder::Text(d) => d.next_raw(),
+                Decoder::Text(d) => d.next_raw(&mut self.report),
                 Decoder::Binary(d) => d.next_raw(&mut self.report),
                 Decoder::Columns(d) => d.next_raw(&mut self.report),
             };

@@ -28,10 +28,9 @@ pub const SAMPLE_TIME_FINE_WRAP_US: f64 = 4_294_967_296.0;
 /// Preamble lines read at most before the header (the app writes about ten).
 const MAX_PREAMBLE_LINES: usize = 100;
 
-/// The first line of a Movella DOT export: `sep=,` (a spreadsheet hint) or `DeviceTag:,…`.
+/// The first line of a Movella DOT export after its optional `sep=,`: `DeviceTag:,…`.
 pub(crate) fn is_preamble(line: &str) -> bool {
-    let l = line.trim().trim_matches('"');
-    l.eq_ignore_ascii_case("sep=,") || l.starts_with("DeviceTag:")
+    line.trim().trim_matches('"').starts_with("DeviceTag:")
 }
 
 pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
@@ -54,14 +53,19 @@ pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
     Some(layout)
 }
 
-/// Read the preamble (whose first line is at `first`) up to the header: its line, its text
-/// and its layout.
+/// Read the preamble (whose first line, at `first`, was read) up to the header: its line,
+/// its text and its layout. `pending` is a line already read that comes next.
 pub(crate) fn after_preamble<R: std::io::BufRead>(
     lines: &mut LineReader<R>,
     first: Location,
+    mut pending: Option<(u64, String)>,
 ) -> Result<(u64, String, TextLayout), IngestError> {
     for _ in 0..MAX_PREAMBLE_LINES {
-        let Some((n, line)) = next_nonblank(lines)? else {
+        let next = match pending.take() {
+            Some(p) => Some(p),
+            None => next_nonblank(lines)?,
+        };
+        let Some((n, line)) = next else {
             break;
         };
         // A trailing delimiter leaves an empty last name, as it leaves an empty last field

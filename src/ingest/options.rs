@@ -25,12 +25,14 @@ pub enum Format {
     SensorConnect,
     Px4,
     Movella,
+    Xsens,
+    Shimmer,
     /// The layout declared with [`IngestOptions::columns`].
     Columns,
 }
 
 impl Format {
-    pub const ALL: [Format; 10] = [
+    pub const ALL: [Format; 12] = [
         Format::Auto,
         Format::Csv,
         Format::Xio,
@@ -40,6 +42,8 @@ impl Format {
         Format::SensorConnect,
         Format::Px4,
         Format::Movella,
+        Format::Xsens,
+        Format::Shimmer,
         Format::Columns,
     ];
 
@@ -55,6 +59,8 @@ impl Format {
             Format::SensorConnect => "sensorconnect",
             Format::Px4 => "px4",
             Format::Movella => "movella",
+            Format::Xsens => "xsens",
+            Format::Shimmer => "shimmer",
             Format::Columns => "columns",
         }
     }
@@ -71,6 +77,8 @@ impl Format {
             Format::SensorConnect => "SensorConnect CSV export",
             Format::Px4 => "PX4 sensor_combined CSV (ulog2csv)",
             Format::Movella => "Movella DOT CSV export",
+            Format::Xsens => "Xsens MT Manager text export",
+            Format::Shimmer => "Shimmer Consensys CSV export",
             Format::Columns => "delimited text file with declared columns",
         }
     }
@@ -319,7 +327,7 @@ mod tests {
         }
         assert_eq!(
             "xls".parse::<Format>().unwrap_err().to_string(),
-            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, columns)"
+            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns)"
         );
         assert_eq!("G".parse::<AccelUnit>(), Ok(AccelUnit::G));
     }

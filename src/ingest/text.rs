@@ -99,7 +99,32 @@ impl<R: BufRead> LineReader<R> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Split {
     Comma,
+    /// Another one-character delimiter (tab, semicolon), fields trimmed as for commas.
+    Char(char),
     Whitespace,
+}
+
+impl Split {
+    /// The delimiter a header line uses: a tab, else a semicolon, else a comma, else runs of
+    /// spaces (Xsens MT Manager offers all four).
+    pub fn of_header(line: &str) -> Split {
+        if line.contains('\t') {
+            Split::Char('\t')
+        } else if line.contains(';') {
+            Split::Char(';')
+        } else if line.contains(',') {
+            Split::Comma
+        } else {
+            Split::Whitespace
+        }
+    }
+
+    /// The header's names, split as the rows are (surrounding quotes dropped).
+    pub fn names(self, line: &str) -> Vec<&str> {
+        Fields::new(self, line)
+            .map(|n| n.trim_matches('"'))
+            .collect()
+    }
 }
 
 /// Which field of a row holds which value, as the header says.
@@ -117,8 +142,17 @@ pub(crate) struct TextLayout {
     pub gyro_unit: GyroUnit,
     /// The time column's unit (seconds but for PX4's µs and Movella's µs).
     pub time_unit: TimeUnit,
-    /// A counter time that wraps: the span (in the time column's unit) it wraps after.
+    /// A counter time that wraps: the span (in the time column's raw counts) it wraps after.
     pub time_wraps: Option<f64>,
+    /// Factor from the time column's raw counts to [`TextLayout::time_unit`] (1 but for
+    /// counters: Xsens's 10 kHz `SampleTimeFine`, a packet counter at a stated rate).
+    pub time_scale: f64,
+    /// Rows whose used values are empty or `NaN` are skipped with a warning rather than
+    /// refused (Xsens exports leave them so for packets without that data).
+    pub skip_missing: bool,
+    /// A second time source, used when the first data row's time field is empty or `NaN`
+    /// (Xsens `SampleTimeFine` left empty): its field, scale and wrap span.
+    pub fallback_time: Option<FallbackTime>,
     /// A field that must hold a fixed tag (OpenShoe's record type `0xcb`).
     pub tag: Option<(usize, &'static str)>,
     /// Empty, or for each field the value whose validity flag it holds (SensorConnect's
@@ -150,10 +184,24 @@ impl TextLayout {
             gyro_unit: units.1,
             time_unit: TimeUnit::S,
             time_wraps: None,
+            time_scale: 1.0,
+            skip_missing: false,
+            fallback_time: None,
             tag: None,
             flags: Vec::new(),
         }
     }
+}
+
+/// The time source a layout falls back to (see [`TextLayout::fallback_time`]).
+#[derive(Debug, Clone)]
+pub(crate) struct FallbackTime {
+    pub field: usize,
+    pub name: String,
+    pub scale: f64,
+    pub wraps: Option<f64>,
+    /// Why it cannot be used, if it cannot (no stated rate): the error for a row without time.
+    pub unusable: Option<String>,
 }
 
 /// Fields of a line, split as the layout says.
@@ -166,6 +214,7 @@ impl<'a> Fields<'a> {
     pub fn new(split: Split, line: &'a str) -> Self {
         match split {
             Split::Comma => Fields::Comma(line.split(',')),
+            Split::Char(c) => Fields::Comma(line.split(c)),
             Split::Whitespace => Fields::Whitespace(line.split_whitespace()),
         }
     }
@@ -280,8 +329,34 @@ impl<R: BufRead> TextDecoder<R> {
             .unwrap_or(&header)
             .to_string();
         let mut at = Location::Line(line_no);
-        let layout = if super::movella::is_preamble(&header) {
-            let (line_no, names, layout) = super::movella::after_preamble(&mut lines, at)?;
+        let layout = if let Some(split) = super::shimmer::sep_line(&header) {
+            // A spreadsheet's `sep=` hint: Shimmer Consensys names follow, or a Movella DOT
+            // preamble.
+            let next = next_nonblank(&mut lines)?;
+            let (line_no, names, layout) = match next {
+                Some(n) if super::shimmer::is_names(&n.1, split) => {
+                    super::shimmer::after_names(&mut lines, n, split)?
+                }
+                next if split == Split::Comma => {
+                    super::movella::after_preamble(&mut lines, at, next)?
+                }
+                _ => {
+                    let m = format!(
+                        "{header:?} opens a Shimmer Consensys export, but the next line is not \
+                         its names row (…_Timestamp_Unix_CAL, …_Accel_LN_X_CAL, …_Gyro_X_CAL)"
+                    );
+                    return Err(IngestError::new(at, IngestErrorKind::BadHeader(m)));
+                }
+            };
+            (at, header) = (Location::Line(line_no), names);
+            layout
+        } else if super::movella::is_preamble(&header) {
+            let (line_no, names, layout) = super::movella::after_preamble(&mut lines, at, None)?;
+            (at, header) = (Location::Line(line_no), names);
+            layout
+        } else if super::xsens::is_preamble(&header) || super::xsens::is_header(&header) {
+            let (line_no, names, layout) =
+                super::xsens::after_preamble(&mut lines, (line_no, header.clone()))?;
             (at, header) = (Location::Line(line_no), names);
             layout
         } else if super::openshoe::is_preamble(&header) {
@@ -359,8 +434,24 @@ impl<R: BufRead> TextDecoder<R> {
         t + self.wrap.1
     }
 
+    /// Switch `layout` to its fallback time source; why that source cannot be used, if it
+    /// cannot.
+    fn fall_back(layout: &mut TextLayout) -> Option<String> {
+        let fb = layout.fallback_time.take()?;
+        for slot in layout.slots.iter_mut() {
+            if *slot == Some(0) {
+                *slot = None;
+            }
+        }
+        layout.slots[fb.field] = Some(0);
+        layout.names[0] = fb.name;
+        layout.time_scale = fb.scale;
+        layout.time_wraps = fb.wraps;
+        fb.unusable
+    }
+
     /// The next data row, in the file's own units.
-    pub fn next_raw(&mut self) -> Option<Result<Raw, IngestError>> {
+    pub fn next_raw(&mut self, report: &mut super::Report) -> Option<Result<Raw, IngestError>> {
         loop {
             let (line_no, line) = match self.lines.next_line()? {
                 Ok(next) => next,
@@ -370,13 +461,49 @@ impl<R: BufRead> TextDecoder<R> {
                 continue; // blank lines (trailing ones, mostly) carry nothing
             }
             let location = Location::Line(line_no);
-            return Some(match parse_row(&self.layout, line) {
+            let mut parsed = parse_row(&self.layout, line);
+            // The first row decides the time source: an empty or NaN time there means the
+            // export did not fill it, and the fallback (a counter at the stated rate) is read.
+            if self.layout.fallback_time.is_some() {
+                let time_missing = match &parsed {
+                    Err(
+                        IngestErrorKind::EmptyField { column }
+                        | IngestErrorKind::NotFinite { column, .. },
+                    ) => *column == self.layout.names[0],
+                    _ => false,
+                };
+                if time_missing {
+                    // A row with no other values either is a packet without data (skipped
+                    // below), not a sign that the export has no time.
+                    let mut other = self.layout.clone();
+                    let unusable = Self::fall_back(&mut other);
+                    let reparsed = parse_row(&other, line);
+                    if reparsed.is_ok() {
+                        if let Some(m) = unusable {
+                            let kind = IngestErrorKind::BadHeader(m);
+                            return Some(Err(IngestError::new(location, kind)));
+                        }
+                        self.layout = other;
+                        parsed = reparsed;
+                    }
+                } else {
+                    self.layout.fallback_time = None;
+                }
+            }
+            return Some(match parsed {
                 Ok(v) => Ok(Raw {
                     location,
-                    t: self.unwrap_time(v[0]),
+                    t: self.unwrap_time(v[0]) * self.layout.time_scale,
                     accel: [v[1], v[2], v[3]],
                     gyro: [v[4], v[5], v[6]],
                 }),
+                Err(
+                    IngestErrorKind::EmptyField { column }
+                    | IngestErrorKind::NotFinite { column, .. },
+                ) if self.layout.skip_missing => {
+                    report.warn(location, format!("row skipped: {column} is empty or NaN"));
+                    continue;
+                }
                 Err(kind) => Err(IngestError::new(location, kind)),
             });
         }

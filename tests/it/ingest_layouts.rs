@@ -10,6 +10,9 @@ use proptest::prelude::*;
 /// rounded to within half an ulp, with the shortest decimal text in between).
 const UNIT_ROUND_TRIP: f64 = 1e-14;
 
+/// Half a tick of Xsens's 10 kHz `SampleTimeFine`: the time the layout keeps.
+const XSENS_HALF_TICK_S: f64 = 0.5e-4;
+
 /// Samples on a whole-microsecond grid (every layout's time base holds them exactly), starting
 /// still and then moving, at a plausible rate.
 fn walk() -> impl Strategy<Value = Vec<ImuSample>> {
@@ -72,6 +75,20 @@ fn layouts(s: &[ImuSample]) -> Vec<(&'static str, String, IngestOptions)> {
         "sep=,\nDeviceTag:,DOT 1\nOutputRate:,120Hz\n\
          PacketCounter,SampleTimeFine,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z,\n",
     );
+    // MT Manager, tab-separated, with NaN in a column it does not fill (UTC time) and in
+    // the packets before the first sample.
+    let mut xsens = String::from(
+        "// General information:\n//  MT Manager version: 2022.2.0\n// Device settings:\n\
+         //  Filter Profile: human(46.1)\n// Update Rate: 100.0Hz\n\
+         PacketCounter\tSampleTimeFine\tUTC_Year\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\n\
+         0\t\tNaN\tNaN\tNaN\tNaN\tNaN\tNaN\tNaN\n",
+    );
+    let id = "Shimmer_8A7B";
+    let mut shimmer = format!(
+        "\"sep=;\"\n{id}_Timestamp_Unix_CAL;{id}_Accel_LN_X_CAL;{id}_Accel_LN_Y_CAL;\
+         {id}_Accel_LN_Z_CAL;{id}_Battery_CAL;{id}_Gyro_X_CAL;{id}_Gyro_Y_CAL;{id}_Gyro_Z_CAL;\n\
+         CAL;CAL;CAL;CAL;CAL;CAL;CAL;CAL;\nms;m/(s^2);m/(s^2);m/(s^2);mV;deg/s;deg/s;deg/s;\n"
+    );
     let mut declared =
         String::from("exported by a logger\nGYR_Z;ACC_X;T_MS;ACC_Y;ACC_Z;GYR_X;GYR_Y\n");
     for (i, x) in s.iter().enumerate() {
@@ -124,6 +141,27 @@ fn layouts(s: &[ImuSample]) -> Vec<(&'static str, String, IngestOptions)> {
             deg(w.y),
             deg(w.z)
         ));
+        xsens.push_str(&format!(
+            "{}\t{}\tNaN\t{}\t{}\t{}\t{}\t{}\t{}\n",
+            i + 1,
+            (us(x.t) as f64 / 100.0).round(),
+            a.x,
+            a.y,
+            a.z,
+            w.x,
+            w.y,
+            w.z
+        ));
+        shimmer.push_str(&format!(
+            "{};{};{};{};3712.5;{};{};{};\n",
+            us(x.t) as f64 / 1e3,
+            a.x,
+            a.y,
+            a.z,
+            deg(w.x),
+            deg(w.y),
+            deg(w.z)
+        ));
         declared.push_str(&format!(
             "{};{};{};{};{};{};{}\n",
             w.z,
@@ -142,6 +180,8 @@ fn layouts(s: &[ImuSample]) -> Vec<(&'static str, String, IngestOptions)> {
     out.push(("sensorconnect", sc, auto.clone()));
     out.push(("px4", px4, auto.clone()));
     out.push(("movella", dot, auto.clone()));
+    out.push(("xsens", xsens, auto.clone()));
+    out.push(("shimmer", shimmer, auto.clone()));
     let map: ColumnMap = "t=T_MS,ax=ACC_X,ay=ACC_Y,az=ACC_Z,gx=GYR_X,gy=GYR_Y,gz=GYR_Z"
         .parse()
         .unwrap();
@@ -176,7 +216,11 @@ proptest! {
             prop_assert_eq!(got.len(), samples.len(), "{}", name);
             for (g, s) in got.iter().zip(&samples) {
                 // Times in µs or ms are exact on the µs grid, up to the scaling's rounding.
-                prop_assert!(close(g.t, s.t, 1.0), "{}: t {} vs {}", name, g.t, s.t);
+                if name == "xsens" {
+                    prop_assert!((g.t - s.t).abs() <= XSENS_HALF_TICK_S + 1e-12, "{}: t {} vs {}", name, g.t, s.t);
+                } else {
+                    prop_assert!(close(g.t, s.t, 1.0), "{}: t {} vs {}", name, g.t, s.t);
+                }
                 for k in 0..3 {
                     prop_assert!(close(g.accel[k], s.accel[k], G), "{}: accel {:?} vs {:?}", name, g.accel, s.accel);
                     prop_assert!(close(g.gyro[k], s.gyro[k], 1.0), "{}: gyro {:?} vs {:?}", name, g.gyro, s.gyro);
