@@ -33,7 +33,8 @@ fn sample(i: u64) -> (u64, [f64; 3], [f64; 3]) {
 
 fn write(dir: &std::path::Path) -> std::io::Result<()> {
     let node = "inertial-6253.76535";
-    let layouts: [(&str, String); 7] = [
+    let id = "Shimmer_8A7B";
+    let layouts: [(&str, String); 9] = [
         ("csv", "t,ax,ay,az,gx,gy,gz\n".into()),
         (
             "xio",
@@ -62,6 +63,20 @@ fn write(dir: &std::path::Path) -> std::io::Result<()> {
             "movella",
             "sep=,\nDeviceTag:,DOT 1\nPacketCounter,SampleTimeFine,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z\n"
                 .into(),
+        ),
+        (
+            "xsens",
+            "// General information:\n//  MT Manager version: 2022.2.0\n// Update Rate: 200.0Hz\n\
+             PacketCounter\tSampleTimeFine\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\n"
+                .into(),
+        ),
+        (
+            "shimmer",
+            format!(
+                "\"sep=;\"\n{id}_Timestamp_Unix_CAL;{id}_Accel_LN_X_CAL;{id}_Accel_LN_Y_CAL;\
+                 {id}_Accel_LN_Z_CAL;{id}_Gyro_X_CAL;{id}_Gyro_Y_CAL;{id}_Gyro_Z_CAL;\n\
+                 CAL;CAL;CAL;CAL;CAL;CAL;CAL;\nms;m/(s^2);m/(s^2);m/(s^2);deg/s;deg/s;deg/s;\n"
+            ),
         ),
         ("columns", "T_MS;ACC_X;ACC_Y;ACC_Z;GYR_X;GYR_Y;GYR_Z\n".into()),
     ];
@@ -98,6 +113,28 @@ fn write(dir: &std::path::Path) -> std::io::Result<()> {
                     f,
                     "{i},{t_us},{},{},{},{},{},{}",
                     a[0], a[1], a[2], d[0], d[1], d[2]
+                )?,
+                "xsens" => writeln!(
+                    f,
+                    "{i}\t{}\t{}\t{}\t{}\t{}\t{}\t{}",
+                    t_us / 100,
+                    a[0],
+                    a[1],
+                    a[2],
+                    w[0],
+                    w[1],
+                    w[2]
+                )?,
+                "shimmer" => writeln!(
+                    f,
+                    "{};{};{};{};{};{};{};",
+                    t_us as f64 / 1e3,
+                    a[0],
+                    a[1],
+                    a[2],
+                    d[0],
+                    d[1],
+                    d[2]
                 )?,
                 _ => writeln!(
                     f,

@@ -10,7 +10,7 @@ bin=target/release/examples/read_speed
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 "$bin" write "$dir"
-for layout in csv xio pyshoe sensorconnect px4 movella columns; do
+for layout in csv xio pyshoe sensorconnect px4 movella xsens shimmer columns; do
   extra=""
   [ "$layout" = columns ] && extra=columns
   best=""

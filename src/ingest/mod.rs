@@ -103,11 +103,12 @@ pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, 
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
-pub use stream::{BatchChecks, Checked};
+pub use stream::{BatchChecks, BatchRefused, Checked};
 pub use text::MAX_LINE_BYTES;
 pub use validate::{
-    GAP_PERIODS, MAX_ACCEL_G, MAX_FOOT_RATE_RAD_S, MAX_GYRO_JITTER_AT_REST_RAD_S, MAX_GYRO_RAD_S,
-    MAX_RATE_HZ, MIN_RATE_HZ, WINDOW as STARTUP_WINDOW,
+    GAP_PERIODS, MAX_ACCEL_G, MAX_FOOT_RATE_RAD_S, MAX_GYRO_AT_REST_RAD_S,
+    MAX_GYRO_JITTER_AT_REST_RAD_S, MAX_GYRO_RAD_S, MAX_RATE_HZ, MIN_RATE_HZ,
+    WINDOW as STARTUP_WINDOW,
 };
 
 /// Standard gravity, for converting g to m/s².

@@ -21,6 +21,17 @@ pub struct Checked {
     pub dropped: usize,
 }
 
+/// Why a batch was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message}")]
+pub struct BatchRefused {
+    /// The sample and what was wrong, in a live `start`'s words.
+    pub message: String,
+    /// The walk's declared units are wrong (told at rest): no later batch can be taken
+    /// either, so the walk cannot go on and must say so rather than refuse every batch.
+    pub units: bool,
+}
+
 /// One live walk's checks so far.
 #[derive(Debug, Clone)]
 pub struct BatchChecks {
@@ -54,7 +65,7 @@ impl BatchChecks {
     /// Check one batch; on an error nothing of it is taken. The error names the walk's
     /// sample (counted from 1 over every batch) and the start setting that fixes it, as a
     /// live `start` spells it.
-    pub fn batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, String> {
+    pub fn batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, BatchRefused> {
         let before = self.clone();
         let result = self.try_batch(rows);
         // Warnings have nowhere to go on a live walk: only the counts are kept, so memory
@@ -66,10 +77,21 @@ impl BatchChecks {
         result
     }
 
-    fn try_batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, String> {
+    fn try_batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, BatchRefused> {
         let said = |e: IngestError| {
             let e = e.for_caller(Caller::Live);
-            format!("{}: {}", e.location, e.kind)
+            let units = matches!(
+                e.kind,
+                IngestErrorKind::AccelLooksLikeG { .. }
+                    | IngestErrorKind::AccelLooksLikeMps2 { .. }
+                    | IngestErrorKind::GyroLooksLikeDeg { .. }
+            );
+            let message = format!("{}: {}", e.location, e.kind);
+            BatchRefused { message, units }
+        };
+        let bad = |message: String| BatchRefused {
+            message,
+            units: false,
         };
         let mut out = Vec::with_capacity(rows.len());
         let mut dropped = 0;
@@ -77,10 +99,10 @@ impl BatchChecks {
             self.seen += 1;
             let at = Location::Sample(self.seen);
             let Ok(r) = <[f64; ROW]>::try_from(r.as_slice()) else {
-                return Err(format!(
+                return Err(bad(format!(
                     "{at}: {} values; each is [t, ax, ay, az, gx, gy, gz]",
                     r.len()
-                ));
+                )));
             };
             if let Some(j) = r.iter().position(|v| !v.is_finite()) {
                 let column = super::CANONICAL_COLUMNS[j].to_string();
@@ -143,6 +165,8 @@ mod tests {
         let mut rows: Vec<Vec<f64>> = (0..5).map(|i| still(i, 0.01)).collect();
         rows[3][1] = 1e308;
         let e = c.batch(&rows).unwrap_err();
+        assert!(!e.units);
+        let e = e.message;
         assert!(
             e.starts_with("sample 4: accelerometer magnitude") && e.contains("exceeds 50 g"),
             "{e}"
@@ -157,7 +181,7 @@ mod tests {
         let mut c = BatchChecks::new(&IngestOptions::default());
         let rows: Vec<Vec<f64>> = (0..20).map(|i| still(i, 0.1)).collect();
         assert!(c.batch(&rows[..5]).is_ok());
-        let e = c.batch(&rows[5..]).unwrap_err();
+        let e = c.batch(&rows[5..]).unwrap_err().message;
         assert!(e.starts_with("sample 1: sample rate 10.0 Hz"), "{e}");
         // A 100 Hz walk timed in ms, declared as such, passes.
         let opts = IngestOptions {
@@ -180,13 +204,57 @@ mod tests {
             .map(|i| vec![i as f64 * 0.01, 0.0, 0.01, 1.0, 0.0, 0.0, 0.0])
             .collect();
         let e = c.batch(&rows).unwrap_err();
+        assert!(e.units, "wrong units end the walk");
         assert!(
-            e.ends_with("looks like g; pass \"accel_unit\":\"g\""),
+            e.message
+                .ends_with("looks like g; pass \"accel_unit\":\"g\""),
             "{e}"
         );
         let e = c
             .batch(&[vec![0.0, f64::NAN, 0.0, 9.8, 0.0, 0.0, 0.0]])
             .unwrap_err();
-        assert_eq!(e, "sample 1: ax: NaN is not a finite number");
+        assert_eq!(e.message, "sample 1: ax: NaN is not a finite number");
+        assert!(!e.units);
+    }
+
+    /// A low-noise gyro in °/s, still, with a bias of a few °/s: its jitter passes the noise
+    /// check, and read as rad/s its rate never falls to what the aligner starts on, so the
+    /// walk could only ever fail as "no initial standstill". It is told at rest instead.
+    #[test]
+    fn a_low_noise_gyro_in_degrees_is_told_at_rest() {
+        let mut c = BatchChecks::new(&IngestOptions::default());
+        let rows: Vec<Vec<f64>> = (0..60)
+            .map(|i| {
+                let n = 0.02 * ((i * 7919) % 13) as f64 / 13.0;
+                vec![i as f64 * 0.01, 0.0, 0.1, 9.8, 0.4 + n, -0.3, 0.25 - n]
+            })
+            .collect();
+        let e = c.batch(&rows).unwrap_err();
+        assert!(e.units);
+        assert!(
+            e.message.contains("never drops below 0.5")
+                && e.message.ends_with("pass \"gyro_unit\":\"deg\""),
+            "{e}"
+        );
+        // The same numbers declared in °/s are a still gyro.
+        let opts = IngestOptions {
+            gyro_unit: Some(GyroUnit::Deg),
+            ..Default::default()
+        };
+        assert!(BatchChecks::new(&opts).batch(&rows).is_ok());
+        // In rad/s a still gyro that reads under the bound passes.
+        let small: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|r| {
+                let mut r = r.clone();
+                r[4..].iter_mut().for_each(|w| *w *= 0.2);
+                r
+            })
+            .collect();
+        assert!(
+            BatchChecks::new(&IngestOptions::default())
+                .batch(&small)
+                .is_ok()
+        );
     }
 }

@@ -42,6 +42,14 @@ pub const MAX_GYRO_JITTER_AT_REST_RAD_S: f64 = 0.1;
 /// A walking or running foot turns at up to about 15 rad/s (14.1 in the fastest run of the
 /// development set); rates peaking above this in a walk read as rad/s are °/s.
 pub const MAX_FOOT_RATE_RAD_S: f64 = 20.0;
+/// A still gyro reads under this [rad/s] (11 °/s: MEMS biases are a few °/s, a rotating
+/// platform turns at up to 0.1 rad/s); it is also the rate above which the aligner will not
+/// begin a standstill (`nav::align`'s start rate). A still start whose rate stays above it,
+/// while the same numbers in °/s would be under it, is a gyro in °/s read as rad/s: a
+/// low-noise one, whose jitter passes [`MAX_GYRO_JITTER_AT_REST_RAD_S`], would otherwise
+/// only ever be told as "no initial standstill" (and a live walk has no samples ahead to
+/// judge by).
+pub const MAX_GYRO_AT_REST_RAD_S: f64 = 0.2;
 
 /// The shared checks, and the queue of samples that passed them.
 #[derive(Debug, Clone)]
@@ -294,6 +302,21 @@ impl Validator {
                 let evidence = format!(
                     "at rest the rate jumps by {jitter:.2} rad/s (RMS) from one sample to the \
                      next, more than any gyro's noise ({MAX_GYRO_JITTER_AT_REST_RAD_S} rad/s)"
+                );
+                let caller = Caller::Cli;
+                let kind = IngestErrorKind::GyroLooksLikeDeg { evidence, caller };
+                return Err(IngestError::new(at, kind));
+            }
+            // The smallest rate of the window: a still gyro's every sample is under the bound.
+            let least = self
+                .window
+                .iter()
+                .map(|(_, s)| s.gyro.norm())
+                .fold(f64::INFINITY, f64::min);
+            if least > MAX_GYRO_AT_REST_RAD_S && least.to_radians() < MAX_GYRO_AT_REST_RAD_S {
+                let evidence = format!(
+                    "at rest the rate never drops below {least:.2} rad/s, more than a still \
+                     gyro reads ({MAX_GYRO_AT_REST_RAD_S} rad/s)"
                 );
                 let caller = Caller::Cli;
                 let kind = IngestErrorKind::GyroLooksLikeDeg { evidence, caller };

@@ -86,6 +86,8 @@ enum Feed {
     Rows(Vec<[f64; ROW]>),
     /// Answered once every batch before it has run.
     Flush(oneshot::Sender<()>),
+    /// The checks found the walk's declared units wrong: fail the session with this reason.
+    Fail(String),
 }
 
 /// One message to a walk's device and watchers, as JSON text.
@@ -352,7 +354,17 @@ impl Live {
             )));
         }
         let before = self.checks.clone();
-        let checked = self.check(rows).map_err(Refused::Bad)?;
+        let checked = match self.check(rows) {
+            Ok(c) => c,
+            // Wrong units refuse every batch after this one too: the walk has failed, and its
+            // device and watchers hear why (a batch refused again and again stalled it).
+            Err(e) if e.units => {
+                let reason = e.message;
+                let _ = self.feed.send(Feed::Fail(reason.clone())).await;
+                return Err(Refused::Fatal(reason));
+            }
+            Err(e) => return Err(Refused::Bad(e.message)),
+        };
         let (rows, dropped) = (checked.rows, checked.dropped);
         if let Err(e) = writer.append(&self.id, seq, encode(&rows)).await {
             // Not taken: the checks forget it, so that its resend is judged as new.
@@ -386,15 +398,22 @@ impl Live {
 
     /// The batch through ingest's checks (the ones an upload passes): what fails here never
     /// reaches the filter, and is not acknowledged.
-    fn check(&mut self, rows: &[Vec<f64>]) -> Result<crate::ingest::Checked, String> {
+    fn check(
+        &mut self,
+        rows: &[Vec<f64>],
+    ) -> Result<crate::ingest::Checked, crate::ingest::BatchRefused> {
+        let bad = |message: String| crate::ingest::BatchRefused {
+            message,
+            units: false,
+        };
         if rows.is_empty() {
-            return Err("the batch has no samples".into());
+            return Err(bad("the batch has no samples".into()));
         }
         if rows.len() > MAX_BATCH {
-            return Err(format!(
+            return Err(bad(format!(
                 "the batch has {} samples; at most {MAX_BATCH} are taken at once",
                 rows.len()
-            ));
+            )));
         }
         self.checks.batch(rows)
     }
@@ -428,7 +447,12 @@ async fn run(
                 let _ = done.send(());
                 continue;
             }
-            Feed::Rows(_) if gone => continue,
+            Feed::Rows(_) | Feed::Fail(_) if gone => continue,
+            Feed::Fail(reason) => {
+                gone = true;
+                fail(&ctx, &track, &id, reason).await;
+                continue;
+            }
             Feed::Rows(rows) => rows,
         };
         let outcome = if engine.pipeline.alignment().is_some() && rows.len() <= INLINE_ROWS {

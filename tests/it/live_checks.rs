@@ -159,3 +159,41 @@ async fn a_10_hz_walk_is_refused_at_its_first_batches_and_fields_are_named() {
     );
     server.stop().await;
 }
+
+/// A low-noise gyro in °/s declared as rad/s, still: told at the first standstill in a live
+/// `start`'s words, and the walk fails (it stalled before: every later batch was refused).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gyro_in_degrees_at_rest_fails_the_walk_naming_the_start_field() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let mut dev = device(&server, &key, json!({})).await;
+    assert_eq!(next(&mut dev).await["type"], "started");
+    // Still, a bias of half a degree per second on x and a tenth of one of noise.
+    let rows: Vec<[f64; 7]> = (0..80)
+        .map(|i| {
+            let n = 0.1 * ((i * 7919) % 13) as f64 / 13.0;
+            [i as f64 / 100.0, 0.0, 0.1, 9.8, 0.5 + n, -0.3, 0.2 - n]
+        })
+        .collect();
+    send(
+        &mut dev,
+        json!({"type": "samples", "seq": 1, "samples": rows}),
+    )
+    .await;
+    let e = next(&mut dev).await;
+    assert_eq!(e["type"], "error", "{e}");
+    let d = e["detail"].as_str().unwrap();
+    assert!(
+        d.starts_with("the walk cannot go on: sample ")
+            && d.ends_with("pass \"gyro_unit\":\"deg\""),
+        "{d}"
+    );
+    let closed = tokio::time::timeout(WAIT, dev.next())
+        .await
+        .expect("in time");
+    assert!(
+        matches!(&closed, Some(Ok(Message::Close(Some(f)))) if u16::from(f.code) == 4001),
+        "{closed:?}"
+    );
+    server.stop().await;
+}
