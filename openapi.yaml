@@ -79,8 +79,17 @@ paths:
         The header of the walk and the whole reference are checked at once (422); a bad line
         further into the walk fails the session, and its `error` names the line. The upload
         is stored before the answer. With an `Idempotency-Key`, a retry of the same upload
-        answers with the session the first one made.
+        answers with the session the first one made. The body streams into storage as it
+        arrives (in chunks of 1 MiB), so its size costs the server no memory; with
+        `Content-Encoding: gzip` it is decoded as it arrives and stored decoded, and the
+        decoded size is what `--max-upload-mib` limits (413 past it, naming the limit).
       parameters:
+        - name: Content-Encoding
+          in: header
+          description: |
+            `gzip` (decoded as it arrives; a body that is not gzip, or is cut short, is 400)
+            or `identity`. Any other coding is refused, 415, before the body is read.
+          schema: { enum: [gzip, identity] }
         - name: Idempotency-Key
           in: header
           description: |
@@ -232,6 +241,13 @@ paths:
         "413": { $ref: "#/components/responses/Problem" }
         "415": { $ref: "#/components/responses/Problem" }
         "422": { $ref: "#/components/responses/Problem" }
+        "507":
+          description: |
+            The server's storage is full (its disk, or the cap `serve --max-db-mib` sets):
+            nothing of the upload is stored; the detail says storage is full. Try again later.
+          content:
+            application/problem+json:
+              schema: { $ref: "#/components/schemas/Problem" }
         "405": { $ref: "#/components/responses/MethodNotAllowed" }
     get:
       operationId: listSessions
@@ -317,6 +333,10 @@ paths:
     get:
       operationId: getRaw
       summary: The upload, byte for byte.
+      description: |
+        Streamed a chunk (1 MiB) at a time with its `Content-Length`, each chunk read from
+        the database on its own, so many large reads at once neither hold the file in memory
+        nor keep small requests waiting. (A gzip upload is given back decoded, as stored.)
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
@@ -536,7 +556,10 @@ paths:
         (the session is failed); 4003 another connection resumed the walk; 4008 fell more
         than 1,024 messages behind the walk; 4010 nothing heard for 45 s (the server pings
         every 15 s); 4029 fifty bad messages in a row; 4401 the key was revoked
-        (within a second of `pednav keys revoke`).
+        (within a second of `pednav keys revoke`); 4507 the server could not store what the
+        device sent (its storage is full, or another storage fault): a `LiveError` says so
+        first, it is not counted as a bad message, and the walk waits for a `resume` as
+        after a dropped connection.
       parameters:
         - { $ref: "#/components/parameters/subprotocol" }
       responses:

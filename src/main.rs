@@ -432,6 +432,7 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
     let config = pednav::Config {
         workers: args.workers,
         body_limit: (args.max_upload_mib as usize) << 20,
+        max_db_bytes: args.max_db_mib.map(|m| m << 20),
         lease: std::time::Duration::from_secs(args.job_lease_s),
         live_abandon: std::time::Duration::from_secs(args.live_abandon_s),
         web: pednav::web::WebConfig {
@@ -448,7 +449,7 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
     };
     runtime()?.block_on(async {
         // The database first: "listening" is said only by a server that can answer.
-        let store = pednav::store::Store::open(&args.db)
+        let store = pednav::store::Store::open_capped(&args.db, args.max_db_mib.map(|m| m << 20))
             .await
             .with_context(|| format!("{}", args.db.display()))?;
         let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {

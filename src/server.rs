@@ -34,6 +34,9 @@ pub struct Config {
     pub web: crate::web::WebConfig,
     /// Timeouts and caps on what clients may hold.
     pub limits: crate::limits::Limits,
+    /// Largest the database may grow to [bytes] (`serve --max-db-mib`); `None`: the disk's
+    /// room.
+    pub max_db_bytes: Option<u64>,
 }
 
 impl Config {
@@ -49,6 +52,7 @@ impl Config {
             live_abandon: crate::live::ABANDON,
             web: crate::web::WebConfig::default(),
             limits: crate::limits::Limits::default(),
+            max_db_bytes: None,
         }
     }
 }
@@ -72,7 +76,7 @@ pub async fn serve(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let store = Store::open(&config.db)
+    let store = Store::open_capped(&config.db, config.max_db_bytes)
         .await
         .map_err(|source| ServeError::Store {
             path: config.db.clone(),
@@ -89,6 +93,12 @@ pub async fn serve_store(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
+    // Uploads cut off when the last run ended (before their sessions were stored).
+    match store.sweep_blobs().await {
+        Ok(0) => {}
+        Ok(n) => tracing::info!("deleted {n} partial uploads left by the last run"),
+        Err(e) => tracing::warn!("deleting partial uploads: {e}"),
+    }
     let telemetry = Arc::new(Telemetry::new());
     let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone());
     let writer = crate::live::writer::Writer::start(&store, telemetry.clone())

@@ -66,6 +66,17 @@ impl ApiError {
         )
     }
 
+    /// The server's storage is full (507, RFC 4918 §11.5): not the request's fault, and
+    /// nothing of it was kept. The cause is logged; the detail says what the caller can do.
+    pub fn storage_full(cause: impl std::fmt::Display) -> Self {
+        tracing::error!("storage is full: {cause}");
+        Self::new(
+            StatusCode::INSUFFICIENT_STORAGE,
+            "the server's storage is full: nothing of this request was stored; try again once \
+             its operator has made room",
+        )
+    }
+
     /// A session that is not there or not the caller's: the same answer for both.
     pub fn no_session(id: &str) -> Self {
         Self::not_found(format!("no session {id:?} for this API key"))
@@ -77,6 +88,7 @@ impl From<StoreError> for ApiError {
         match e {
             StoreError::NotFound => Self::not_found("not found"),
             StoreError::Conflict(m) => Self::new(StatusCode::CONFLICT, m),
+            StoreError::Full(cause) => Self::storage_full(cause),
             e @ StoreError::Other(_) => Self::internal(e),
         }
     }

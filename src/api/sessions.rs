@@ -6,12 +6,12 @@ use super::dto::{Session, SessionList};
 use super::error::{ApiError, ApiResult};
 use super::upload::{self, Upload};
 use crate::store::{
-    Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status, StoreError,
-    parse_rfc3339,
+    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status,
+    StoreError, UploadBody, parse_rfc3339,
 };
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
-use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 
@@ -61,32 +61,47 @@ pub async fn create(
     query: Result<Query<Params>, QueryRejection>,
     req: Request,
 ) -> ApiResult<Response> {
-    // The body is read first, whatever else is wrong: an answer sent while the client is
-    // still sending breaks its connection, and it would never see why. Only a declared
-    // length over the limit is refused before (a client sending `Expect: 100-continue`
-    // hears it without sending the file).
+    // The headers and the query are checked before the body is stored; when they are
+    // refused, the body is still read (and dropped) first, whatever else is wrong: an answer
+    // sent while the client is still sending breaks its connection, and it would never see
+    // why. Only a declared length over the limit and an encoding not taken are refused
+    // before (a client sending `Expect: 100-continue` hears it without sending the file).
     let (parts, body) = req.into_parts();
-    let body = upload::read_body(&parts.headers, body, state.body_limit).await?;
-    let Query(pairs) = query.map_err(query_error)?;
-    let idempotency_key = upload::idempotency_key(&parts.headers)?;
-    let query = upload::query_params(pairs)?;
-    let upload = if upload::is_multipart(&parts.headers)? {
-        if query.contains_key("fit_heading") {
-            // Refused by name, as for a raw upload.
-            upload::parse_settings(&query, upload::Source::Query)?;
+    upload::check_declared_length(&parts.headers, state.body_limit)?;
+    let encoding = upload::content_encoding(&parts.headers)?;
+    let reader = upload::BodyReader::new(body, encoding, state.body_limit);
+    let checked = (|| -> ApiResult<_> {
+        let Query(pairs) = query.map_err(query_error)?;
+        let idempotency_key = upload::idempotency_key(&parts.headers)?;
+        let query = upload::query_params(pairs)?;
+        let settings = if upload::is_multipart(&parts.headers)? {
+            if query.contains_key("fit_heading") {
+                // Refused by name, as for a raw upload.
+                upload::parse_settings(&query, upload::Source::Query)?;
+            }
+            None
+        } else {
+            Some(upload::parse_settings(&query, upload::Source::Query)?)
+        };
+        Ok((idempotency_key, query, settings))
+    })();
+    let (idempotency_key, query, settings) = match checked {
+        Ok(v) => v,
+        Err(e) => {
+            reader.drain().await?;
+            return Err(e);
         }
-        let req = Request::from_parts(parts, axum::body::Body::from(body));
-        let form = Multipart::from_request(req, &state)
-            .await
-            .map_err(|e| ApiError::bad_request(format!("multipart body: {}", e.body_text())))?;
-        upload::read_multipart(form, state.body_limit, query).await?
-    } else {
-        let settings = upload::parse_settings(&query, upload::Source::Query)?;
-        Upload {
+    };
+    // The walk streams into chunks in the store as it arrives.
+    let upload = match settings {
+        None => {
+            upload::read_multipart(parts, reader, &state.store, state.body_limit, query).await?
+        }
+        Some(settings) => Upload {
             settings,
-            body,
+            body: upload::stage(&state.store, reader).await?,
             reference: None,
-        }
+        },
     };
     upload::check_files(&upload)?;
     let idempotency = idempotency_key.map(|key| Idempotency {
@@ -105,7 +120,7 @@ pub async fn create(
             height_m: s.job.walk.height_m,
             name: s.name,
             device: s.device,
-            body: upload.body,
+            body: UploadBody::Staged(Box::new(upload.body)),
             reference: upload.reference,
             idempotency: idempotency.clone(),
         })
@@ -196,24 +211,48 @@ pub async fn get(
     Ok(Json(row.try_into()?))
 }
 
-/// `GET /v1/sessions/{id}/raw`: the upload, byte for byte.
+/// `GET /v1/sessions/{id}/raw`: the upload, byte for byte. An upload in chunks streams a
+/// chunk at a time, each read on a connection taken for that statement alone: the response
+/// holds a chunk or two in memory, and a small request waits for one chunk's read at most.
 pub async fn raw(
     State(state): State<AppState>,
     Owner(owner): Owner,
     Path(id): Path<String>,
-) -> ApiResult<impl axum::response::IntoResponse> {
-    let body = state
+) -> ApiResult<Response> {
+    let raw = state
         .store
         .owned_upload(owner, &id)
         .await
-        .map_err(|e| match e {
-            crate::store::StoreError::NotFound => ApiError::no_session(&id),
-            e => e.into(),
-        })?;
-    Ok((
-        [(axum::http::header::CONTENT_TYPE, "application/octet-stream")],
-        body,
-    ))
+        .map_err(not_found(&id))?;
+    let octets = [(header::CONTENT_TYPE, "application/octet-stream")];
+    Ok(match raw {
+        Raw::Whole(body) => (octets, body).into_response(),
+        Raw::Chunks { blob, size } => {
+            let store = state.store.clone();
+            let chunks = futures_util::stream::unfold(Some(0i64), move |n| {
+                let store = store.clone();
+                async move {
+                    let n = n?;
+                    match store.blob_chunk(blob, n).await {
+                        Ok(Some(c)) => Some((Ok(axum::body::Bytes::from(c)), Some(n + 1))),
+                        Ok(None) => None,
+                        // The status is sent: cutting the body short (its length was
+                        // declared) is how the client learns of it.
+                        Err(e) => {
+                            tracing::error!("reading the upload of session {blob}: {e}");
+                            Some((Err(e), None))
+                        }
+                    }
+                }
+            });
+            (
+                octets,
+                [(header::CONTENT_LENGTH, size.to_string())],
+                axum::body::Body::from_stream(chunks),
+            )
+                .into_response()
+        }
+    })
 }
 
 /// `DELETE /v1/sessions/{id}`: the session and everything stored for it; `204`.

@@ -7,14 +7,16 @@ use super::error::{ApiError, ApiResult};
 use crate::cli::WalkSettings;
 use crate::ingest::{Caller, IngestOptions, SampleReader, read_reference};
 use crate::jobs::run::JobSettings;
-use crate::store::hex;
-use axum::body::Body;
+use crate::store::{Staged, Store, hex};
+use axum::body::{Body, Bytes};
 use axum::extract::Multipart;
 use axum::extract::multipart::MultipartError;
 use axum::http::{HeaderMap, StatusCode, header};
 use serde_json::Value;
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
+use std::io::Write;
+use std::sync::{Arc, Mutex};
 
 /// Fields of an upload beside the walk settings: where the walk starts in longitude (the
 /// settings hold latitude and height), the reference comparison, and the labels.
@@ -274,24 +276,27 @@ pub fn settings_object(from: Source, bytes: &[u8]) -> ApiResult<serde_json::Map<
     }
 }
 
-/// A whole upload, read and checked, ready to store.
+/// A whole upload, read and checked, ready to store: the walk file already in chunks.
 #[derive(Debug)]
 pub struct Upload {
     pub settings: Parsed,
-    pub body: Vec<u8>,
+    pub body: Staged,
     pub reference: Option<Vec<u8>>,
 }
 
 impl Upload {
     /// SHA-256 of everything that decides the session: the settings as given, the walk and
-    /// the reference. Two requests with one `Idempotency-Key` must agree on it.
+    /// the reference. Two requests with one `Idempotency-Key` must agree on it. The walk
+    /// enters by its length and its own SHA-256, taken as it streamed in. (Hashes stored
+    /// before uploads were streamed hashed the walk itself: a retry across that upgrade with
+    /// the same key is refused as a different upload, 422.)
     pub fn request_hash(&self) -> String {
         let mut h = Sha256::new();
         let params = serde_json::to_vec(&self.settings.params).unwrap_or_default();
-        for part in [&params[..], &self.body[..]] {
-            h.update((part.len() as u64).to_le_bytes());
-            h.update(part);
-        }
+        h.update((params.len() as u64).to_le_bytes());
+        h.update(&params);
+        h.update(self.body.size.to_le_bytes());
+        h.update(self.body.digest);
         match &self.reference {
             None => h.update([0]),
             Some(r) => {
@@ -358,6 +363,227 @@ pub fn is_multipart(headers: &HeaderMap) -> ApiResult<bool> {
     ))
 }
 
+/// The `Content-Encoding` of an upload's body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Encoding {
+    Identity,
+    Gzip,
+}
+
+/// The body's `Content-Encoding`: none or `identity`, or `gzip` (decoded as it arrives);
+/// anything else is refused, 415 (RFC 9110 §8.4.1), before a byte is read.
+pub fn content_encoding(headers: &HeaderMap) -> ApiResult<Encoding> {
+    let mut coding = Encoding::Identity;
+    for v in headers.get_all(header::CONTENT_ENCODING) {
+        for c in v.to_str().unwrap_or("?").split(',') {
+            match c.trim().to_ascii_lowercase().as_str() {
+                "" | "identity" => {}
+                "gzip" | "x-gzip" if coding == Encoding::Identity => coding = Encoding::Gzip,
+                other => {
+                    return Err(ApiError::new(
+                        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                        format!(
+                            "Content-Encoding {other:?} is not accepted: send the body as is, \
+                             or compressed once with gzip (Content-Encoding: gzip)"
+                        ),
+                    )
+                    .closing());
+                }
+            }
+        }
+    }
+    Ok(coding)
+}
+
+/// Compressed bytes handed to the gzip decoder at a time. Deflate expands at most about
+/// 1032:1, so one slice decodes to about 1 MiB at most, and a bomb is stopped at the limit
+/// with no more than that in memory.
+const GZ_SLICE: usize = 1024;
+
+/// The request body as it arrives, decoded if it is gzip, counted against the upload limit
+/// (the decoded size is what counts): a few frames in memory at a time, never the whole.
+pub struct BodyReader {
+    body: Body,
+    gz: Option<flate2::write::GzDecoder<Vec<u8>>>,
+    /// A compressed frame being fed to the decoder, and how far.
+    pending: Bytes,
+    fed: usize,
+    total: usize,
+    limit: usize,
+    gzip: bool,
+    done: bool,
+}
+
+impl BodyReader {
+    pub fn new(body: Body, encoding: Encoding, limit: usize) -> Self {
+        Self {
+            body,
+            gz: (encoding == Encoding::Gzip).then(|| flate2::write::GzDecoder::new(Vec::new())),
+            pending: Bytes::new(),
+            fed: 0,
+            total: 0,
+            limit,
+            gzip: encoding == Encoding::Gzip,
+            done: false,
+        }
+    }
+
+    /// The next bytes of the (decoded) body; `None` at its end.
+    pub async fn next(&mut self) -> ApiResult<Option<Bytes>> {
+        use http_body_util::BodyExt;
+        loop {
+            if self.done {
+                return Ok(None);
+            }
+            if let Some(gz) = &mut self.gz
+                && self.fed < self.pending.len()
+            {
+                let end = (self.fed + GZ_SLICE).min(self.pending.len());
+                let slice = &self.pending[self.fed..end];
+                self.fed = end;
+                if let Err(e) = gz.write_all(slice) {
+                    self.done = true;
+                    return Err(not_gzip(&e));
+                }
+                let out = std::mem::take(gz.get_mut());
+                if out.is_empty() {
+                    continue;
+                }
+                return self.count(out.into()).map(Some);
+            }
+            match self.body.frame().await {
+                None => {
+                    self.done = true;
+                    return match self.gz.take() {
+                        None => Ok(None),
+                        Some(mut gz) => {
+                            // A stream cut short is not a body: `try_finish` refuses one
+                            // whose trailer (CRC and length) has not come, or does not match.
+                            if let Err(e) = gz.try_finish() {
+                                return Err(not_gzip(&e));
+                            }
+                            let out = std::mem::take(gz.get_mut());
+                            if out.is_empty() {
+                                Ok(None)
+                            } else {
+                                self.count(out.into()).map(Some)
+                            }
+                        }
+                    };
+                }
+                Some(Err(e)) => {
+                    self.done = true;
+                    return Err(read_error(&e, self.limit));
+                }
+                Some(Ok(frame)) => {
+                    let Ok(data) = frame.into_data() else {
+                        continue;
+                    };
+                    if self.gz.is_some() {
+                        self.pending = data;
+                        self.fed = 0;
+                    } else if !data.is_empty() {
+                        return self.count(data).map(Some);
+                    }
+                }
+            }
+        }
+    }
+
+    fn count(&mut self, data: Bytes) -> ApiResult<Bytes> {
+        self.total += data.len();
+        if self.total > self.limit {
+            self.done = true;
+            return Err(if self.gzip {
+                too_large_decoded(self.limit)
+            } else {
+                too_large(self.limit).closing()
+            });
+        }
+        Ok(data)
+    }
+
+    /// Read to the end and drop it all: a request refused before its body was read still
+    /// has its body read, so that the client hears why (an answer sent while it is still
+    /// sending breaks its connection). An error of the body itself (too large, stalled)
+    /// comes first.
+    pub async fn drain(mut self) -> ApiResult<()> {
+        while self.next().await?.is_some() {}
+        Ok(())
+    }
+
+    /// The body as a stream for the multipart reader; its first error is kept in `fault`,
+    /// for [`multipart_error`] to answer with.
+    fn into_stream(
+        self,
+        fault: Arc<Mutex<Option<ApiError>>>,
+    ) -> impl futures_util::Stream<Item = Result<Bytes, BodyFault>> + Send {
+        futures_util::stream::unfold(self, move |mut r| {
+            let fault = fault.clone();
+            async move {
+                match r.next().await {
+                    Ok(Some(b)) => Some((Ok(b), r)),
+                    Ok(None) => None,
+                    Err(e) => {
+                        if let Ok(mut f) = fault.lock() {
+                            f.get_or_insert(e);
+                        }
+                        Some((Err(BodyFault), r))
+                    }
+                }
+            }
+        })
+    }
+}
+
+/// The body could not be read; what was wrong is in the reader's `fault`.
+#[derive(Debug, thiserror::Error)]
+#[error("the body could not be read")]
+pub struct BodyFault;
+
+fn not_gzip(e: &std::io::Error) -> ApiError {
+    ApiError::bad_request(format!(
+        "the body is labelled Content-Encoding: gzip but is not a gzip stream ({e}); send it \
+         compressed with gzip, or without the Content-Encoding header"
+    ))
+}
+
+/// 413 for a gzip body whose decoded bytes pass the limit.
+fn too_large_decoded(limit: usize) -> ApiError {
+    ApiError::new(
+        StatusCode::PAYLOAD_TOO_LARGE,
+        format!(
+            "the upload, decoded from gzip, is larger than this server's limit of {limit} bytes \
+             (serve --max-upload-mib); the decoded size is what counts"
+        ),
+    )
+    .closing()
+}
+
+/// What an error reading the body means to the client.
+fn read_error(e: &(dyn std::error::Error + 'static), limit: usize) -> ApiError {
+    let mut source: Option<&(dyn std::error::Error + 'static)> = Some(e);
+    while let Some(err) = source {
+        if err.is::<http_body_util::LengthLimitError>() {
+            return too_large(limit).closing();
+        }
+        if let Some(stalled) = err.downcast_ref::<crate::limits::BodyStalled>() {
+            return ApiError::new(StatusCode::REQUEST_TIMEOUT, stalled.to_string()).closing();
+        }
+        source = err.source();
+    }
+    ApiError::bad_request(format!("the body could not be read: {e}"))
+}
+
+/// Stream the walk file from `reader` into chunks in `store`.
+pub async fn stage(store: &Store, mut reader: BodyReader) -> ApiResult<Staged> {
+    let mut w = store.blob_writer().await?;
+    while let Some(data) = reader.next().await? {
+        w.write(&data).await?;
+    }
+    Ok(w.finish().await?)
+}
+
 pub fn too_large(limit: usize) -> ApiError {
     ApiError::new(
         StatusCode::PAYLOAD_TOO_LARGE,
@@ -368,35 +594,18 @@ pub fn too_large(limit: usize) -> ApiError {
     )
 }
 
-/// Read the body, refusing one over the limit. A declared `Content-Length` over it is
-/// refused before a byte is read, so a client that sent `Expect: 100-continue` (curl does
-/// for large files) hears 413 without sending the file.
+/// Read a small body whole (a reprocess's settings), refusing one over the limit. A declared
+/// `Content-Length` over it is refused before a byte is read, so a client that sent
+/// `Expect: 100-continue` (curl does for large files) hears 413 without sending the file.
 pub async fn read_body(headers: &HeaderMap, body: Body, limit: usize) -> ApiResult<Vec<u8>> {
     check_declared_length(headers, limit)?;
     match axum::body::to_bytes(body, limit).await {
         Ok(b) => Ok(b.to_vec()),
-        Err(e) => {
-            // `to_bytes` reports the limit as a `LengthLimitError` in the source chain.
-            let mut source: Option<&(dyn std::error::Error + 'static)> = Some(&e);
-            while let Some(err) = source {
-                if err.is::<http_body_util::LengthLimitError>() {
-                    return Err(too_large(limit).closing());
-                }
-                if let Some(stalled) = err.downcast_ref::<crate::limits::BodyStalled>() {
-                    return Err(
-                        ApiError::new(StatusCode::REQUEST_TIMEOUT, stalled.to_string()).closing(),
-                    );
-                }
-                source = err.source();
-            }
-            Err(ApiError::bad_request(format!(
-                "the body could not be read: {e}"
-            )))
-        }
+        Err(e) => Err(read_error(&e, limit)),
     }
 }
 
-fn check_declared_length(headers: &HeaderMap, limit: usize) -> ApiResult<()> {
+pub fn check_declared_length(headers: &HeaderMap, limit: usize) -> ApiResult<()> {
     let declared = headers
         .get(header::CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
@@ -407,7 +616,10 @@ fn check_declared_length(headers: &HeaderMap, limit: usize) -> ApiResult<()> {
     Ok(())
 }
 
-fn multipart_error(e: MultipartError, limit: usize) -> ApiError {
+fn multipart_error(e: MultipartError, limit: usize, fault: &Mutex<Option<ApiError>>) -> ApiError {
+    if let Some(f) = fault.lock().ok().and_then(|mut f| f.take()) {
+        return f;
+    }
     if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
         return too_large(limit);
     }
@@ -417,25 +629,52 @@ fn multipart_error(e: MultipartError, limit: usize) -> ApiError {
     ))
 }
 
-/// Read a `multipart/form-data` upload: parts `metadata` (optional JSON object of settings),
-/// `imu` (the walk file) and `reference` (optional track), each at most once, in any order.
+/// Read a `multipart/form-data` upload from `reader` (the request's headers in `parts`):
+/// parts `metadata` (optional JSON object of settings), `imu` (the walk file) and `reference`
+/// (optional track), each at most once, in any order. The `imu` part streams into chunks in
+/// `store`; the other two are read whole (the reference track is parsed whole to be checked).
 /// Settings may also come as query parameters (`query`); where both give one, the metadata's
 /// wins.
 pub async fn read_multipart(
-    mut form: Multipart,
+    parts: axum::http::request::Parts,
+    reader: BodyReader,
+    store: &Store,
     limit: usize,
     query: BTreeMap<String, String>,
 ) -> ApiResult<Upload> {
-    let (mut metadata, mut imu, mut reference) = (None, None, None);
-    while let Some(field) = form
+    use axum::extract::FromRequest;
+    let fault = Arc::new(Mutex::new(None));
+    let req = axum::extract::Request::from_parts(
+        parts,
+        Body::from_stream(reader.into_stream(fault.clone())),
+    );
+    let mut form = Multipart::from_request(req, &())
+        .await
+        .map_err(|e| ApiError::bad_request(format!("multipart body: {}", e.body_text())))?;
+    let (mut metadata, mut imu, mut reference) = (None, None::<Staged>, None);
+    while let Some(mut field) = form
         .next_field()
         .await
-        .map_err(|e| multipart_error(e, limit))?
+        .map_err(|e| multipart_error(e, limit, &fault))?
     {
         let name = field.name().unwrap_or("").to_string();
         let slot = match name.as_str() {
             "metadata" => &mut metadata,
-            "imu" => &mut imu,
+            "imu" => {
+                if imu.is_some() {
+                    return Err(ApiError::bad_request("multipart part \"imu\": given twice"));
+                }
+                let mut w = store.blob_writer().await?;
+                while let Some(chunk) = field
+                    .chunk()
+                    .await
+                    .map_err(|e| multipart_error(e, limit, &fault))?
+                {
+                    w.write(&chunk).await?;
+                }
+                imu = Some(w.finish().await?);
+                continue;
+            }
             "reference" => &mut reference,
             "" => {
                 return Err(ApiError::bad_request(
@@ -454,7 +693,10 @@ pub async fn read_multipart(
                 "multipart part {name:?}: given twice"
             )));
         }
-        let bytes = field.bytes().await.map_err(|e| multipart_error(e, limit))?;
+        let bytes = field
+            .bytes()
+            .await
+            .map_err(|e| multipart_error(e, limit, &fault))?;
         *slot = Some(bytes.to_vec());
     }
     let Some(body) = imu else {
@@ -502,13 +744,26 @@ pub fn no_reference(what: &str, how: &str) -> ApiError {
     ))
 }
 
+/// The start of a stored walk to check its layout on: what is kept of it in memory
+/// ([`crate::store::HEAD`] bytes), cut at its last line end if more follows, so the check
+/// never sees a line cut short that the file does not have.
+fn head(body: &Staged) -> &[u8] {
+    let h = &body.head[..];
+    if body.size > h.len() as u64
+        && let Some(end) = h.iter().rposition(|&b| b == b'\n')
+    {
+        return &h[..=end];
+    }
+    h
+}
+
 /// Refuse now what the job would refuse at its first line: a walk of no known layout, or a
 /// reference track that cannot be read. A bad line further into the walk fails the job,
 /// naming the line; the reference is small and read whole.
 pub fn check_files(upload: &Upload) -> ApiResult<()> {
     let mut opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
     opts.caller = Caller::Http;
-    if let Err(e) = SampleReader::new(&upload.body[..], &opts) {
+    if let Err(e) = SampleReader::new(head(&upload.body), &opts) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             format!("the walk file cannot be read: {e}"),

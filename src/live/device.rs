@@ -345,7 +345,7 @@ impl Device {
         }
         parsed.job.walk.format = crate::ingest::Format::Csv;
         let store = &self.state.store;
-        let row = store
+        let created = store
             .create_live(NewLive {
                 owner_key_id: self.owner,
                 name: parsed.name.clone(),
@@ -356,8 +356,11 @@ impl Device {
                 longitude_deg: parsed.longitude_deg,
                 height_m: parsed.job.walk.height_m,
             })
-            .await
-            .map_err(internal)?;
+            .await;
+        let row = match created {
+            Ok(row) => row,
+            Err(e) => return Ok(self.storage_fault("the start", e).await),
+        };
         let live = Live::new(&row, self.owner, &self.state.hub.ctx)?;
         live.holder.send_replace(1);
         let live = Arc::new(Mutex::new(live));
@@ -401,9 +404,28 @@ impl Device {
                 Ok(Next::Go)
             }
             Err(Refused::Bad(detail)) => Err(format!("batch {seq}: {detail}")),
-            Err(Refused::Store(e)) => Err(internal(e)),
+            Err(Refused::Store(e)) => Ok(self.storage_fault(&format!("batch {seq}"), e).await),
             Err(Refused::Fatal(reason)) => Ok(self.fatal(reason).await),
         }
+    }
+
+    /// `what` could not be stored: the server's fault, not the device's, so it is not
+    /// counted as a bad message. Say so and close with `STORAGE_FAULT`; the walk waits for a
+    /// resume as after a dropped connection (what was acknowledged is kept).
+    async fn storage_fault(&mut self, what: &str, e: StoreError) -> Next {
+        let detail = match &e {
+            StoreError::Full(_) => format!(
+                "the server's storage is full: {what} was not stored; resume the walk once \
+                 its operator has made room"
+            ),
+            _ => format!(
+                "the server failed to store {what} (a storage fault, not the device's); resume \
+                 the walk later"
+            ),
+        };
+        tracing::error!("live: storing {what}: {e}");
+        self.send(ServerMsg::Error { detail: &detail }).await;
+        Next::Close(close::STORAGE_FAULT, truncate(&detail))
     }
 
     /// The filter gave up (the runner has failed the session): say why and close.
@@ -440,7 +462,7 @@ impl Device {
                 return Ok(self.fatal(reason).await);
             }
             Err(Refused::Bad(e)) => return Err(e),
-            Err(Refused::Store(e)) => return Err(internal(e)),
+            Err(Refused::Store(e)) => return Ok(self.storage_fault("the end", e).await),
         }
         // Every position is on the track now: pass on what this connection has not yet, so
         // that `ended` comes after the last of them.

@@ -29,6 +29,9 @@ pub mod close {
     pub const IDLE: u16 = 4010;
     /// Too many bad messages in a row.
     pub const TOO_MANY_ERRORS: u16 = 4029;
+    /// The server could not store what the device sent (its disk is full, or another
+    /// storage fault): not the device's fault. The walk waits for a resume.
+    pub const STORAGE_FAULT: u16 = 4507;
     /// The connection's API key was revoked (`pednav keys revoke`).
     pub const REVOKED: u16 = 4401;
 }

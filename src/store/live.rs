@@ -236,11 +236,8 @@ impl BatchSink {
             Ok(_) => batches.iter().map(|_| Ok(())).collect(),
             Err(e) if is_constraint(&e) => self.one_by_one(batches).await,
             Err(e) => {
-                let msg = e.to_string();
-                batches
-                    .iter()
-                    .map(|_| Err(StoreError::Other(msg.clone().into())))
-                    .collect()
+                let e = StoreError::from(e);
+                batches.iter().map(|_| Err(e.again())).collect()
             }
         }
     }
@@ -248,11 +245,8 @@ impl BatchSink {
     /// The slow path: each batch its own statement, all in one transaction.
     async fn one_by_one(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
         let all_fail = |e: sqlx::Error| {
-            let msg = e.to_string();
-            batches
-                .iter()
-                .map(|_| Err(StoreError::Other(msg.clone().into())))
-                .collect()
+            let e = StoreError::from(e);
+            batches.iter().map(|_| Err(e.again())).collect()
         };
         let mut tx = match self.conn.begin().await {
             Ok(tx) => tx,

@@ -2,16 +2,18 @@
 //! file per table group, because the API and the worker share it. The schema is in
 //! `migrations/`, applied when the store opens.
 
+mod blobs;
 mod jobs;
 mod keys;
 mod live;
 mod sessions;
 
+pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, RetryPolicy};
 pub use keys::ApiKey;
 pub use live::{BatchSink, NewLive, decode as decode_batch, encode as encode_batch};
 pub use sessions::{
-    Created, Idempotency, NewSession, Reprocess, SessionFilter, SessionRow, Status,
+    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status, UploadBody,
 };
 
 use sqlx::SqlitePool;
@@ -27,8 +29,17 @@ const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 /// Bytes a WAL file keeps when it starts over (`PRAGMA journal_size_limit`).
 const JOURNAL_SIZE_LIMIT: u64 = 1 << 20;
 
+/// Connections of the pool that reads upload chunks (see `Store::chunk_reads`).
+const CHUNK_READERS: u32 = 4;
+
+/// SQLite's default page size [bytes], which this schema keeps.
+const PAGE_SIZE: u64 = 4096;
+
 /// Connections in the pool: SQLite has one writer at a time, readers run beside it in WAL mode.
 const MAX_CONNECTIONS: u32 = 8;
+
+/// SQLite's primary result code for a full database or disk.
+const SQLITE_FULL: i32 = 13;
 
 /// A storage failure, classified once so the API can answer 404 or 409 without looking at
 /// SQLite error codes.
@@ -38,6 +49,10 @@ pub enum StoreError {
     NotFound,
     #[error("conflict: {0}")]
     Conflict(String),
+    /// The disk (or the database's cap, `serve --max-db-mib`) is full: nothing more can be
+    /// written until room is made. The caller's request was not at fault.
+    #[error("storage is full: {0}")]
+    Full(String),
     #[error("storage: {0}")]
     Other(#[source] Box<dyn std::error::Error + Send + Sync>),
 }
@@ -48,6 +63,18 @@ impl From<sqlx::Error> for StoreError {
             sqlx::Error::RowNotFound => StoreError::NotFound,
             sqlx::Error::Database(d) if d.is_unique_violation() || d.is_foreign_key_violation() => {
                 StoreError::Conflict(d.message().to_string())
+            }
+            // SQLITE_FULL (13): the disk is full, or the database reached `max_page_count`.
+            // SQLite reports a write that fails with ENOSPC as this too.
+            sqlx::Error::Database(d)
+                if d.code()
+                    .and_then(|c| c.parse::<i32>().ok())
+                    .is_some_and(|c| c & 0xff == SQLITE_FULL) =>
+            {
+                StoreError::Full(d.message().to_string())
+            }
+            sqlx::Error::Io(io) if io.kind() == std::io::ErrorKind::StorageFull => {
+                StoreError::Full(io.to_string())
             }
             _ => StoreError::Other(Box::new(e)),
         }
@@ -60,12 +87,28 @@ impl From<sqlx::migrate::MigrateError> for StoreError {
     }
 }
 
+impl StoreError {
+    /// The same error again, for each of several callers one statement failed for (a group
+    /// commit): its class kept, its cause as text.
+    pub fn again(&self) -> Self {
+        match self {
+            StoreError::NotFound => StoreError::NotFound,
+            StoreError::Conflict(m) => StoreError::Conflict(m.clone()),
+            StoreError::Full(m) => StoreError::Full(m.clone()),
+            StoreError::Other(e) => StoreError::Other(e.to_string().into()),
+        }
+    }
+}
+
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
 /// The database: a connection pool with the schema applied.
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// Connections for reading upload chunks (`/raw`, the worker) alone: many large reads at
+    /// once queue here, never for a connection of `pool` that a small request waits for.
+    chunk_reads: SqlitePool,
     /// How the pool's connections are opened, for a connection of one's own.
     options: SqliteConnectOptions,
     /// One writer at a time in this process. SQLite takes one writer anyway, but a second
@@ -102,17 +145,25 @@ impl Store {
     /// (Not on the database file itself: closing any descriptor of it drops the POSIX locks
     /// SQLite holds on it in this process.)
     pub async fn open(path: &Path) -> Result<Self> {
+        Self::open_capped(path, None).await
+    }
+
+    /// [`Store::open`], with the database kept to `max_bytes` at most (`serve --max-db-mib`):
+    /// a write that would grow it past that fails as a full disk does (`StoreError::Full`).
+    /// SQLite's `max_page_count` is a setting of each connection, so every connection the
+    /// store opens sets it.
+    pub async fn open_capped(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
         if let Some(problem) = path_problem(path) {
             return Err(StoreError::Other(problem.into()));
         }
         let lock = open_lock(path).await?;
-        let result = Self::open_locked(path).await;
+        let result = Self::open_locked(path, max_bytes).await;
         drop(lock);
         result
     }
 
-    async fn open_locked(path: &Path) -> Result<Self> {
-        let options = SqliteConnectOptions::new()
+    async fn open_locked(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
+        let mut options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
@@ -122,13 +173,21 @@ impl Store {
             // unset, it kept its largest size for ever.
             .pragma("journal_size_limit", JOURNAL_SIZE_LIMIT.to_string())
             .foreign_keys(true);
+        if let Some(max) = max_bytes {
+            options = options.pragma("max_page_count", (max / PAGE_SIZE).max(1).to_string());
+        }
         let pool = SqlitePoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
             .connect_with(options.clone())
             .await?;
         sqlx::migrate!("./migrations").run(&pool).await?;
+        let chunk_reads = SqlitePoolOptions::new()
+            .max_connections(CHUNK_READERS)
+            .connect_with(options.clone().read_only(true))
+            .await?;
         Ok(Self {
             pool,
+            chunk_reads,
             options,
             write: Arc::new(tokio::sync::Mutex::new(())),
             gate: Arc::new(tokio::sync::Mutex::new(())),
@@ -153,6 +212,7 @@ impl Store {
 
     /// Close the pool, waiting for connections to be returned.
     pub async fn close(&self) {
+        self.chunk_reads.close().await;
         self.pool.close().await;
     }
 }

@@ -1,6 +1,6 @@
 //! Sessions (one uploaded walk each), their raw uploads and their results.
 
-use super::{Result, Store, StoreError, hex, now_ms, random_bytes, rfc3339};
+use super::{Result, Staged, Store, StoreError, hex, now_ms, random_bytes, rfc3339};
 
 /// Where a session is in its life.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,8 +50,30 @@ impl Status {
 pub(super) const STATUS: &str = "CASE WHEN live = 1 AND status = 'running' AND NOT EXISTS \
     (SELECT 1 FROM jobs j WHERE j.session_id = sessions.id) THEN 'live' ELSE status END";
 
+/// An upload's body: already in chunks (as the API streams it), or bytes to store so.
+#[derive(Debug)]
+pub enum UploadBody {
+    Staged(Box<Staged>),
+    Bytes(Vec<u8>),
+}
+
+impl From<Vec<u8>> for UploadBody {
+    fn from(b: Vec<u8>) -> Self {
+        UploadBody::Bytes(b)
+    }
+}
+
+/// A stored upload's body, as `/raw` reads it.
+#[derive(Debug)]
+pub enum Raw {
+    /// Stored whole (before migration 0005, or a live walk's batches as CSV).
+    Whole(Vec<u8>),
+    /// In chunks: read them with [`Store::blob_chunk`].
+    Chunks { blob: i64, size: u64 },
+}
+
 /// What an upload brings.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct NewSession {
     pub owner_key_id: i64,
     pub name: Option<String>,
@@ -63,7 +85,7 @@ pub struct NewSession {
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
-    pub body: Vec<u8>,
+    pub body: UploadBody,
     /// A reference track uploaded with the walk.
     pub reference: Option<Vec<u8>>,
     /// The `Idempotency-Key` and the hash of the request it came with.
@@ -173,6 +195,10 @@ impl Store {
         {
             return Ok(earlier);
         }
+        let staged = match new.body {
+            UploadBody::Staged(s) => *s,
+            UploadBody::Bytes(b) => self.stage(&b).await?,
+        };
         let id = new_id()?;
         let now = now_ms();
         let _write = self.writing().await;
@@ -210,18 +236,21 @@ impl Store {
                 (e, _) => Err(e),
             };
         }
-        sqlx::query("INSERT INTO uploads (session_id, body, reference) VALUES (?, ?, ?)")
-            .bind(id.clone())
-            .bind(new.body)
-            .bind(new.reference)
-            .execute(&mut *tx)
-            .await?;
+        sqlx::query(
+            "INSERT INTO uploads (session_id, body, reference, body_blob) VALUES (?, X'', ?, ?)",
+        )
+        .bind(id.clone())
+        .bind(new.reference)
+        .bind(staged.id())
+        .execute(&mut *tx)
+        .await?;
         sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?)")
             .bind(id.clone())
             .bind(now)
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
+        staged.keep();
         Ok(Created::New(self.session_by_id(&id).await?))
     }
 
@@ -374,13 +403,21 @@ impl Store {
     /// The raw upload of session `id` and its reference track (for the worker: no owner
     /// check).
     pub async fn upload(&self, id: &str) -> Result<(Vec<u8>, Option<Vec<u8>>)> {
-        let row: Option<(Vec<u8>, Option<Vec<u8>>)> =
-            sqlx::query_as("SELECT body, reference FROM uploads WHERE session_id = ?")
-                .bind(id.to_string())
-                .fetch_optional(&self.pool)
-                .await?;
+        // body, reference, body_blob, the blob's size.
+        type Row = (Vec<u8>, Option<Vec<u8>>, Option<i64>, Option<i64>);
+        let row: Option<Row> = sqlx::query_as(
+            "SELECT u.body, u.reference, u.body_blob, b.size FROM uploads u \
+             LEFT JOIN blobs b ON b.id = u.body_blob WHERE u.session_id = ?",
+        )
+        .bind(id.to_string())
+        .fetch_optional(&self.pool)
+        .await?;
         match row {
-            Some(row) => Ok(row),
+            Some((_, reference, Some(blob), size)) => {
+                let size = u64::try_from(size.unwrap_or(0)).unwrap_or(0);
+                Ok((self.blob_whole(blob, size).await?, reference))
+            }
+            Some((body, reference, None, _)) => Ok((body, reference)),
             // A live walk's upload is its batches.
             None => Ok((
                 self.live_upload(id).await?.ok_or(StoreError::NotFound)?,
@@ -400,22 +437,40 @@ impl Store {
         Ok(n > 0)
     }
 
-    /// The raw upload of `owner`'s session `id`, byte for byte.
-    pub async fn owned_upload(&self, owner: i64, id: &str) -> Result<Vec<u8>> {
-        let row: Option<Vec<u8>> = sqlx::query_scalar(
-            "SELECT u.body FROM uploads u JOIN sessions s ON s.id = u.session_id \
-             WHERE s.id = ? AND s.owner_key_id = ?",
+    /// The raw upload of `owner`'s session `id`, byte for byte: where its chunks are, or
+    /// (stored before chunks, or a live walk's) the body itself.
+    pub async fn owned_upload(&self, owner: i64, id: &str) -> Result<Raw> {
+        // The blob's id and size first: a body stored whole is read only if there is no blob.
+        let row: Option<(Option<i64>, Option<i64>)> = sqlx::query_as(
+            "SELECT u.body_blob, b.size FROM uploads u JOIN sessions s ON s.id = u.session_id \
+             LEFT JOIN blobs b ON b.id = u.body_blob WHERE s.id = ? AND s.owner_key_id = ?",
         )
         .bind(id.to_string())
         .bind(owner)
         .fetch_optional(&self.pool)
         .await?;
-        if let Some(body) = row {
-            return Ok(body);
+        match row {
+            Some((Some(blob), size)) => {
+                return Ok(Raw::Chunks {
+                    blob,
+                    size: u64::try_from(size.unwrap_or(0)).unwrap_or(0),
+                });
+            }
+            Some((None, _)) => {
+                let body: Vec<u8> =
+                    sqlx::query_scalar("SELECT body FROM uploads WHERE session_id = ?")
+                        .bind(id.to_string())
+                        .fetch_one(&self.pool)
+                        .await?;
+                return Ok(Raw::Whole(body));
+            }
+            None => {}
         }
         // A live walk's upload is its batches (the owner checked first).
         self.session(owner, id).await?;
-        self.live_upload(id).await?.ok_or(StoreError::NotFound)
+        Ok(Raw::Whole(
+            self.live_upload(id).await?.ok_or(StoreError::NotFound)?,
+        ))
     }
 
     /// Delete `owner`'s session `id` and everything stored for it (upload, results, job and

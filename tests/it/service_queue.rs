@@ -23,7 +23,7 @@ fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
         latitude_deg: 45.0,
         longitude_deg: 0.0,
         height_m: 0.0,
-        body,
+        body: body.into(),
         reference: None,
         idempotency: None,
     }

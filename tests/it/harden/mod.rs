@@ -12,6 +12,7 @@ use tokio_tungstenite::{MaybeTlsStream, WebSocketStream};
 
 mod defects;
 mod limits;
+mod memory;
 mod metrics;
 mod revoke;
 mod wal;

@@ -1,0 +1,323 @@
+//! Issue 14, severe item 5 and two defects: an upload streams into chunks and `/raw` gives
+//! it back byte for byte; a gzip body is decoded against the limit (a bomb is 413); a full
+//! database answers 507 on upload and closes a live walk with 4507, not 4029. Memory itself
+//! is measured by `scripts/abuse.sh`, not here: these check the behaviour that bounds it.
+
+use super::{WAIT, recv, send, ws};
+use crate::common::{Server, problem, short_walk};
+use flate2::Compression;
+use flate2::write::GzEncoder;
+use futures_util::SinkExt;
+use pednav::store::CHUNK;
+use reqwest::StatusCode;
+use serde_json::json;
+use sqlx::Connection;
+use std::io::Write;
+use tokio_tungstenite::tungstenite::Message;
+
+/// The short walk followed by `extra` bytes of noise: a body of several chunks whose start
+/// is a walk file, so it passes the checks before the 202 (its job fails later; the bytes
+/// are what is tested).
+fn big_body(extra: usize) -> Vec<u8> {
+    let mut body = short_walk();
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    body.extend((0..extra).map(|_| {
+        // xorshift: bytes of every value, so a lost or repeated chunk shows.
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x as u8
+    }));
+    body
+}
+
+async fn db(server: &Server) -> sqlx::SqliteConnection {
+    sqlx::SqliteConnection::connect(&format!("sqlite://{}", server.db.display()))
+        .await
+        .expect("open the test database")
+}
+
+async fn count(server: &Server, sql: &str) -> i64 {
+    sqlx::query_scalar(sqlx::AssertSqlSafe(sql))
+        .fetch_one(&mut db(server).await)
+        .await
+        .expect(sql)
+}
+
+fn gzip(bytes: &[u8]) -> Vec<u8> {
+    let mut e = GzEncoder::new(Vec::new(), Compression::default());
+    e.write_all(bytes).expect("gzip");
+    e.finish().expect("gzip")
+}
+
+async fn post(
+    server: &Server,
+    key: &str,
+    body: Vec<u8>,
+    encoding: Option<&str>,
+) -> reqwest::Response {
+    let mut req = server
+        .client
+        .post(server.url("/v1/sessions"))
+        .bearer_auth(key)
+        .header("content-type", "text/csv");
+    if let Some(e) = encoding {
+        req = req.header("content-encoding", e);
+    }
+    req.body(body).send().await.expect("upload request")
+}
+
+async fn raw(server: &Server, key: &str, id: &str) -> (Option<String>, Vec<u8>) {
+    let resp = server
+        .get(&format!("/v1/sessions/{id}/raw"), Some(key))
+        .await
+        .expect("raw");
+    assert_eq!(resp.status(), StatusCode::OK);
+    let length = resp
+        .headers()
+        .get("content-length")
+        .map(|v| v.to_str().unwrap().to_string());
+    (length, resp.bytes().await.expect("raw body").to_vec())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upload_is_stored_in_chunks_and_raw_gives_it_back_byte_for_byte() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    // Not a whole number of chunks, so the last one is short.
+    let body = big_body(3 * CHUNK + 12_345);
+    let (id, _) = crate::common::accepted(post(&server, &key, body.clone(), None).await).await;
+    let (length, got) = raw(&server, &key, &id).await;
+    assert_eq!(length, Some(body.len().to_string()));
+    assert!(got == body, "/raw differs from the upload");
+    // Stored in chunks of at most CHUNK bytes, none left in the row itself.
+    let chunks = count(&server, "SELECT COUNT(*) FROM blob_chunks").await;
+    assert_eq!(chunks as usize, body.len().div_ceil(CHUNK));
+    let widest = count(&server, "SELECT MAX(length(data)) FROM blob_chunks").await;
+    assert_eq!(widest as usize, CHUNK);
+    assert_eq!(
+        count(&server, "SELECT SUM(length(body)) FROM uploads").await,
+        0
+    );
+    // Deleting the session takes its chunks with it (once its job has finished with it).
+    server.wait(&key, &id).await;
+    let resp = server
+        .delete(&format!("/v1/sessions/{id}"), &key)
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::NO_CONTENT);
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM blob_chunks").await, 0);
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM blobs").await, 0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upload_stored_whole_before_chunks_still_reads() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let (id, _) = crate::common::accepted(server.upload(&key, "", short_walk()).await).await;
+    server.wait(&key, &id).await;
+    // As a database from before migration 0005 holds it: the body in the row, no blob.
+    let old = big_body(1000);
+    let mut conn = db(&server).await;
+    sqlx::query("UPDATE uploads SET body = ?, body_blob = NULL WHERE session_id = ?")
+        .bind(old.clone())
+        .bind(id.clone())
+        .execute(&mut conn)
+        .await
+        .expect("an upload stored whole");
+    let (_, got) = raw(&server, &key, &id).await;
+    assert!(got == old, "/raw of a body stored whole differs");
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_body_cut_off_leaves_no_chunks() {
+    let server = Server::start_with(|c| {
+        c.limits.body_timeout = std::time::Duration::from_secs(1);
+    })
+    .await;
+    let key = server.key("alice");
+    // Two chunks' worth arrive of a longer declared body, then the client goes quiet: 408,
+    // and nothing stays.
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let head = big_body(2 * CHUNK);
+    let addr = server.base.trim_start_matches("http://").to_string();
+    let mut sock = tokio::net::TcpStream::connect(&addr)
+        .await
+        .expect("connect");
+    let request = format!(
+        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {key}\r\n\
+         Content-Type: text/csv\r\nContent-Length: {}\r\n\r\n",
+        head.len() * 2
+    );
+    sock.write_all(request.as_bytes()).await.expect("headers");
+    sock.write_all(&head).await.expect("the first part");
+    let mut answer = vec![0u8; 4096];
+    let n = tokio::time::timeout(WAIT, sock.read(&mut answer))
+        .await
+        .expect("an answer in time")
+        .expect("read");
+    let answer = String::from_utf8_lossy(&answer[..n]).to_string();
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    // The partial upload is deleted on the runtime just after the answer.
+    let deadline = std::time::Instant::now() + WAIT;
+    while count(&server, "SELECT COUNT(*) FROM blobs").await != 0 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the partial upload stayed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM blob_chunks").await, 0);
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
+    const LIMIT: usize = 4 << 20;
+    let server = Server::start_with(|c| c.body_limit = LIMIT).await;
+    let key = server.key("alice");
+    // Decoded and stored as the walk file itself.
+    let walk = short_walk();
+    let (id, _) =
+        crate::common::accepted(post(&server, &key, gzip(&walk), Some("gzip")).await).await;
+    let (_, got) = raw(&server, &key, &id).await;
+    assert!(got == walk, "a gzip upload is stored decoded");
+    // A bomb: 64 MiB of one byte in about 64 KB, under the limit compressed, far over it
+    // decoded.
+    let mut bomb = short_walk();
+    bomb.resize(64 << 20, b'0');
+    let bomb = gzip(&bomb);
+    assert!(bomb.len() < LIMIT);
+    let p = problem(
+        post(&server, &key, bomb, Some("gzip")).await,
+        StatusCode::PAYLOAD_TOO_LARGE,
+    )
+    .await;
+    let detail = p["detail"].as_str().unwrap();
+    assert!(
+        detail.contains(&LIMIT.to_string()) && detail.contains("decoded"),
+        "{detail}"
+    );
+    // A plain body labelled gzip.
+    let p = problem(
+        post(&server, &key, walk.clone(), Some("gzip")).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("not a gzip stream"),
+        "{p}"
+    );
+    // A gzip stream cut short.
+    let mut cut = gzip(&walk);
+    cut.truncate(cut.len() / 2);
+    problem(
+        post(&server, &key, cut, Some("gzip")).await,
+        StatusCode::BAD_REQUEST,
+    )
+    .await;
+    // An encoding the server does not decode.
+    let p = problem(
+        post(&server, &key, walk, Some("br")).await,
+        StatusCode::UNSUPPORTED_MEDIA_TYPE,
+    )
+    .await;
+    assert!(p["detail"].as_str().unwrap().contains("\"br\""), "{p}");
+    // Only the first upload is stored.
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 1);
+    server.stop().await;
+}
+
+/// The database's cap in the full-disk tests: room for the schema and a few small rows. A
+/// capped database fails its writes with SQLITE_FULL exactly as a full disk does.
+const CAP: u64 = 1 << 20;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
+    let server = Server::start_with(|c| c.max_db_bytes = Some(CAP)).await;
+    let key = server.key("alice");
+    let p = problem(
+        post(&server, &key, big_body(2 * CAP as usize), None).await,
+        StatusCode::INSUFFICIENT_STORAGE,
+    )
+    .await;
+    assert!(
+        p["detail"].as_str().unwrap().contains("storage is full"),
+        "{p}"
+    );
+    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 0);
+    // The chunks written before the disk filled are deleted, and that room takes a small
+    // upload again.
+    let deadline = std::time::Instant::now() + WAIT;
+    while count(&server, "SELECT COUNT(*) FROM blobs").await != 0 {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the partial upload stayed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    let small = short_walk()[..100_000].to_vec();
+    let resp = post(&server, &key, small, None).await;
+    assert_eq!(resp.status(), StatusCode::ACCEPTED);
+    server.stop().await;
+}
+
+/// A binary batch (`protocol::binary_batch`) of 2000 stationary samples, 112 KB stored.
+fn frame(seq: i64) -> Vec<u8> {
+    let mut out = seq.to_le_bytes().to_vec();
+    let first = (seq as usize - 1) * 2000;
+    for i in first..first + 2000 {
+        for v in [i as f64 / 200.0, 0.0, 0.0, -9.81, 0.0, 0.0, 0.0] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_walk_on_a_full_disk_is_closed_with_4507_not_blamed_on_the_device() {
+    let server = Server::start_with(|c| c.max_db_bytes = Some(CAP)).await;
+    let key = server.key("alice");
+    let mut dev = ws(&server, "/v1/live", Some(&key)).await;
+    send(
+        &mut dev,
+        json!({"type": "start", "settings": {"accel_unit": "mps2", "gyro_unit": "rad"}}),
+    )
+    .await;
+    assert_eq!(
+        recv(&mut dev, WAIT).await.expect("started")["type"],
+        "started"
+    );
+    // Twice the cap in batches: the disk fills long before.
+    let mut last = None;
+    for seq in 1..=(2 * CAP / 112_000) as i64 {
+        dev.send(Message::Binary(frame(seq).into()))
+            .await
+            .expect("send");
+        match recv(&mut dev, WAIT).await {
+            Ok(m) if m["type"] == "ack" => continue,
+            Ok(m) if m["type"] == "position" => continue,
+            Ok(m) => {
+                last = Some(m);
+                match recv(&mut dev, WAIT).await {
+                    Err(code) => {
+                        assert_eq!(code, Some(4507), "closed after {last:?}");
+                        break;
+                    }
+                    Ok(m) => panic!("after {last:?}, {m}"),
+                }
+            }
+            Err(code) => panic!("closed with {code:?} before any error"),
+        }
+    }
+    let last = last.expect("the disk filled");
+    assert_eq!(last["type"], "error", "{last}");
+    assert!(
+        last["detail"].as_str().unwrap().contains("storage is full"),
+        "{last}"
+    );
+    server.stop().await;
+}
