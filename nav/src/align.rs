@@ -41,6 +41,39 @@ const MIN_PLATFORM_RATE: f64 = 0.0035;
 const MIN_TURN_SEEN: f64 = 0.002;
 /// … and about an axis within 45° of the sensor's y axis (cos 45°).
 const MIN_AXIS_ALIGNMENT: f64 = std::f64::consts::FRAC_1_SQRT_2;
+/// … and steadily: the spread of the rate about y between 0.1 s blocks, beyond what the white
+/// noise gives, at most this share of the rate. A platform's motor turns at a set rate; a foot
+/// that rocks heel to toe in its standstill turns about the same axis, by as much as gravity
+/// shows, but in fits and starts (on the development set 0.4–2 °/s means with a block spread
+/// of 0.5–1.1 times the mean: SensorConnect 35, VICON 2017-11-22-11-40-44 and
+/// 2018-02-09-11-32-01 were taken for turning platforms).
+const MAX_RATE_UNSTEADINESS: f64 = 0.25;
+
+/// The excess spread of the rate about y between blocks of `ONSET_BLOCK_S` [rad/s]: the robust
+/// spread (MAD) of the blocks' |mean ω_y| less the share the white noise `sigma_g` accounts
+/// for. |·| so that a platform reversing in the standstill does not count as unsteady; the
+/// median keeps the block of the reversal itself from counting.
+fn rate_unsteadiness(still: &[ImuSample], sigma_g: f64) -> f64 {
+    let n = still.len();
+    let span = still[n - 1].t - still[0].t;
+    if n < 8 || span <= 0.0 {
+        return 0.0;
+    }
+    let m = ((ONSET_BLOCK_S / span) * n as f64).round().max(4.0) as usize;
+    let mut means: Vec<f64> = still
+        .chunks_exact(m)
+        .map(|c| (c.iter().map(|s| s.gyro.y).sum::<f64>() / m as f64).abs())
+        .collect();
+    if means.len() < 3 {
+        return 0.0;
+    }
+    let med = median(&mut means);
+    let mut dev: Vec<f64> = means.iter().map(|x| (x - med).abs()).collect();
+    let spread = 1.4826 * median(&mut dev);
+    (spread * spread - sigma_g * sigma_g / m as f64)
+        .max(0.0)
+        .sqrt()
+}
 
 /// Length of the blocks the onset of motion is looked for in [s].
 const ONSET_BLOCK_S: f64 = 0.1;
@@ -402,7 +435,8 @@ impl Aligner {
             && turn_expected > MIN_TURN_SEEN
             && turn_seen > MIN_TURN_SEEN
             && turn_seen > 0.5 * turn_expected
-            && axis_y > MIN_AXIS_ALIGNMENT;
+            && axis_y > MIN_AXIS_ALIGNMENT
+            && rate_unsteadiness(still, sigma_g) <= MAX_RATE_UNSTEADINESS * mean_abs_wy;
 
         let (rotation, rotation_detected) = match cfg.rotation {
             Rotation::Auto if detected => (
@@ -520,5 +554,36 @@ mod tests {
         );
         let dz = (al.gyro_bias.z - bias.z).to_degrees();
         assert!(dz.abs() < 0.03, "z bias off by {dz} °/s");
+    }
+
+    /// A 2 s standstill turning about y at 0.4 °/s on average: a platform turning steadily is
+    /// one; a foot rocking heel to toe, in 0.3 s fits between 0 and 0.8 °/s, is not.
+    #[test]
+    fn a_rocking_foot_is_not_a_turning_platform() {
+        let cfg = Config::default();
+        let dt = 0.005;
+        let detect = |rocking: bool| {
+            let mut a = Aligner::new();
+            let mut angle = 0.0f64;
+            for k in 0..400u64 {
+                let t = k as f64 * dt;
+                let rate = if rocking {
+                    if (t / 0.3) as u64 % 2 == 0 { 0.8 } else { 0.0 }
+                } else {
+                    0.4
+                };
+                let rate = f64::to_radians(rate);
+                angle += rate * dt;
+                let w = Vector3::new(0.0, rate, 0.0)
+                    + Vector3::new(noise(k, 0), noise(k, 1), noise(k, 2)) * 1e-4;
+                // Gravity turns about y with the foot, in the sensor frame.
+                let f = Vector3::new(-9.8 * angle.sin(), 0.0, 9.8 * angle.cos());
+                a.push(ImuSample::new(t, f.into(), w.into()), &cfg);
+            }
+            let (al, _) = a.finish(&cfg).unwrap();
+            al.rotation_detected
+        };
+        assert_eq!(detect(false), Some(true));
+        assert_eq!(detect(true), Some(false));
     }
 }

@@ -84,6 +84,12 @@ pub struct FilterConfig {
     /// deviations of the innovation (a χ² gate, 3 degrees of freedom), is a foot that pivoted
     /// in stance (walking in circles does), not a bias, and is left out.
     pub stance_rate_gate: f64,
+    /// 1σ of the angle a clipped gyro sample missed, as a share of the angle it read (see
+    /// `pipeline::ClipWatch`); 0 turns the saturation handling off. The rate beyond the range
+    /// is unknown: 0.3 says a clipped sample may have missed a third of its turn. On the
+    /// development set 0.3 does better than 0.1 and 1 (SensorConnect 35 ends 0.75 m off at 0.3,
+    /// 1.6 m at 1).
+    pub clipped_rate_error: f64,
     /// 1σ of a zero-velocity measurement [m/s].
     pub zupt_sigma: f64,
     /// Initial attitude 1σ, roll/pitch [rad].
@@ -107,6 +113,7 @@ impl Default for FilterConfig {
             gyro_bias_plausible: f64::to_radians(0.5),
             stance_rate_sigma: f64::to_radians(0.1),
             stance_rate_gate: 3.0,
+            clipped_rate_error: 0.3,
             zupt_sigma: 0.01,
             tilt_prior: f64::to_radians(1.0),
             heading_prior: f64::to_radians(0.1),
@@ -235,6 +242,7 @@ impl Config {
             ("gyro_bias_calibrated", f.gyro_bias_calibrated),
             ("tilt_prior", f.tilt_prior),
             ("heading_prior", f.heading_prior),
+            ("clipped_rate_error", f.clipped_rate_error),
         ] {
             check(
                 name,

@@ -255,6 +255,66 @@ impl RateWatch {
     }
 }
 
+/// Gyro saturation. A MEMS gyro's output stops at its range (±300 to ±2000 °/s by model and
+/// setting), and a foot's swing exceeds the smaller ones: on the development set the GX3-25
+/// of most VICON trials stops at 526 °/s and the GX5-25 at 500 °/s about the foot's lateral
+/// axis, for up to 150 ms of a fast stride. The attitude then lags the foot by what the clipped
+/// part would have added (several degrees a stride), and the next ZUPT, which sees it as tilt,
+/// would charge it to the gyro bias: SensorConnect 35's y bias ran to −5 °/s. A clipped sample
+/// is one at the ceiling the axis keeps hitting: within 4 % of the largest rate seen on that
+/// axis, once at least `CLIP_HITS` samples have come within `CLIP_BAND` of it (a smooth swing
+/// peak reaches its maximum once; OpenShoe's GX2 and the x-io NGIMU, which do not clip, never
+/// have ten samples that close to their running maximum, the clipping sensors 10–250 a walk). Such a sample adds attitude noise for the rate it may have
+/// missed, so the ZUPT corrects the attitude instead.
+#[derive(Debug, Clone)]
+struct ClipWatch {
+    /// Largest |ω| seen on each axis [rad/s], and the samples within `CLIP_BAND` of it since
+    /// it last rose by more.
+    ceiling: Vector3<f64>,
+    hits: [u32; 3],
+    /// See `FilterConfig::clipped_rate_error`.
+    error: f64,
+}
+
+/// Samples at a ceiling that make it a saturation (see [`ClipWatch`]) …
+const CLIP_HITS: u32 = 10;
+/// … within this share of it (a clipped output holds its value to 0.1–0.2 %) …
+const CLIP_BAND: f64 = 0.003;
+/// … and a sample this close to the ceiling is taken as clipped: the output's last few
+/// samples before it flattens are already short of the true rate (0.96: 0.98–0.92 give the
+/// same figures within 3 cm on the development set, 0.99 misses most of SensorConnect 35's).
+const CLIP_FLAG: f64 = 0.96;
+/// … above a rate no gyro's range is below [rad/s] (229 °/s; the smallest common range is
+/// ±250–300 °/s).
+const CLIP_MIN_RATE: f64 = 4.0;
+
+impl ClipWatch {
+    /// Attitude noise variance this sample adds about each sensor axis [rad²]: for a clipped
+    /// axis, `error` times the angle the sample turned (`w` the bias-corrected mean rate over
+    /// `dt`), squared.
+    fn noise(&mut self, gyro: &Vector3<f64>, w: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+        let mut q = Vector3::zeros();
+        for i in 0..3 {
+            let r = gyro[i].abs();
+            if r > (1.0 + CLIP_BAND) * self.ceiling[i] {
+                self.hits[i] = 0;
+            }
+            if r >= (1.0 - CLIP_BAND) * self.ceiling[i].max(r) {
+                self.hits[i] += 1;
+            }
+            self.ceiling[i] = self.ceiling[i].max(r);
+            if self.ceiling[i] > CLIP_MIN_RATE
+                && self.hits[i] >= CLIP_HITS
+                && r >= CLIP_FLAG * self.ceiling[i]
+            {
+                let e = self.error * w[i] * dt;
+                q[i] = e * e;
+            }
+        }
+        q
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Runner {
     mech: Mechanization,
@@ -274,6 +334,7 @@ struct Runner {
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
     zaru: Option<RateWatch>,
+    clip: Option<ClipWatch>,
 }
 
 #[derive(Debug, Clone)]
@@ -553,6 +614,11 @@ impl Runner {
                 motion: f.stance_rate_sigma * f.stance_rate_sigma,
                 gate: f.stance_rate_gate,
             }),
+            clip: (f.clipped_rate_error > 0.0).then(|| ClipWatch {
+                ceiling: Vector3::zeros(),
+                hits: [0; 3],
+                error: f.clipped_rate_error,
+            }),
             platform: (rotating && al.rotation_detected == Some(true)).then(|| PlatformWatch {
                 rate: al.platform_rate,
                 ..PlatformWatch::default()
@@ -589,6 +655,15 @@ impl Runner {
             );
             let terms = self.mech.step(&mut self.nav, &f, &phi, dt);
             self.ekf.predict(&terms, dt);
+            if let Some(clip) = &mut self.clip {
+                let w = (prev.gyro + s.gyro) * 0.5 - self.gyro_bias;
+                let q_b = clip.noise(&s.gyro, &w, dt);
+                if q_b != Vector3::zeros() {
+                    let q_n = terms.c_nb * Matrix3::from_diagonal(&q_b) * terms.c_nb.transpose();
+                    let mut th = self.ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    th += q_n;
+                }
+            }
             transition = Some((terms, dt));
         }
         // What the smoother needs of the prior, before the update changes it (copied only when
@@ -778,6 +853,41 @@ mod tests {
                 let _ = p.finish(&mut Check);
             }
         }
+    }
+
+    /// Strides whose swing peaks at 9 rad/s about y, seen by a gyro whose range is 8.7 rad/s
+    /// (500 °/s): the clipped samples of every stride after the first few are attitude noise;
+    /// the same strides with a range above their peak, where each peak is reached once, never.
+    #[test]
+    fn a_clipped_gyro_is_told_from_a_smooth_peak() {
+        let dt = 0.005;
+        let run = |range: f64, peak_jitter: bool| {
+            let mut c = ClipWatch {
+                ceiling: Vector3::zeros(),
+                hits: [0; 3],
+                error: 0.3,
+            };
+            let mut flagged = 0;
+            for stride in 0..20 {
+                // A half-sine swing of 0.4 s; unclipped peaks differ from stride to stride.
+                let peak = if peak_jitter {
+                    9.0 * (1.0 + 0.02 * ((stride * 7 % 5) as f64 - 2.0))
+                } else {
+                    9.0
+                };
+                for k in 0..80 {
+                    let t = k as f64 * dt;
+                    let w = (peak * (std::f64::consts::PI * t / 0.4).sin()).min(range);
+                    let g = Vector3::new(0.0, w, 0.1);
+                    if c.noise(&g, &g, dt).y > 0.0 {
+                        flagged += 1;
+                    }
+                }
+            }
+            flagged
+        };
+        assert!(run(8.7, false) > 100, "clipped: {}", run(8.7, false));
+        assert_eq!(run(20.0, true), 0);
     }
 
     #[test]

@@ -172,3 +172,40 @@ fn a_knock_in_the_standstill_does_not_end_it() {
     assert!(num(&v["alignment"], "duration_s") > 10.0, "{v}");
     assert!(num(&v, "rpe_m") <= 0.08, "{v}");
 }
+
+const SC35: &str = "sensorconnect/SensorConnectData_35.csv";
+
+/// Issue 12, the GX5-25 walk that varies its speed (SensorConnect 35). Its standstill rocks
+/// heel to toe at 0.4 °/s in fits and starts, which main took for a turning platform, and its
+/// fast strides clip the lateral gyro at 500 °/s, which main charged to the gyro bias (−5 °/s
+/// about y by the end): it ended 5.98 m from the last control point. Now the platform must
+/// turn steadily to be one, and a clipped sample is attitude noise, not bias evidence: all 28
+/// strides, the y bias −0.19 °/s, the end 0.75 m off (1.3 % of the walk's 55 m; issue 12 asks
+/// for a median of 0.6 m and none beyond 10 %) and the matched footfalls 1.19 m (main 1.77 m).
+#[test]
+fn a_clipping_gyro_and_a_rocking_start_keep_the_heading() {
+    let path = data(SC35);
+    let gcp = data("sensorconnect/SensorConnectData_35.gcp.csv");
+    let out = Command::new(env!("CARGO_BIN_EXE_pednav"))
+        .arg("evaluate")
+        .arg("--gcp")
+        .arg(format!("{}={}", path.display(), gcp.display()))
+        .arg("--json")
+        .output()
+        .expect("the binary runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let w = &v["walks"][0];
+    let p = &w["process"];
+    assert_eq!(p["rotation"]["detected"], false, "{p}");
+    let bias_y = p["gyro_bias_deg_s"][1].as_f64().expect("bias");
+    assert!(bias_y.abs() < 1.0, "y bias {bias_y} °/s");
+    let s = &w["scores"];
+    assert_eq!(num(s, "strides"), 28.0, "{s}");
+    assert!(num(s, "end_error_m") <= 1.0, "{s}");
+    assert!(num(&s["control_points"], "footfall_error_m") <= 1.4, "{s}");
+}
