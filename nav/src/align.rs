@@ -49,10 +49,11 @@ const MIN_AXIS_ALIGNMENT: f64 = std::f64::consts::FRAC_1_SQRT_2;
 /// 2018-02-09-11-32-01 were taken for turning platforms).
 const MAX_RATE_UNSTEADINESS: f64 = 0.25;
 
-/// The excess spread of the rate about y between blocks of `ONSET_BLOCK_S` [rad/s]: the robust
-/// spread (MAD) of the blocks' |mean ω_y| less the share the white noise `sigma_g` accounts
-/// for. |·| so that a platform reversing in the standstill does not count as unsteady; the
-/// median keeps the block of the reversal itself from counting.
+/// The excess spread of the rate about y between blocks of `ONSET_BLOCK_S` [rad/s]: the RMS
+/// deviation of the blocks' |mean ω_y| from their median, less the share the white noise
+/// `sigma_g` accounts for. |·| so that a platform reversing in the standstill does not count
+/// as unsteady (the block of the reversal itself adds rate/√blocks). Not the MAD: a foot that
+/// rocks in fits, still half the time, has a bimodal rate whose MAD is zero.
 fn rate_unsteadiness(still: &[ImuSample], sigma_g: f64) -> f64 {
     let n = still.len();
     let span = still[n - 1].t - still[0].t;
@@ -68,8 +69,7 @@ fn rate_unsteadiness(still: &[ImuSample], sigma_g: f64) -> f64 {
         return 0.0;
     }
     let med = median(&mut means);
-    let mut dev: Vec<f64> = means.iter().map(|x| (x - med).abs()).collect();
-    let spread = 1.4826 * median(&mut dev);
+    let spread = (means.iter().map(|x| (x - med).powi(2)).sum::<f64>() / means.len() as f64).sqrt();
     (spread * spread - sigma_g * sigma_g / m as f64)
         .max(0.0)
         .sqrt()

@@ -261,10 +261,10 @@ impl RateWatch {
 /// axis, for up to 150 ms of a fast stride. The attitude then lags the foot by what the clipped
 /// part would have added (several degrees a stride), and the next ZUPT, which sees it as tilt,
 /// would charge it to the gyro bias: SensorConnect 35's y bias ran to −5 °/s. A clipped sample
-/// is one at the ceiling the axis keeps hitting: within 4 % of the largest rate seen on that
-/// axis, once at least `CLIP_HITS` samples have come within `CLIP_BAND` of it (a smooth swing
-/// peak reaches its maximum once; OpenShoe's GX2 and the x-io NGIMU, which do not clip, never
-/// have ten samples that close to their running maximum, the clipping sensors 10–250 a walk). Such a sample adds attitude noise for the rate it may have
+/// is one at the ceiling the axis keeps hitting and holding: within 4 % of the largest rate
+/// seen on that axis, once at least `CLIP_HITS` samples have stayed within `CLIP_BAND` of it
+/// for `CLIP_HOLD_S` (a smooth swing peak is a point; OpenShoe's GX2 and the x-io NGIMU, which
+/// do not clip, never hold theirs, SensorConnect 35's GX5-25 does 500 times in its walk). Such a sample adds attitude noise for the rate it may have
 /// missed, so the ZUPT corrects the attitude instead.
 #[derive(Debug, Clone)]
 struct ClipWatch {
@@ -272,6 +272,8 @@ struct ClipWatch {
     /// it last rose by more.
     ceiling: Vector3<f64>,
     hits: [u32; 3],
+    /// How long each axis has stayed within `CLIP_BAND` of its ceiling [s].
+    held: Vector3<f64>,
     /// See `FilterConfig::clipped_rate_error`.
     error: f64,
 }
@@ -280,6 +282,11 @@ struct ClipWatch {
 const CLIP_HITS: u32 = 10;
 /// … within this share of it (a clipped output holds its value to 0.1–0.2 %) …
 const CLIP_BAND: f64 = 0.003;
+/// … held for at least this long [s] (two samples at 200–250 Hz, three at 400 Hz): a clipped
+/// output stays flat for tens of milliseconds, while a smooth peak leaves the band at once (the
+/// simulated walks repeat the same stride and so reach the same peak every time, but never
+/// hold it; 15 ms misses most of the VICON trials' clipping).
+const CLIP_HOLD_S: f64 = 0.0075;
 /// … and a sample this close to the ceiling is taken as clipped: the output's last few
 /// samples before it flattens are already short of the true rate (0.96: 0.98–0.92 give the
 /// same figures within 3 cm on the development set, 0.99 misses most of SensorConnect 35's).
@@ -299,10 +306,15 @@ impl ClipWatch {
             if r > (1.0 + CLIP_BAND) * self.ceiling[i] {
                 self.hits[i] = 0;
             }
-            if r >= (1.0 - CLIP_BAND) * self.ceiling[i].max(r) {
-                self.hits[i] += 1;
-            }
             self.ceiling[i] = self.ceiling[i].max(r);
+            if r >= (1.0 - CLIP_BAND) * self.ceiling[i] {
+                self.held[i] += dt;
+                if self.held[i] >= CLIP_HOLD_S {
+                    self.hits[i] += 1;
+                }
+            } else {
+                self.held[i] = 0.0;
+            }
             if self.ceiling[i] > CLIP_MIN_RATE
                 && self.hits[i] >= CLIP_HITS
                 && r >= CLIP_FLAG * self.ceiling[i]
@@ -617,6 +629,7 @@ impl Runner {
             clip: (f.clipped_rate_error > 0.0).then(|| ClipWatch {
                 ceiling: Vector3::zeros(),
                 hits: [0; 3],
+                held: Vector3::zeros(),
                 error: f.clipped_rate_error,
             }),
             platform: (rotating && al.rotation_detected == Some(true)).then(|| PlatformWatch {
@@ -865,19 +878,24 @@ mod tests {
             let mut c = ClipWatch {
                 ceiling: Vector3::zeros(),
                 hits: [0; 3],
+                held: Vector3::zeros(),
                 error: 0.3,
             };
             let mut flagged = 0;
             for stride in 0..20 {
-                // A half-sine swing of 0.4 s; unclipped peaks differ from stride to stride.
+                // The swing's rate about y as a 0.2 s half-sine, as sharp as the simulator's gait
+                // peaks (a 0.4 s half-sine stays within `CLIP_BAND` of its peak for 20 ms, and
+                // would count as held); unclipped peaks differ from stride to stride.
                 let peak = if peak_jitter {
                     9.0 * (1.0 + 0.02 * ((stride * 7 % 5) as f64 - 2.0))
                 } else {
                     9.0
                 };
+                // Where the samples fall on the swing differs from stride to stride.
+                let phase = (stride * 3 % 7) as f64 / 7.0 * dt;
                 for k in 0..80 {
-                    let t = k as f64 * dt;
-                    let w = (peak * (std::f64::consts::PI * t / 0.4).sin()).min(range);
+                    let t = k as f64 * dt + phase;
+                    let w = (peak * (std::f64::consts::PI * t / 0.2).sin().max(0.0)).min(range);
                     let g = Vector3::new(0.0, w, 0.1);
                     if c.noise(&g, &g, dt).y > 0.0 {
                         flagged += 1;
@@ -886,8 +904,10 @@ mod tests {
             }
             flagged
         };
-        assert!(run(8.7, false) > 100, "clipped: {}", run(8.7, false));
-        assert_eq!(run(20.0, true), 0);
+        let clipped = run(8.7, false);
+        assert!(clipped > 100, "clipped: {clipped}");
+        let smooth = run(20.0, true);
+        assert_eq!(smooth, 0);
     }
 
     #[test]
