@@ -568,7 +568,11 @@ mod tests {
             for k in 0..400u64 {
                 let t = k as f64 * dt;
                 let rate = if rocking {
-                    if (t / 0.3) as u64 % 2 == 0 { 0.8 } else { 0.0 }
+                    if ((t / 0.3) as u64).is_multiple_of(2) {
+                        0.8
+                    } else {
+                        0.0
+                    }
                 } else {
                     0.4
                 };
