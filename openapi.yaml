@@ -6,7 +6,12 @@ info:
   description: |
     Upload a recorded walk; a job queue runs the navigation on it; the session then serves
     its metrics (the same as `pednav process --json`), its trajectory and its GeoJSON.
-    Every error is RFC 9457 `application/problem+json`, 404 and 405 included.
+    Every error is RFC 9457 `application/problem+json`, 404 and 405 included, and those
+    the HTTP layer answers before any route: 400 for a request line or header that is not
+    HTTP/1.1, 414 for a target over 64 KiB, 431 for more than 100 headers or about 400 KiB
+    of them. A query parameter that is not UTF-8 once percent-decoded (`%FF`) is 400 naming
+    it. A `name` or `device` (query, metadata, reprocess, live `start`) with a control
+    character or a bidirectional override or isolate (U+202A–U+202E, U+2066–U+2069) is 400.
 
     Limits on what a client holds (flags of `pednav serve`): a request's headers must come
     within `--header-timeout-s` (20 s) of the connection's opening or of the answer before,
@@ -25,7 +30,11 @@ paths:
   /healthz:
     get:
       operationId: healthz
-      summary: The server is up and its database answers.
+      summary: Readiness, whether the service can accept work.
+      description: |
+        200 when the database takes a write (one small transaction that commits, and its
+        file's header read anew); 503 with the reason when it cannot: read-only, corrupt, a
+        full disk, or no turn at the write lock within 0.5 s.
       security: []
       responses:
         "200":
@@ -179,8 +188,8 @@ paths:
         - name: gyro_bias_sigma_deg_s
           in: query
           schema: { type: number, minimum: 0 }
-        - { name: name, in: query, schema: { type: string, maxLength: 200 } }
-        - { name: device, in: query, schema: { type: string, maxLength: 200 } }
+        - { name: name, in: query, schema: { type: string, maxLength: 200, pattern: '^[^\u0000-\u001F\u007F-\u009F\u202A-\u202E\u2066-\u2069]*$' } }
+        - { name: device, in: query, schema: { type: string, maxLength: 200, pattern: '^[^\u0000-\u001F\u007F-\u009F\u202A-\u202E\u2066-\u2069]*$' } }
       requestBody:
         required: true
         content:
@@ -742,7 +751,10 @@ components:
       x-from: server
       description: |
         Batch `seq` is stored on disk; `dropped` of its rows were identical to the row before
-        them and left out, as an upload leaves them out.
+        them and left out, as an upload leaves them out. A batch resent under a seq already
+        acknowledged is acknowledged again if it carries the same samples; with other
+        samples it is answered with an `error` (and not stored): new samples take the next
+        seq.
       type: object
       additionalProperties: false
       required: [type, seq, dropped]
@@ -887,8 +899,8 @@ components:
         gyro_bias_start: { enum: [standstill, zero, null] }
         gyro_bias_sigma_deg_s: { type: [number, "null"], minimum: 0 }
         fit_heading: { type: [boolean, "null"] }
-        name: { type: [string, "null"], maxLength: 200 }
-        device: { type: [string, "null"], maxLength: 200 }
+        name: { type: [string, "null"], maxLength: 200, pattern: '^[^\u0000-\u001F\u007F-\u009F\u202A-\u202E\u2066-\u2069]*$' }
+        device: { type: [string, "null"], maxLength: 200, pattern: '^[^\u0000-\u001F\u007F-\u009F\u202A-\u202E\u2066-\u2069]*$' }
     Point:
       type: object
       required: [t, north, east, down, lat, lon, height]

@@ -174,7 +174,7 @@ pub enum KeysAction {
     /// Create a key and print it (the last line of output is the key alone; it is shown once).
     Create {
         /// Who the key is for.
-        #[arg(long)]
+        #[arg(long, value_parser = parse_label)]
         name: String,
     },
     /// List the keys (ids, names, when created and revoked; never the keys).
@@ -285,7 +285,7 @@ pub struct WalkSettings {
     pub gyro_bias_start: BiasStart,
     /// 1σ of a gyro bias that starts at zero [°/s] (default 0.02, a calibrated gyro's residual;
     /// the paper's specification for the GX3-25 is 0.2).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_sigma, allow_negative_numbers = true)]
     pub gyro_bias_sigma_deg_s: Option<f64>,
 }
 
@@ -416,6 +416,24 @@ fn parse_delimiter(s: &str) -> Result<Delimiter, String> {
 fn parse_detector(s: &str) -> Result<DetectorKind, String> {
     s.parse()
 }
+/// A label (a key's name) as the service takes one: see `crate::label`.
+fn parse_label(s: &str) -> Result<String, String> {
+    match crate::label::problem(s) {
+        Some(p) => Err(p),
+        None => Ok(s.to_string()),
+    }
+}
+
+/// A standard deviation: finite and not negative. Checked here, where the flag is read, so
+/// that the message names the flag (or query parameter), not the filter's field it sets.
+fn parse_sigma(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(_) => Err("must be a finite number ≥ 0".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
 fn parse_triple(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<f64> = s
         .split(',')

@@ -15,6 +15,7 @@ pub mod experiment;
 pub mod geo;
 pub mod ingest;
 pub mod jobs;
+pub mod label;
 pub mod limits;
 pub mod live;
 pub mod output;

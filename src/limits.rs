@@ -102,7 +102,11 @@ pub async fn serve(
         if let Err(e) = tcp.set_nodelay(true) {
             tracing::debug!("TCP_NODELAY on an incoming connection: {e}");
         }
-        let io = TokioIo::new(Counted { tcp, _slot: slot });
+        let io = TokioIo::new(Counted {
+            tcp,
+            _slot: slot,
+            rewrite: None,
+        });
         let app = app.clone();
         let body_timeout = limits.body_timeout;
         let service = hyper::service::service_fn(move |req: hyper::Request<Incoming>| {
@@ -154,6 +158,83 @@ async fn refuse(mut tcp: TcpStream) {
 struct Counted {
     tcp: TcpStream,
     _slot: OwnedSemaphorePermit,
+    /// hyper's own answer to a request it could not parse, being written in its place as
+    /// problem+json: the bytes, how many are written, and how long hyper's answer was.
+    rewrite: Option<(Vec<u8>, usize, usize)>,
+}
+
+/// The answers hyper writes itself, before any request reaches the app, to a request it
+/// cannot parse (`role::Server::on_error`): a status line, `connection: close`,
+/// `content-length: 0` and `date`, and no body. The contract says every error is
+/// problem+json, and hyper has no hook for these, so the connection writes its own answer in
+/// their place (the app's answers always have a content type, so cannot match).
+const HYPER_ANSWERS: [(&str, &str); 3] = [
+    (
+        "HTTP/1.1 400 Bad Request\r\n",
+        "the request line or a header is not valid HTTP/1.1",
+    ),
+    (
+        "HTTP/1.1 414 URI Too Long\r\n",
+        "the request target is longer than the server reads (64 KiB)",
+    ),
+    (
+        "HTTP/1.1 431 Request Header Fields Too Large\r\n",
+        "the request's headers are more than the server reads (100 headers, about 400 KiB \
+         with the request line)",
+    ),
+];
+
+/// `head`, if it is one of hyper's own bodiless error answers, as problem+json.
+fn problem_for(head: &[u8]) -> Option<Vec<u8>> {
+    let text = std::str::from_utf8(head).ok()?;
+    let (line, detail) = HYPER_ANSWERS
+        .iter()
+        .find(|(line, _)| text.starts_with(line))?;
+    let lower = text.to_ascii_lowercase();
+    if !text.ends_with("\r\n\r\n")
+        || !lower.contains("\r\ncontent-length: 0\r\n")
+        || lower.contains("\r\ncontent-type:")
+    {
+        return None;
+    }
+    let status: u16 = line[9..12].parse().ok()?;
+    let title = line[13..line.len() - 2].to_string();
+    let body = serde_json::json!({
+        "type": "about:blank",
+        "title": title,
+        "status": status,
+        "detail": detail,
+    })
+    .to_string();
+    Some(
+        format!(
+            "{}content-type: {}\r\nconnection: close\r\ncontent-length: {}\r\n\r\n{body}",
+            line,
+            crate::api::error::PROBLEM_JSON,
+            body.len()
+        )
+        .into_bytes(),
+    )
+}
+
+impl Counted {
+    /// Write what is left of the answer put in place of hyper's; then report hyper's `len`
+    /// bytes as written.
+    fn poll_rewrite(&mut self, cx: &mut Context<'_>) -> Poll<std::io::Result<usize>> {
+        while let Some((bytes, done, len)) = &mut self.rewrite {
+            if *done == bytes.len() {
+                let len = *len;
+                self.rewrite = None;
+                return Poll::Ready(Ok(len));
+            }
+            let n = ready!(Pin::new(&mut self.tcp).poll_write(cx, &bytes[*done..]))?;
+            if n == 0 {
+                return Poll::Ready(Err(std::io::ErrorKind::WriteZero.into()));
+            }
+            *done += n;
+        }
+        Poll::Ready(Ok(0))
+    }
 }
 
 impl AsyncRead for Counted {
@@ -172,7 +253,17 @@ impl AsyncWrite for Counted {
         cx: &mut Context<'_>,
         buf: &[u8],
     ) -> Poll<std::io::Result<usize>> {
-        Pin::new(&mut self.get_mut().tcp).poll_write(cx, buf)
+        let this = self.get_mut();
+        if this.rewrite.is_none()
+            && buf.starts_with(b"HTTP/1.1 4")
+            && let Some(answer) = problem_for(buf)
+        {
+            this.rewrite = Some((answer, 0, buf.len()));
+        }
+        if this.rewrite.is_some() {
+            return this.poll_rewrite(cx);
+        }
+        Pin::new(&mut this.tcp).poll_write(cx, buf)
     }
     fn poll_flush(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
         Pin::new(&mut self.get_mut().tcp).poll_flush(cx)
@@ -185,7 +276,21 @@ impl AsyncWrite for Counted {
         cx: &mut Context<'_>,
         bufs: &[std::io::IoSlice<'_>],
     ) -> Poll<std::io::Result<usize>> {
-        Pin::new(&mut self.get_mut().tcp).poll_write_vectored(cx, bufs)
+        let this = self.get_mut();
+        // hyper's own answers are a head alone, small (slices of it may be empty).
+        if this.rewrite.is_none()
+            && let Some(first) = bufs.iter().find(|b| !b.is_empty())
+            && first.starts_with(b"HTTP/1.1 4")
+        {
+            let head: Vec<u8> = bufs.iter().flat_map(|b| b.iter().copied()).collect();
+            if let Some(answer) = problem_for(&head) {
+                this.rewrite = Some((answer, 0, head.len()));
+            }
+        }
+        if this.rewrite.is_some() {
+            return this.poll_rewrite(cx);
+        }
+        Pin::new(&mut this.tcp).poll_write_vectored(cx, bufs)
     }
     fn is_write_vectored(&self) -> bool {
         self.tcp.is_write_vectored()

@@ -419,6 +419,10 @@ async fn shutdown_signal() {
     tracing::info!("shutting down: finishing requests, handing running jobs back");
 }
 
+/// How long `serve` waits at start for its write check (another process may hold the lock:
+/// `pednav keys create` at the same moment).
+const WRITE_CHECK_WAIT: Duration = Duration::from_secs(10);
+
 fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
     // A database that cannot be made is the flag's fault, said before anything else.
     if let Some(problem) = pednav::store::path_problem(&args.db) {
@@ -448,9 +452,33 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
     };
     runtime()?.block_on(async {
         // The database first: "listening" is said only by a server that can answer.
-        let store = pednav::store::Store::open(&args.db)
-            .await
-            .with_context(|| format!("{}", args.db.display()))?;
+        let store = match pednav::store::Store::open(&args.db).await {
+            Ok(s) => s,
+            Err(e) => {
+                let db = args.db.display();
+                return Err(match pednav::store::Unwritable::of_open(&e) {
+                    // A file that is not a database, or cannot be opened to write, is the
+                    // flag's fault; anything else (a full disk) is the machine's.
+                    Some(u) if u.is_the_files() => {
+                        Failure::Bad(BadInput(format!("--db {db}: {u}")))
+                    }
+                    _ => Failure::Other(anyhow::Error::new(e).context(format!("{db}"))),
+                });
+            }
+        };
+        // A server that cannot write is not ready for anything: say why before listening.
+        if let Err(u) = store.writable(WRITE_CHECK_WAIT).await {
+            store.close().await;
+            let line = format!(
+                "--db {}: {u}; the server needs a database it can write",
+                args.db.display()
+            );
+            return Err(if u.is_the_files() {
+                Failure::Bad(BadInput(line))
+            } else {
+                Failure::Other(anyhow::anyhow!(line))
+            });
+        }
         let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
             Ok(l) => l,
             Err(e) => {

@@ -114,6 +114,10 @@ pub fn router(state: AppState) -> Router {
         // The multipart reader keeps to this limit (axum's default is 2 MB); the raw body is
         // read with the same limit by hand, to answer 413 before reading.
         .layer(axum::extract::DefaultBodyLimit::max(state.body_limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            query_text,
+        ))
         .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
         .with_state(state)
 }
@@ -143,6 +147,50 @@ async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Res
         "request"
     );
     resp
+}
+
+/// Refuse a query whose names or values are not UTF-8 once percent-decoded (`%FF`): axum's
+/// decoder (as every `application/x-www-form-urlencoded` one) replaces such bytes with
+/// U+FFFD, and a name would be stored as something the caller never sent.
+async fn query_text(State(state): State<AppState>, req: Request, next: Next) -> Response {
+    match req.uri().query().and_then(query_problem) {
+        Some(e) => {
+            // Read the body first (within the upload limit), as `sessions::create` does: an
+            // answer sent while the client is still sending breaks its connection, and it
+            // would never see why.
+            let _ = axum::body::to_bytes(req.into_body(), state.body_limit).await;
+            e.closing().into_response()
+        }
+        None => next.run(req).await,
+    }
+}
+
+/// The first query parameter of `query` that is not UTF-8 text, as a 400 naming it.
+fn query_problem(query: &str) -> Option<ApiError> {
+    let decode = |s: &str| {
+        let s = s.replace('+', " ");
+        percent_encoding::percent_decode_str(&s)
+            .decode_utf8()
+            .map(|c| c.into_owned())
+    };
+    query.split('&').find_map(|pair| {
+        let (k, v) = pair.split_once('=').unwrap_or((pair, ""));
+        let bad = |what: &str| {
+            let name = String::from_utf8_lossy(
+                &percent_encoding::percent_decode_str(k).collect::<Vec<u8>>(),
+            )
+            .into_owned();
+            ApiError::bad_request(format!(
+                "query parameter {name}: its {what} is not UTF-8 once percent-decoded \
+                 (a byte such as %FF is no character); send text as UTF-8, percent-encoded"
+            ))
+        };
+        match (decode(k), decode(v)) {
+            (Err(_), _) => Some(bad("name")),
+            (_, Err(_)) => Some(bad("value")),
+            _ => None,
+        }
+    })
 }
 
 async fn not_found(uri: Uri) -> ApiError {
@@ -187,13 +235,18 @@ fn path_matches(pattern: &str, path: &str) -> bool {
             .all(|(a, b)| a == b || (a.starts_with('{') && a.ends_with('}') && !b.is_empty()))
 }
 
-/// `GET /healthz`: the server is up and its database answers.
+/// How long `/healthz` waits for its turn to write before it answers 503: a probe must be
+/// answered well within its own timeout (Kubernetes' default is 1 s).
+const HEALTH_WRITE_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// `GET /healthz`: a readiness answer. 200 when the service can accept work, which needs a
+/// database that takes a write (`Store::writable`); 503 saying why when it cannot.
 async fn healthz(State(state): State<AppState>) -> ApiResult<Json<Value>> {
-    state.store.ping().await.map_err(|e| {
+    state.store.writable(HEALTH_WRITE_WAIT).await.map_err(|e| {
         tracing::error!("health check: {e}");
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
-            "the database does not answer",
+            format!("the service cannot accept work: {e}"),
         )
     })?;
     Ok(Json(json!({"status": "ok"})))
@@ -213,6 +266,20 @@ async fn metrics(State(state): State<AppState>) -> ApiResult<Response> {
 #[cfg(test)]
 mod tests {
     use super::path_matches;
+
+    #[test]
+    fn a_query_must_be_utf8_once_decoded() {
+        assert!(super::query_problem("name=caf%C3%A9&device=a+b").is_none());
+        assert!(super::query_problem("flag&x=").is_none());
+        let e = super::query_problem("limit=2&name=%FF").unwrap();
+        assert!(e.detail.contains("parameter name:"), "{}", e.detail);
+        assert!(
+            super::query_problem("%C3=1")
+                .unwrap()
+                .detail
+                .contains("name is not")
+        );
+    }
 
     #[test]
     fn patterns() {

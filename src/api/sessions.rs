@@ -119,7 +119,8 @@ pub async fn create(
         Created::KeyReused { id } => Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
             format!(
-                "Idempotency-Key {:?} was used for session {id} with a different upload; send                  a new key with a new upload",
+                "Idempotency-Key {:?} was used for session {id} with a different upload; send \
+                 a new key with a new upload",
                 idempotency.map(|i| i.key).unwrap_or_default()
             ),
         )),
@@ -146,7 +147,8 @@ pub async fn reprocess(
         return Err(ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
             format!(
-                "Content-Type {given:?} is not accepted: send the new settings as                  application/json, or no body to run with the same settings"
+                "Content-Type {given:?} is not accepted: send the new settings as \
+                 application/json, or no body to run with the same settings"
             ),
         ));
     };

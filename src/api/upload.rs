@@ -19,8 +19,6 @@ use std::collections::BTreeMap;
 /// Fields of an upload beside the walk settings: where the walk starts in longitude (the
 /// settings hold latitude and height), the reference comparison, and the labels.
 const EXTRA: [&str; 4] = ["longitude_deg", "fit_heading", "name", "device"];
-/// Longest `name` or `device` accepted.
-const MAX_LABEL_CHARS: usize = 200;
 /// Longest `Idempotency-Key` accepted.
 const MAX_IDEMPOTENCY_KEY: usize = 255;
 
@@ -125,10 +123,11 @@ pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiRes
     };
     let label = |name: &str| -> ApiResult<Option<String>> {
         match params.get(name) {
-            Some(v) if v.chars().count() > MAX_LABEL_CHARS => Err(ApiError::bad_request(format!(
-                "{what} {name}: longer than {MAX_LABEL_CHARS} characters"
-            ))),
-            v => Ok(v.cloned()),
+            Some(v) => match crate::label::problem(v) {
+                Some(p) => Err(ApiError::bad_request(format!("{what} {name}: {p}"))),
+                None => Ok(Some(v.clone())),
+            },
+            None => Ok(None),
         }
     };
     // The CLI ignores a rate or sweep that its rotation mode does not use; the API refuses

@@ -171,7 +171,7 @@ pub enum IngestErrorKind {
     },
     #[error("time goes backwards ({0})")]
     TimeBackwards(TimePair),
-    #[error("time does not increase (t = {t} s twice{detail})")]
+    #[error("time does not increase (t = {} s twice{detail})", nav::error::Num(*t))]
     TimeRepeated { t: f64, detail: &'static str },
     /// `time_unit`: the unit that brings the rate into the bounds, if one does.
     #[error(
@@ -238,6 +238,13 @@ pub struct TimePair {
 
 impl fmt::Display for TimePair {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use nav::error::Num;
+        if [self.t, self.prev]
+            .iter()
+            .any(|v| v.abs() >= Num::EXPONENT_FROM)
+        {
+            return write!(f, "{} s after {} s", Num(self.t), Num(self.prev));
+        }
         for decimals in [3, 6, 9] {
             let (a, b) = (
                 format!("{:.*}", decimals, self.t),

@@ -224,9 +224,11 @@ impl Validator {
             report.warn(
                 at,
                 format!(
-                    "gap of {step:.4} s ({:.1} sample periods of {:.2} ms) after t = {prev_t} s",
+                    "gap of {:.4} s ({:.1} sample periods of {:.2} ms) after t = {} s",
+                    nav::error::Num(step),
                     step / period,
-                    period * 1e3
+                    period * 1e3,
+                    nav::error::Num(prev_t)
                 ),
             );
         }

@@ -50,6 +50,8 @@ pub struct Live {
     pub ended: bool,
     /// The checks an upload's samples pass, a batch at a time (ingest's, not a copy).
     checks: BatchChecks,
+    /// Where its batches are, to judge a resend by.
+    store: Store,
 }
 
 impl std::fmt::Debug for Live {
@@ -226,7 +228,7 @@ impl Engine {
             );
             self.pipeline
                 .push(s, &mut self.emitter)
-                .map_err(|e| format!("at t = {}: {e}", r[0]))?;
+                .map_err(|e| format!("at t = {}: {e}", nav::error::Num(r[0])))?;
         }
         Ok(std::mem::take(&mut self.emitter.out))
     }
@@ -282,6 +284,7 @@ impl Live {
             holder: watch::channel(0).0,
             ended: false,
             checks,
+            store: ctx.store.clone(),
         }
     }
 
@@ -343,7 +346,7 @@ impl Live {
             ));
         }
         if seq <= self.last_seq && seq >= 1 {
-            return Ok(Taken::Repeat);
+            return self.repeat(seq, rows).await;
         }
         if seq != self.last_seq + 1 {
             return Err(Refused::Bad(format!(
@@ -367,6 +370,38 @@ impl Live {
             return Err(Refused::Fatal("the walk's filter has stopped".into()));
         }
         Ok(Taken::New { dropped })
+    }
+
+    /// Batch `seq` again: acknowledged again if it is the batch stored under that seq (a
+    /// resend after a dropped connection), refused if it carries other samples, which would
+    /// otherwise be acknowledged and never stored.
+    async fn repeat(&self, seq: i64, rows: &[Vec<f64>]) -> Result<Taken, Refused> {
+        let (stored, before) = self
+            .store
+            .batch_and_before(&self.id, seq)
+            .await
+            .map_err(Refused::Store)?;
+        let Some(stored) = stored else {
+            return Err(Refused::Store(StoreError::Other(
+                format!("batch {seq} of {} is not stored", self.id).into(),
+            )));
+        };
+        let before = match before {
+            _ if seq == 1 => Before::Nothing,
+            Some(b) => decode(&b)
+                .last()
+                .map_or(Before::Unknown, |r| Before::Row(*r)),
+            None => Before::Unknown,
+        };
+        if same_batch(rows, &decode(&stored), before) {
+            Ok(Taken::Repeat)
+        } else {
+            Err(Refused::Bad(format!(
+                "seq {seq} was acknowledged before with other samples: a resend must repeat \
+                 them exactly, and new samples go in a new batch, seq {}",
+                self.last_seq + 1
+            )))
+        }
     }
 
     /// Once every batch taken so far has run (its positions are on the track).
@@ -397,6 +432,38 @@ impl Live {
             ));
         }
         self.checks.batch(rows)
+    }
+}
+
+/// The sample stored just before a batch, which decides whether the batch's first row was
+/// dropped as a repeat of it.
+#[derive(Debug, Clone, Copy)]
+enum Before {
+    /// The batch is the walk's first.
+    Nothing,
+    Row([f64; ROW]),
+    /// The batch before was all repeats (stored empty): either way is taken.
+    Unknown,
+}
+
+/// Is `resent` the batch that was stored as `stored`? Stored is what the checks took: the
+/// rows less those identical to the row before them (`before` for the first).
+fn same_batch(resent: &[Vec<f64>], stored: &[[f64; ROW]], before: Before) -> bool {
+    let mut kept: Vec<&[f64]> = Vec::with_capacity(resent.len());
+    for r in resent {
+        if kept.last() != Some(&r.as_slice()) {
+            kept.push(r);
+        }
+    }
+    let equal = |rows: &[&[f64]]| {
+        rows.len() == stored.len() && rows.iter().zip(stored).all(|(a, b)| *a == b.as_slice())
+    };
+    let first_dropped = |b: &[f64; ROW]| kept.first().is_some_and(|f| *f == b.as_slice());
+    match before {
+        Before::Nothing => equal(&kept),
+        Before::Row(b) if first_dropped(&b) => equal(&kept[1..]),
+        Before::Row(_) => equal(&kept),
+        Before::Unknown => equal(&kept) || (!kept.is_empty() && equal(&kept[1..])),
     }
 }
 

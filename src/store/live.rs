@@ -114,6 +114,25 @@ impl Store {
         .await?)
     }
 
+    /// Batch `seq` of live session `id` as stored, and the one before it (`None` where there
+    /// is none), to judge a resend of `seq` by.
+    pub async fn batch_and_before(
+        &self,
+        id: &str,
+        seq: i64,
+    ) -> Result<(Option<Vec<u8>>, Option<Vec<u8>>)> {
+        let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
+            "SELECT seq, samples FROM live_batches WHERE session_id = ? AND seq IN (?, ?)",
+        )
+        .bind(id.to_string())
+        .bind(seq)
+        .bind(seq - 1)
+        .fetch_all(&self.pool)
+        .await?;
+        let pick = |n: i64| rows.iter().find(|(s, _)| *s == n).map(|(_, b)| b.clone());
+        Ok((pick(seq), pick(seq - 1)))
+    }
+
     /// End live session `id`: its job is queued. Its batches stay and are its upload (read
     /// as a CSV by `Store::upload`), so that ending two hundred walks at once writes two
     /// hundred small rows, not every sample again.

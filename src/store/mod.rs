@@ -62,6 +62,64 @@ impl From<sqlx::migrate::MigrateError> for StoreError {
 
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
+/// Why the database cannot take a write ([`Store::writable`]), in words for an operator.
+#[derive(Debug, thiserror::Error)]
+pub enum Unwritable {
+    #[error("the database is read-only: {0}")]
+    ReadOnly(String),
+    #[error("the database file is corrupt or not a database: {0}")]
+    Corrupt(String),
+    #[error("the disk holding the database is full: {0}")]
+    Full(String),
+    #[error("the database did not take a write within {} s", .0.as_secs())]
+    Busy(Duration),
+    #[error("the database cannot be written: {0}")]
+    Other(String),
+}
+
+impl Unwritable {
+    /// Is it the database file's own fault (read-only, corrupt: the operator gave a file that
+    /// will not do), rather than the machine's (a full disk, a lock held)?
+    pub fn is_the_files(&self) -> bool {
+        matches!(self, Unwritable::ReadOnly(_) | Unwritable::Corrupt(_))
+    }
+
+    /// What a failure to open the database says, if it was SQLite's (through the migrator
+    /// too): so that `serve` can tell a corrupt file from a failing machine.
+    pub fn of_open(e: &StoreError) -> Option<Self> {
+        let StoreError::Other(source) = e else {
+            return None;
+        };
+        let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(source.as_ref());
+        while let Some(c) = cause {
+            if let Some(sql) = c.downcast_ref::<sqlx::Error>() {
+                return Some(Self::from(sql));
+            }
+            cause = c.source();
+        }
+        None
+    }
+}
+
+impl From<&sqlx::Error> for Unwritable {
+    fn from(e: &sqlx::Error) -> Self {
+        // SQLite's primary result codes (the low byte of the extended code):
+        // SQLITE_PERM 3, SQLITE_READONLY 8, SQLITE_CORRUPT 11, SQLITE_FULL 13,
+        // SQLITE_CANTOPEN 14, SQLITE_NOTADB 26.
+        let code = match e {
+            sqlx::Error::Database(d) => d.code().and_then(|c| c.parse::<i32>().ok()),
+            _ => None,
+        };
+        let text = e.to_string();
+        match code.map(|c| c & 0xff) {
+            Some(3 | 8 | 14) => Unwritable::ReadOnly(text),
+            Some(11 | 26) => Unwritable::Corrupt(text),
+            Some(13) => Unwritable::Full(text),
+            _ => Unwritable::Other(text),
+        }
+    }
+}
+
 /// The database: a connection pool with the schema applied.
 #[derive(Debug, Clone)]
 pub struct Store {
@@ -145,10 +203,58 @@ impl Store {
         }
     }
 
-    /// Is the database answering?
-    pub async fn ping(&self) -> Result<()> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
-        Ok(())
+    /// Can the database take a write now? One small transaction that commits: it rewrites
+    /// `PRAGMA user_version` with the value it has (a field of the file's header that sqlx's
+    /// migrations do not use), so nothing changes, but the commit appends a page to the WAL
+    /// and syncs it as every write does. A read-only file, a corrupt one and a full disk fail
+    /// it as an upload would, where `SELECT 1` answered from a page already cached. It waits
+    /// its turn at the write lock (at most `within`), as an upload does.
+    pub async fn writable(&self, within: Duration) -> std::result::Result<(), Unwritable> {
+        // The pages in use are cached and the commit appends to the WAL, so a file
+        // overwritten under the server would go unseen until a checkpoint reads it: its
+        // header, read anew, says at once.
+        self.header_intact().await?;
+        let attempt = async {
+            let _write = self.writing().await;
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+            let version: i64 = sqlx::query_scalar("PRAGMA user_version")
+                .fetch_one(&mut *tx)
+                .await?;
+            // A pragma takes no bound parameter; the value is the integer just read.
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "PRAGMA user_version = {version}"
+            )))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await
+        };
+        match tokio::time::timeout(within, attempt).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(e)) => Err(Unwritable::from(&e)),
+            Err(_) => Err(Unwritable::Busy(within)),
+        }
+    }
+
+    /// The database file still starts with SQLite's header (its first 16 bytes, file format
+    /// §1.3: "SQLite format 3" and a NUL).
+    async fn header_intact(&self) -> std::result::Result<(), Unwritable> {
+        const MAGIC: &[u8; 16] = b"SQLite format 3\0";
+        let path = self.options.get_filename().to_path_buf();
+        let head = tokio::task::spawn_blocking(move || -> std::io::Result<[u8; 16]> {
+            use std::io::Read;
+            let mut head = [0u8; 16];
+            std::fs::File::open(&path)?.read_exact(&mut head)?;
+            Ok(head)
+        })
+        .await
+        .map_err(|e| Unwritable::Other(e.to_string()))?;
+        match head {
+            Ok(h) if &h == MAGIC => Ok(()),
+            Ok(_) => Err(Unwritable::Corrupt(
+                "its file no longer starts with SQLite's header".into(),
+            )),
+            Err(e) => Err(Unwritable::Other(format!("reading its file: {e}"))),
+        }
     }
 
     /// Close the pool, waiting for connections to be returned.

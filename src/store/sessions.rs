@@ -250,6 +250,21 @@ impl Store {
         let now = now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
+        // A live walk that stopped before its first batch has nothing to run again.
+        let empty_live: Option<bool> = sqlx::query_scalar(
+            "SELECT live = 1 AND status = 'failed' AND NOT EXISTS (SELECT 1 FROM live_batches b \
+             WHERE b.session_id = s.id) FROM sessions s WHERE id = ? AND owner_key_id = ?",
+        )
+        .bind(id.to_string())
+        .bind(owner)
+        .fetch_optional(&mut *tx)
+        .await?;
+        if empty_live == Some(true) {
+            return Err(StoreError::Conflict(format!(
+                "session {id} is a live walk that stopped before its first batch: it has no \
+                 samples to process"
+            )));
+        }
         let updated = sqlx::query(
             "UPDATE sessions SET name = ?, device = ?, settings = ?, params = ?, \
              latitude_deg = ?, longitude_deg = ?, \
@@ -287,12 +302,16 @@ impl Store {
             .bind(id.to_string())
             .execute(&mut *tx)
             .await?;
+        // A live walk that failed while it streamed (the filter gave up, its device
+        // cancelled it) never had a job: it gets one here, and runs from its stored batches
+        // as an ended walk does. Without it the session stayed queued for ever.
         sqlx::query(
-            "UPDATE jobs SET state = 'queued', attempts = 0, run_after = ?, lease_until = NULL, \
-             last_error = NULL WHERE session_id = ?",
+            "INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?) \
+             ON CONFLICT (session_id) DO UPDATE SET state = 'queued', attempts = 0, \
+             run_after = excluded.run_after, lease_until = NULL, last_error = NULL",
         )
-        .bind(now)
         .bind(id.to_string())
+        .bind(now)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
