@@ -144,8 +144,8 @@ impl Unwritable {
 impl From<&sqlx::Error> for Unwritable {
     fn from(e: &sqlx::Error) -> Self {
         // SQLite's primary result codes (the low byte of the extended code):
-        // SQLITE_PERM 3, SQLITE_READONLY 8, SQLITE_CORRUPT 11, SQLITE_FULL 13,
-        // SQLITE_CANTOPEN 14, SQLITE_NOTADB 26.
+        // SQLITE_PERM 3, SQLITE_READONLY 8, SQLITE_CORRUPT 11, SQLITE_FULL 13 (as
+        // `StoreError::Full`), SQLITE_CANTOPEN 14, SQLITE_NOTADB 26.
         let code = match e {
             sqlx::Error::Database(d) => d.code().and_then(|c| c.parse::<i32>().ok()),
             _ => None,
@@ -154,7 +154,7 @@ impl From<&sqlx::Error> for Unwritable {
         match code.map(|c| c & 0xff) {
             Some(3 | 8 | 14) => Unwritable::ReadOnly(text),
             Some(11 | 26) => Unwritable::Corrupt(text),
-            Some(13) => Unwritable::Full(text),
+            Some(SQLITE_FULL) => Unwritable::Full(text),
             _ => Unwritable::Other(text),
         }
     }

@@ -256,14 +256,17 @@ fn a_gap_the_strapdown_cannot_bridge_names_its_line() {
 
 /// A walk that never stands still cannot be aligned: bad input, and the message says why and
 /// over which span it searched. (A walk that merely starts moving aligns at its first stance:
-/// nav's `start` tests.) Here the sensor turns at 1 rad/s the whole time.
+/// nav's `start` tests.) Here the sensor turns at 1 rad/s and shakes (±3 m/s² at 2 Hz) the
+/// whole time: a steady turn with the accelerometer still would read as a °/s gyro at rest,
+/// which the unit check names instead (`ingest::validate`).
 #[test]
 fn a_walk_without_a_standstill_is_refused() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
     for k in 0..400 {
         let t = k as f64 * 0.005;
-        csv += &format!("{t},0,0,9.81,0,0,1\n");
+        let az = 9.81 + 3.0 * (std::f64::consts::TAU * 2.0 * t).sin();
+        csv += &format!("{t},0,0,{az},0,0,1\n");
     }
     let path = dir.path().join("turning.csv");
     std::fs::write(&path, csv).unwrap();
