@@ -96,7 +96,8 @@ paths:
         - name: Content-Encoding
           in: header
           description: |
-            `gzip` (decoded as it arrives; a body that is not gzip, or is cut short, is 400)
+            `gzip` (decoded as it arrives; a body that is not gzip, or is cut short, is 422,
+            as any body that is not a readable walk)
             or `identity`. Any other coding is refused, 415, before the body is read.
           schema: { enum: [gzip, identity] }
         - name: Idempotency-Key

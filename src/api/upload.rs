@@ -540,11 +540,17 @@ impl BodyReader {
 #[error("the body could not be read")]
 pub struct BodyFault;
 
+/// 422, as for any body that is not a readable walk (`check_files`): the request is
+/// well-formed HTTP and its header is one the server takes; the content is what cannot be read.
 fn not_gzip(e: &std::io::Error) -> ApiError {
-    ApiError::bad_request(format!(
-        "the body is labelled Content-Encoding: gzip but is not a gzip stream ({e}); send it \
-         compressed with gzip, or without the Content-Encoding header"
-    ))
+    ApiError::new(
+        StatusCode::UNPROCESSABLE_ENTITY,
+        format!(
+            "the walk file cannot be read: the body is labelled Content-Encoding: gzip but is \
+             not a gzip stream ({e}); send it compressed with gzip, or without the \
+             Content-Encoding header"
+        ),
+    )
 }
 
 /// 413 for a gzip body whose decoded bytes pass the limit.

@@ -204,7 +204,7 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
     // A plain body labelled gzip.
     let p = problem(
         post(&server, &key, walk.clone(), Some("gzip")).await,
-        StatusCode::BAD_REQUEST,
+        StatusCode::UNPROCESSABLE_ENTITY,
     )
     .await;
     assert!(
@@ -216,7 +216,7 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
     cut.truncate(cut.len() / 2);
     problem(
         post(&server, &key, cut, Some("gzip")).await,
-        StatusCode::BAD_REQUEST,
+        StatusCode::UNPROCESSABLE_ENTITY,
     )
     .await;
     // An encoding the server does not decode.
