@@ -47,9 +47,11 @@ test('a live walk appears, grows, survives a dropped connection and ends', async
     const count = () => page.evaluate(() => window.pednavLive.positions);
     const first = await count();
     await page.waitForFunction((n) => window.pednavLive.positions > n + 20, first, { timeout: 30000 });
-    const later = await count();
+    // Both in one evaluate: positions keep arriving between two calls into the page.
+    const [later, drawn] = await page.evaluate(
+      () => [window.pednavLive.positions, window.pednavLive.trail.getLatLngs().length]);
     assert.ok(later > first, `${first} -> ${later}`);
-    assert.equal(await page.evaluate(() => window.pednavLive.trail.getLatLngs().length), later);
+    assert.equal(drawn, later);
     await shot(page, 'live');
 
     // A drop: the page says so, takes a new ticket, reconnects, and the positions the
