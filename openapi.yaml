@@ -34,7 +34,8 @@ paths:
       description: |
         200 when the database takes a write (one small transaction that commits, and its
         file's header read anew); 503 with the reason when it cannot: read-only, corrupt, a
-        full disk, or no turn at the write lock within 0.5 s.
+        full disk, no turn at the write lock within 0.5 s, or no probe back for 3 s. The
+        write is probed once a second in the background; the answer is the last probe's.
       security: []
       responses:
         "200":

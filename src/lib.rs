@@ -20,6 +20,7 @@ pub mod limits;
 pub mod live;
 pub mod output;
 pub mod process;
+pub mod readiness;
 pub mod replay;
 pub mod revocation;
 pub mod server;

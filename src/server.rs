@@ -124,7 +124,14 @@ pub async fn serve_store(
         )),
         revocations: Arc::default(),
         sockets: Arc::new(crate::limits::Sockets::new(config.limits.sockets_per_key)),
+        readiness: Arc::new(crate::readiness::Readiness::new(&store).await),
     };
+    tokio::spawn(
+        state
+            .readiness
+            .clone()
+            .watch(store.clone(), stop_rx.clone()),
+    );
     tokio::spawn(
         state
             .revocations

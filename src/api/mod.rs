@@ -43,6 +43,8 @@ pub struct AppState {
     pub revocations: Arc<crate::revocation::Revocations>,
     /// The WebSockets each key has open.
     pub sockets: Arc<crate::limits::Sockets>,
+    /// Whether the database takes a write, as last probed.
+    pub readiness: Arc<crate::readiness::Readiness>,
 }
 
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to
@@ -235,15 +237,11 @@ fn path_matches(pattern: &str, path: &str) -> bool {
             .all(|(a, b)| a == b || (a.starts_with('{') && a.ends_with('}') && !b.is_empty()))
 }
 
-/// How long `/healthz` waits for its turn to write before it answers 503: a probe must be
-/// answered well within its own timeout (Kubernetes' default is 1 s).
-const HEALTH_WRITE_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
-
 /// `GET /healthz`: a readiness answer. 200 when the service can accept work, which needs a
-/// database that takes a write (`Store::writable`); 503 saying why when it cannot.
+/// database that takes a write; 503 saying why when it cannot. The write is probed in the
+/// background every second (`crate::readiness`), so this answers at once.
 async fn healthz(State(state): State<AppState>) -> ApiResult<Json<Value>> {
-    state.store.writable(HEALTH_WRITE_WAIT).await.map_err(|e| {
-        tracing::error!("health check: {e}");
+    state.readiness.answer().map_err(|e| {
         ApiError::new(
             StatusCode::SERVICE_UNAVAILABLE,
             format!("the service cannot accept work: {e}"),

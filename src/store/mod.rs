@@ -262,9 +262,8 @@ impl Store {
         }
     }
 
-    /// Can the database take a write now? One small transaction that commits: it rewrites
-    /// `PRAGMA user_version` with the value it has (a field of the file's header that sqlx's
-    /// migrations do not use), so nothing changes, but the commit appends a page to the WAL
+    /// Can the database take a write now? One small transaction that commits: it counts one
+    /// more write in `health_probe` (migration 0006), so the commit appends a page to the WAL
     /// and syncs it as every write does. A read-only file, a corrupt one and a full disk fail
     /// it as an upload would, where `SELECT 1` answered from a page already cached. It waits
     /// its turn at the write lock (at most `within`), as an upload does.
@@ -276,15 +275,10 @@ impl Store {
         let attempt = async {
             let _write = self.writing().await;
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-            let version: i64 = sqlx::query_scalar("PRAGMA user_version")
-                .fetch_one(&mut *tx)
+            // One row of its own table (migration 0006): never page 1, see there.
+            sqlx::query("UPDATE health_probe SET writes = writes + 1 WHERE id = 1")
+                .execute(&mut *tx)
                 .await?;
-            // A pragma takes no bound parameter; the value is the integer just read.
-            sqlx::query(sqlx::AssertSqlSafe(format!(
-                "PRAGMA user_version = {version}"
-            )))
-            .execute(&mut *tx)
-            .await?;
             tx.commit().await
         };
         match tokio::time::timeout(within, attempt).await {

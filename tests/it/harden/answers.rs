@@ -8,9 +8,9 @@ use serde_json::json;
 use std::io::{Read, Write};
 use std::time::{Duration, Instant};
 
-/// How long a corrupt database may go unseen by `/healthz`: it reads the file's header anew
-/// at every probe, so the first probe after the damage should see it; the slack is for a
-/// loaded machine.
+/// How long a corrupt database may go unseen by `/healthz`: its background probe, once a
+/// second, reads the file's header anew, so the first probe after the damage should see it; the
+/// slack is for a loaded machine.
 const NOTICE_WITHIN: Duration = Duration::from_secs(5);
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
