@@ -20,16 +20,9 @@ use super::error::{IngestError, IngestErrorKind, Location, excerpt};
 use super::text::{FallbackTime, LineReader, Split, TextLayout, next_nonblank};
 use super::{AccelUnit, Format, GyroUnit, TimeUnit};
 
-/// The seven columns, in the order t, accel, gyro.
-pub const XSENS_COLUMNS: [&str; 7] = [
-    "SampleTimeFine",
-    "Acc_X",
-    "Acc_Y",
-    "Acc_Z",
-    "Gyr_X",
-    "Gyr_Y",
-    "Gyr_Z",
-];
+/// The seven columns, in the order t, accel, gyro: Xsens' names, which Movella DOT exports
+/// share (one list, in [`super::movella`]).
+pub const XSENS_COLUMNS: [&str; 7] = super::movella::MOVELLA_COLUMNS;
 
 /// `SampleTimeFine` ticks per second.
 pub const SAMPLE_TIME_FINE_HZ: f64 = 10_000.0;
