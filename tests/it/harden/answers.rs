@@ -18,6 +18,20 @@ async fn healthz_answers_503_once_the_database_is_corrupt() {
     let server = Server::start().await;
     let ok = server.get("/healthz", None).await.unwrap();
     assert_eq!(ok.status(), StatusCode::OK);
+    // First every page home from the WAL (the migrations left page 1 there): else the next
+    // checkpoint writes page 1 back over the damage below, rightly healing it, and there is
+    // nothing for the probe to see.
+    {
+        use sqlx::Connection;
+        let mut c = sqlx::SqliteConnection::connect(&format!("sqlite://{}", server.db.display()))
+            .await
+            .unwrap();
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+    }
     // Overwrite the file's first page, as a disk fault or a stray writer would.
     let mut f = std::fs::OpenOptions::new()
         .write(true)
