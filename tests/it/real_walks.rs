@@ -3,7 +3,6 @@
 //! Each figure stands beside what the issue asks and what published peers reach.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn data(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -13,19 +12,7 @@ fn data(rel: &str) -> PathBuf {
 
 fn process(file: &str, extra: &[&str]) -> serde_json::Value {
     let path = data(file);
-    let out = Command::new(env!("CARGO_BIN_EXE_pednav"))
-        .arg("process")
-        .arg(&path)
-        .args(extra)
-        .arg("--json")
-        .output()
-        .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("JSON")
+    crate::common::cli_json(path.to_str().expect("a UTF-8 path"), extra)
 }
 
 fn num(v: &serde_json::Value, key: &str) -> f64 {
@@ -186,19 +173,10 @@ const SC35: &str = "sensorconnect/SensorConnectData_35.csv";
 fn a_clipping_gyro_and_a_rocking_start_keep_the_heading() {
     let path = data(SC35);
     let gcp = data("sensorconnect/SensorConnectData_35.gcp.csv");
-    let out = Command::new(env!("CARGO_BIN_EXE_pednav"))
-        .arg("evaluate")
-        .arg("--gcp")
-        .arg(format!("{}={}", path.display(), gcp.display()))
-        .arg("--json")
-        .output()
-        .expect("the binary runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    let pair = format!("{}={}", path.display(), gcp.display());
+    let v = crate::common::json(&crate::common::pednav(&[
+        "evaluate", "--gcp", &pair, "--json",
+    ]));
     let w = &v["walks"][0];
     let p = &w["process"];
     assert_eq!(p["rotation"]["detected"], false, "{p}");
