@@ -76,7 +76,8 @@ fn parse_pair(s: &str) -> Result<(PathBuf, PathBuf), String> {
 
 #[derive(Debug, Args)]
 pub struct ServeArgs {
-    /// The SQLite database (created, and its schema applied, at start).
+    /// The database: a SQLite file (a path or `sqlite:PATH`; created, and its schema applied,
+    /// at start) or a PostgreSQL URL (`postgres://USER@HOST/DB`; its schema applied at start).
     #[arg(long, default_value = "pednav.db")]
     pub db: PathBuf,
     /// Address to listen on, `HOST:PORT`; a host name is resolved (`localhost:8080`), port 0
@@ -167,7 +168,8 @@ pub struct ReplayArgs {
 
 #[derive(Debug, Args)]
 pub struct KeysArgs {
-    /// The SQLite database.
+    /// The database: a SQLite file (a path or `sqlite:PATH`) or a PostgreSQL URL
+    /// (`postgres://USER@HOST/DB`).
     #[arg(long, default_value = "pednav.db", global = true)]
     pub db: PathBuf,
     #[command(subcommand)]

@@ -62,7 +62,8 @@ fn broken_pipe(e: &anyhow::Error) -> bool {
 }
 
 /// The error and its causes as one line, each cause once: many errors print their source in
-/// their own text as well (sqlx, tungstenite), which `{:#}` would then repeat.
+/// their own text as well (the database driver's, tungstenite's), which `{:#}` would then
+/// repeat.
 fn causes(e: &anyhow::Error) -> String {
     let mut line = String::new();
     for cause in e.chain() {
@@ -423,10 +424,30 @@ async fn shutdown_signal() {
 /// `pednav keys create` at the same moment).
 const WRITE_CHECK_WAIT: Duration = Duration::from_secs(10);
 
+/// `--db`'s value: `sqlite:PATH`, a bare path (SQLite) or `postgres://…`.
+fn db_location(db: &std::path::Path) -> Result<pednav::store::Location, Failure> {
+    pednav::store::Location::parse(db.as_os_str())
+        .map_err(|e| Failure::Bad(BadInput(format!("--db {e}"))))
+}
+
+/// A database that visibly cannot be made (no directory for the file) is the flag's fault.
+fn check_location(db: &pednav::store::Location) -> Result<(), Failure> {
+    match db.problem() {
+        Some(problem) => Err(Failure::Bad(BadInput(format!("--db {problem}")))),
+        None => Ok(()),
+    }
+}
+
 fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
-    // A database that cannot be made is the flag's fault, said before anything else.
-    if let Some(problem) = pednav::store::path_problem(&args.db) {
-        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
+    // Said before anything else.
+    let db = db_location(&args.db)?;
+    check_location(&db)?;
+    if args.max_db_mib.is_some() && matches!(db, pednav::store::Location::Postgres(_)) {
+        return Err(Failure::Bad(BadInput(
+            "--max-db-mib caps a SQLite database; on Postgres use the database server's own \
+             limits"
+                .into(),
+        )));
     }
     tracing_subscriber::fmt()
         .with_writer(io::stderr)
@@ -449,17 +470,16 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
             max_connections: args.max_connections as usize,
             sockets_per_key: args.max_sockets_per_key as usize,
         },
-        ..pednav::Config::new(&args.db)
+        ..pednav::Config::new(db.clone())
     };
     runtime()?.block_on(async {
         // The database first: "listening" is said only by a server that can answer.
         let store =
-            match pednav::store::Store::open_capped(&args.db, args.max_db_mib.map(|m| m << 20))
+            match pednav::store::Store::open_capped(db.clone(), args.max_db_mib.map(|m| m << 20))
                 .await
             {
                 Ok(s) => s,
                 Err(e) => {
-                    let db = args.db.display();
                     return Err(match pednav::store::Unwritable::of_open(&e) {
                         // A file that is not a database, or cannot be opened to write, is the
                         // flag's fault; anything else (a full disk) is the machine's.
@@ -473,10 +493,7 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
         // A server that cannot write is not ready for anything: say why before listening.
         if let Err(u) = store.writable(WRITE_CHECK_WAIT).await {
             store.close().await;
-            let line = format!(
-                "--db {}: {u}; the server needs a database it can write",
-                args.db.display()
-            );
+            let line = format!("--db {db}: {u}; the server needs a database it can write");
             return Err(if u.is_the_files() {
                 Failure::Bad(BadInput(line))
             } else {
@@ -494,9 +511,8 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
             }
         };
         tracing::info!(
-            "pednav listening on http://{}, database {}",
+            "pednav listening on http://{}, database {db}",
             listener.local_addr().context("the listening address")?,
-            args.db.display()
         );
         pednav::server::serve_store(config, store, listener, shutdown_signal())
             .await
@@ -506,21 +522,23 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
 }
 
 fn run_keys(args: &KeysArgs) -> Result<(), Failure> {
-    // Only `create` may make the database: listing or revoking in a mistyped path would
+    let db = db_location(&args.db)?;
+    // Only `create` may make a SQLite database: listing or revoking in a mistyped path would
     // otherwise leave an empty database there and report no keys.
-    if !matches!(args.action, KeysAction::Create { .. }) && !args.db.exists() {
+    if let pednav::store::Location::Sqlite(path) = &db
+        && !matches!(args.action, KeysAction::Create { .. })
+        && !path.exists()
+    {
         return Err(Failure::Bad(BadInput(format!(
             "{}: no database there (`pednav keys create` makes one)",
-            args.db.display()
+            path.display()
         ))));
     }
-    if let Some(problem) = pednav::store::path_problem(&args.db) {
-        return Err(Failure::Bad(BadInput(format!("--db {problem}"))));
-    }
+    check_location(&db)?;
     runtime()?.block_on(async {
-        let store = pednav::store::Store::open(&args.db)
+        let store = pednav::store::Store::open(db.clone())
             .await
-            .with_context(|| format!("{}", args.db.display()))?;
+            .with_context(|| format!("{db}"))?;
         let mut out = io::stdout().lock();
         let result = match &args.action {
             KeysAction::Create { name } => {

@@ -3,10 +3,9 @@
 
 use crate::api::{self, AppState};
 use crate::jobs::Queue;
-use crate::store::{RetryPolicy, Store, StoreError};
+use crate::store::{Location, RetryPolicy, Store, StoreError};
 use crate::telemetry::Telemetry;
 use std::future::Future;
-use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
@@ -15,8 +14,9 @@ use tokio::sync::watch;
 /// Everything the service is started with.
 #[derive(Debug, Clone)]
 pub struct Config {
-    /// The SQLite file (created, with its schema, if missing).
-    pub db: PathBuf,
+    /// The database: a SQLite file (created, with its schema, if missing) or a Postgres
+    /// database (its schema applied at start).
+    pub db: Location,
     /// Jobs processed at once.
     pub workers: u32,
     /// Largest request body [bytes]; above it, 413.
@@ -41,7 +41,7 @@ pub struct Config {
 
 impl Config {
     /// The defaults `pednav serve` has, on database `db`.
-    pub fn new(db: impl Into<PathBuf>) -> Self {
+    pub fn new(db: impl Into<Location>) -> Self {
         Self {
             db: db.into(),
             workers: 2,
@@ -59,9 +59,9 @@ impl Config {
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
-    #[error("{}: {source}", path.display())]
+    #[error("{db}: {source}")]
     Store {
-        path: PathBuf,
+        db: Location,
         #[source]
         source: StoreError,
     },
@@ -76,10 +76,10 @@ pub async fn serve(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let store = Store::open_capped(&config.db, config.max_db_bytes)
+    let store = Store::open_capped(config.db.clone(), config.max_db_bytes)
         .await
         .map_err(|source| ServeError::Store {
-            path: config.db.clone(),
+            db: config.db.clone(),
             source,
         })?;
     serve_store(config, store, listener, shutdown).await
@@ -104,7 +104,7 @@ pub async fn serve_store(
     let writer = crate::live::writer::Writer::start(&store, telemetry.clone())
         .await
         .map_err(|source| ServeError::Store {
-            path: config.db.clone(),
+            db: config.db.clone(),
             source,
         })?;
     let (stop_tx, stop_rx) = watch::channel(false);

@@ -1,7 +1,7 @@
 //! What the API sends: JSON shapes, built from store rows.
 
 use super::error::ApiError;
-use crate::store::SessionRow;
+use crate::store::SessionRecord;
 use serde::Serialize;
 use serde_json::Value;
 
@@ -36,9 +36,9 @@ pub struct Session {
     pub metrics: Value,
 }
 
-impl TryFrom<SessionRow> for Session {
+impl TryFrom<SessionRecord> for Session {
     type Error = ApiError;
-    fn try_from(r: SessionRow) -> Result<Self, ApiError> {
+    fn try_from(r: SessionRecord) -> Result<Self, ApiError> {
         let parse = |s: &str| serde_json::from_str::<Value>(s).map_err(ApiError::internal);
         Ok(Self {
             settings: parse(&r.settings)?,
@@ -49,7 +49,7 @@ impl TryFrom<SessionRow> for Session {
             id: r.id,
             name: r.name,
             device: r.device,
-            status: r.status,
+            status: r.status.as_str().to_string(),
             error: r.error,
             runs: r.runs,
             start: Start {

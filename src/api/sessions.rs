@@ -6,7 +6,7 @@ use super::dto::{Session, SessionList};
 use super::error::{ApiError, ApiResult};
 use super::upload::{self, Upload};
 use crate::store::{
-    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status,
+    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
     StoreError, UploadBody, parse_rfc3339,
 };
 use axum::Json;
@@ -36,7 +36,7 @@ fn not_found(id: &str) -> impl Fn(StoreError) -> ApiError + '_ {
 }
 
 /// `202 Accepted` with `Location` and the session.
-fn accepted(row: SessionRow, replayed: bool) -> ApiResult<Response> {
+fn accepted(row: SessionRecord, replayed: bool) -> ApiResult<Response> {
     let location = format!("/v1/sessions/{}", row.id);
     let session = Session::try_from(row)?;
     let mut resp = (
@@ -111,19 +111,21 @@ pub async fn create(
     let s = upload.settings;
     let created = state
         .store
-        .create_session(NewSession {
-            owner_key_id: owner,
-            settings: serde_json::to_string(&s.job).map_err(ApiError::internal)?,
-            params: serde_json::to_string(&s.params).map_err(ApiError::internal)?,
-            latitude_deg: s.job.walk.latitude_deg,
-            longitude_deg: s.longitude_deg,
-            height_m: s.job.walk.height_m,
-            name: s.name,
-            device: s.device,
-            body: UploadBody::Staged(Box::new(upload.body)),
-            reference: upload.reference,
-            idempotency: idempotency.clone(),
-        })
+        .create_session(
+            NewSession {
+                owner_key_id: owner,
+                settings: serde_json::to_string(&s.job).map_err(ApiError::internal)?,
+                params: serde_json::to_string(&s.params).map_err(ApiError::internal)?,
+                latitude_deg: s.job.walk.latitude_deg,
+                longitude_deg: s.longitude_deg,
+                height_m: s.job.walk.height_m,
+                name: s.name,
+                device: s.device,
+                reference: upload.reference,
+                idempotency: idempotency.clone(),
+            },
+            UploadBody::Staged(Box::new(upload.body)),
+        )
         .await?;
     match created {
         Created::New(row) => {
@@ -305,7 +307,7 @@ pub async fn list(
     let Query(q) = query.map_err(query_error)?;
     let status = match q.status.as_deref() {
         None => None,
-        Some(s) => Some(Status::parse(s).ok_or_else(|| {
+        Some(s) => Some(SessionStatus::parse(s).ok_or_else(|| {
             ApiError::bad_request(format!(
                 "query parameter status: {s:?} is none of live, queued, running, done, failed"
             ))

@@ -12,7 +12,7 @@ use super::dto::Point;
 use super::error::{ApiError, ApiResult};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::jobs::run::{StoredFootfall, decode_points};
-use crate::store::{SessionRow, StoreError};
+use crate::store::{SessionRecord, SessionStatus, StoreError};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Path, Query, State};
@@ -114,7 +114,7 @@ pub struct Thin {
 
 /// What a body is rendered from (here and by the exports).
 pub(super) struct Track {
-    pub(super) row: SessionRow,
+    pub(super) row: SessionRecord,
     pub(super) every: usize,
     /// The stored blob: (t, north, east, down) at every sample.
     pub(super) blob: Vec<u8>,
@@ -125,7 +125,7 @@ pub(super) struct Track {
 pub(super) async fn load_track(
     state: &AppState,
     owner: i64,
-    row: SessionRow,
+    row: SessionRecord,
     every: usize,
 ) -> ApiResult<Arc<Track>> {
     let (blob, footfalls) = state
@@ -194,22 +194,26 @@ pub(super) fn parse_every(query: Result<Query<Thin>, QueryRejection>) -> ApiResu
 }
 
 /// The session, if it is the owner's and done (409 with the reason otherwise).
-pub(super) async fn done_session(state: &AppState, owner: i64, id: &str) -> ApiResult<SessionRow> {
+pub(super) async fn done_session(
+    state: &AppState,
+    owner: i64,
+    id: &str,
+) -> ApiResult<SessionRecord> {
     let row = state.store.session(owner, id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(id),
         e => e.into(),
     })?;
-    if row.status != "done" {
+    if row.status != SessionStatus::Done {
         return Err(ApiError::new(
             StatusCode::CONFLICT,
             match &row.error {
-                Some(e) if row.status == "failed" => {
+                Some(e) if row.status == SessionStatus::Failed => {
                     format!("session {id} failed, so it has no trajectory: {e}")
                 }
                 _ => format!(
                     "session {id} is {}; its trajectory exists once it is done (poll \
                      GET /v1/sessions/{id})",
-                    row.status
+                    row.status.as_str()
                 ),
             },
         ));

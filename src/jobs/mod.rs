@@ -1,15 +1,20 @@
-//! The job queue and its workers. The queue is the `jobs` table in the service's own SQLite
-//! database ([`crate::store`]); each worker is a tokio task that claims a job with a lease,
-//! runs the navigation on the blocking pool, heartbeats while it runs and stores the result.
+//! The job queue and its workers. The queue is the `jobs` table in the service's own database
+//! ([`crate::store`], SQLite or Postgres); each worker is a tokio task that claims a job with a
+//! lease, runs the navigation on a thread of its own, heartbeats while it runs and stores the
+//! result. On Postgres the workers of every node on the database share the queue (claims skip
+//! rows another worker holds locked); a node that dies leaves its job's lease to run out, and
+//! another node's worker claims it again. A node is woken by its own uploads at once and by
+//! other nodes' at its next poll ([`POLL`]).
 //!
-//! Why not apalis: apalis 1.0 with `apalis-sqlite` 1.0 builds against the same sqlx 0.9 (no
-//! second sqlx or libsqlite3), but it keeps its own tables and migrations in the database,
-//! so a job's state and its session's status would be written in two places and could
-//! disagree after a crash, and its migrations would share `_sqlx_migrations` with ours. The
+//! Why not apalis: apalis 1.0 with its SQLite backend builds against the store's own database
+//! driver (no second copy of it or of libsqlite3), but it keeps its own tables and migrations
+//! in the database, so a job's state and its session's status would be written in two places
+//! and could disagree after a crash, and its migrations would share the store's migration
+//! table. The
 //! queue the service needs is small — claim with a lease, heartbeat, retry with backoff,
 //! re-claim an expired lease after a crash — and here each of its state changes is one
-//! transaction together with the session's (see `store/jobs.rs`). Revisit when a second
-//! machine (Postgres) is needed.
+//! transaction together with the session's (see `store/sqlite/jobs.rs` and
+//! `store/postgres.rs`), on either backend.
 
 pub mod run;
 

@@ -13,7 +13,9 @@ use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::ingest::BatchChecks;
 use crate::jobs::run::JobSettings;
-use crate::store::{SessionRow, Store, StoreError, decode_batch as decode, encode_batch as encode};
+use crate::store::{
+    SessionRecord, Store, StoreError, decode_batch as decode, encode_batch as encode,
+};
 use nav::imu::ImuSample;
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
 use std::sync::Arc;
@@ -188,7 +190,7 @@ struct Engine {
 }
 
 impl Engine {
-    fn new(row: &SessionRow) -> Result<Self, String> {
+    fn new(row: &SessionRecord) -> Result<Self, String> {
         let job: JobSettings = serde_json::from_str(&row.settings)
             .map_err(|e| format!("stored settings unreadable: {e}"))?;
         let mut settings = job.walk.to_settings(false);
@@ -247,7 +249,7 @@ pub struct Ctx {
 
 impl Live {
     /// `owner`'s walk with `row`'s settings, at its start, with its runner started.
-    pub fn new(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+    pub fn new(row: &SessionRecord, owner: i64, ctx: &Ctx) -> Result<Self, String> {
         let engine = Engine::new(row)?;
         let checks = checks(row)?;
         Ok(Self::with(
@@ -261,7 +263,7 @@ impl Live {
     }
 
     fn with(
-        row: &SessionRow,
+        row: &SessionRecord,
         owner: i64,
         engine: Engine,
         track: Arc<Track>,
@@ -292,7 +294,7 @@ impl Live {
 
     /// The walk so far, rebuilt from its stored batches (after a restart): every batch run
     /// again, its positions kept for watchers, nothing sent.
-    pub async fn rebuild(row: &SessionRow, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+    pub async fn rebuild(row: &SessionRecord, owner: i64, ctx: &Ctx) -> Result<Self, String> {
         let mut engine = Engine::new(row)?;
         let mut checks = checks(row)?;
         let batches = ctx
@@ -487,7 +489,7 @@ fn same_batch(resent: &[Vec<f64>], stored: &[[f64; ROW]], before: Before) -> boo
 }
 
 /// The checks for a walk with `row`'s settings.
-fn checks(row: &SessionRow) -> Result<BatchChecks, String> {
+fn checks(row: &SessionRecord) -> Result<BatchChecks, String> {
     let job: JobSettings = serde_json::from_str(&row.settings)
         .map_err(|e| format!("stored settings unreadable: {e}"))?;
     Ok(BatchChecks::new(&job.walk.to_settings(false).ingest))

@@ -1,8 +1,9 @@
-//! Group commit for live batches. Every acknowledged batch must be on disk first, and with
-//! `synchronous = FULL` each SQLite commit waits for a sync; one commit per batch would cap
-//! the service at the disk's sync rate. So connections hand their batches to one writer task,
-//! which takes all that are waiting, stores them in one statement on a connection of its own,
-//! and answers each.
+//! Group commit for live batches. Every acknowledged batch must be on disk first, and each
+//! commit waits for a sync (SQLite with `synchronous = FULL`, Postgres with its default
+//! `synchronous_commit = on`); one commit per batch would cap the service at the disk's sync
+//! rate. So connections hand their batches to one writer task, which takes all that are
+//! waiting, stores them in one statement (one multi-row `INSERT`, one commit, on either
+//! backend) on a connection of its own, and answers each only after that commit.
 
 use crate::store::{BatchSink, Store, StoreError};
 use crate::telemetry::Telemetry;
@@ -16,7 +17,8 @@ const QUEUE: usize = 4096;
 const CHECKPOINT: std::time::Duration = std::time::Duration::from_secs(1);
 /// The shortest time between two commits' starts (below).
 const PACE: std::time::Duration = std::time::Duration::from_millis(1);
-/// Batches in one statement at most (three values each, well under SQLite's 32,766).
+/// Batches in one statement at most (three values each, well under the bind parameters a
+/// statement may have: SQLite's 32,766, Postgres' 65,535).
 const GROUP: usize = 512;
 
 type Job = (
@@ -33,7 +35,7 @@ impl Writer {
     /// The writer task for `store`, with its connection; it ends when every `Writer` handle
     /// is gone.
     pub async fn start(store: &Store, telemetry: Arc<Telemetry>) -> Result<Self, StoreError> {
-        let mut sink: BatchSink = store.batch_sink().await?;
+        let mut sink: Box<dyn BatchSink> = store.batch_sink().await?;
         let (tx, mut rx) = mpsc::channel::<Job>(QUEUE);
         tokio::spawn(async move {
             let mut jobs: Vec<Job> = Vec::with_capacity(GROUP);
@@ -61,8 +63,8 @@ impl Writer {
                 }
             }
         });
-        // The writer's commits do not checkpoint (`Store::batch_sink`): this does, once a
-        // second, off the path of the acks, until the writer is gone.
+        // The writer's commits do not checkpoint (SQLite's `batch_sink`): this does, once a
+        // second, off the path of the acks, until the writer is gone (a no-op on Postgres).
         let weak = tx.downgrade();
         let store = store.clone();
         tokio::spawn(async move {

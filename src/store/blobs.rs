@@ -1,13 +1,14 @@
-//! Uploads in chunks (migration 0005). An upload is written [`CHUNK`] bytes at a time as it
-//! arrives, each chunk in a short write transaction of its own, so that neither a 200 MB
-//! upload nor a slow one holds the writer or its whole body; its session, upload row and job
-//! are then committed in one transaction as before (`Store::create_session`), so the 202
-//! means what it did: WAL commits are in order, and that commit's sync carries every chunk
-//! written before it. `/raw` reads a blob back a chunk at a time, each read on a connection
-//! of a pool of its own (`Store::chunk_reads`) taken for that one statement, so large reads
-//! never hold a connection that a small request waits for.
+//! Uploads in chunks (SQLite's migration 0005). An upload is written [`CHUNK`] bytes at a
+//! time as it arrives, each chunk in a short write transaction of its own, so that neither a
+//! 200 MB upload nor a slow one holds the writer or its whole body; its session, upload row
+//! and job are then committed in one transaction as before (`Store::create_session`), so the
+//! 202 means what it did: commits are durable in order, and that commit comes after every
+//! chunk's. `/raw` reads a blob back a chunk at a time, each read on a connection of a pool
+//! of its own taken for that one statement, so large reads never hold a connection that a
+//! small request waits for. This part is the same on both backends; the statements are
+//! theirs (`Backend::put_chunk` and the rest).
 
-use super::{Result, Store, StoreError, now_ms};
+use super::{Backend, Result, Store, StoreError};
 use sha2::{Digest, Sha256};
 
 /// Bytes in one chunk: large enough that a 200 MB upload is 200 rows, small enough that the
@@ -80,6 +81,22 @@ impl Staged {
 }
 
 impl BlobWriter {
+    /// The writer of blob `id`, just made in `store`.
+    pub(super) fn new(store: Store, id: i64) -> Self {
+        BlobWriter {
+            owned: Owned {
+                store,
+                id,
+                kept: false,
+            },
+            n: 0,
+            buf: Vec::with_capacity(CHUNK),
+            head: Vec::new(),
+            size: 0,
+            hash: Sha256::new(),
+        }
+    }
+
     /// Append `data`; every full chunk is written (committed) before this returns.
     pub async fn write(&mut self, mut data: &[u8]) -> Result<()> {
         if self.head.len() < HEAD {
@@ -101,13 +118,9 @@ impl BlobWriter {
 
     async fn flush(&mut self) -> Result<()> {
         let chunk = std::mem::replace(&mut self.buf, Vec::with_capacity(CHUNK));
-        let store = &self.owned.store;
-        let _write = store.writing().await;
-        sqlx::query("INSERT INTO blob_chunks (blob_id, n, data) VALUES (?, ?, ?)")
-            .bind(self.owned.id)
-            .bind(self.n)
-            .bind(chunk)
-            .execute(&store.pool)
+        self.owned
+            .store
+            .put_chunk(self.owned.id, self.n, chunk)
             .await?;
         self.n += 1;
         Ok(())
@@ -123,15 +136,10 @@ impl BlobWriter {
         if !self.buf.is_empty() {
             self.flush().await?;
         }
-        let store = &self.owned.store;
-        {
-            let _write = store.writing().await;
-            sqlx::query("UPDATE blobs SET size = ? WHERE id = ?")
-                .bind(i64::try_from(self.size).unwrap_or(i64::MAX))
-                .bind(self.owned.id)
-                .execute(&store.pool)
-                .await?;
-        }
+        self.owned
+            .store
+            .finish_blob(self.owned.id, self.size)
+            .await?;
         Ok(Staged {
             owned: self.owned,
             size: self.size,
@@ -141,85 +149,18 @@ impl BlobWriter {
     }
 }
 
-impl Store {
-    /// Begin an upload in chunks.
-    pub async fn blob_writer(&self) -> Result<BlobWriter> {
-        let id: i64 = {
-            let _write = self.writing().await;
-            sqlx::query_scalar("INSERT INTO blobs (created_ms) VALUES (?) RETURNING id")
-                .bind(now_ms())
-                .fetch_one(&self.pool)
-                .await?
-        };
-        Ok(BlobWriter {
-            owned: Owned {
-                store: self.clone(),
-                id,
-                kept: false,
-            },
-            n: 0,
-            buf: Vec::with_capacity(CHUNK),
-            head: Vec::new(),
-            size: 0,
-            hash: Sha256::new(),
-        })
+/// Blob `id` whole, `size` bytes (for the worker, which parses an upload whole).
+pub(super) async fn whole(store: &(impl Backend + ?Sized), id: i64, size: u64) -> Result<Vec<u8>> {
+    let mut out = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
+    let mut n = 0;
+    while let Some(chunk) = store.blob_chunk(id, n).await? {
+        out.extend_from_slice(&chunk);
+        n += 1;
     }
-
-    /// Store `bytes` as a blob (an upload already in memory).
-    pub async fn stage(&self, bytes: &[u8]) -> Result<Staged> {
-        let mut w = self.blob_writer().await?;
-        w.write(bytes).await?;
-        w.finish().await
+    if out.len() as u64 != size {
+        return Err(StoreError::Other(
+            format!("upload blob {id} holds {} bytes, not {size}", out.len()).into(),
+        ));
     }
-
-    async fn delete_blob(&self, id: i64) -> Result<()> {
-        let _write = self.writing().await;
-        sqlx::query("DELETE FROM blobs WHERE id = ?")
-            .bind(id)
-            .execute(&self.pool)
-            .await?;
-        Ok(())
-    }
-
-    /// Delete every blob no upload names: uploads cut off by the end of the last run. Only
-    /// the server calls this, at its start, before it takes uploads (another process, such as
-    /// `pednav keys`, must not: it would delete uploads under way).
-    pub async fn sweep_blobs(&self) -> Result<u64> {
-        let _write = self.writing().await;
-        let done = sqlx::query(
-            "DELETE FROM blobs WHERE id NOT IN \
-             (SELECT body_blob FROM uploads WHERE body_blob IS NOT NULL)",
-        )
-        .execute(&self.pool)
-        .await?;
-        Ok(done.rows_affected())
-    }
-
-    /// Chunk `n` of blob `id`, or `None` past its last; one statement on a connection of the
-    /// chunk readers' pool, taken for it alone.
-    pub async fn blob_chunk(&self, id: i64, n: i64) -> Result<Option<Vec<u8>>> {
-        Ok(
-            sqlx::query_scalar("SELECT data FROM blob_chunks WHERE blob_id = ? AND n = ?")
-                .bind(id)
-                .bind(n)
-                .fetch_optional(&self.chunk_reads)
-                .await?,
-        )
-    }
-
-    /// Blob `id` whole, `size` bytes (for the worker, which parses an upload whole).
-    pub(super) async fn blob_whole(&self, id: i64, size: u64) -> Result<Vec<u8>> {
-        let mut out = Vec::with_capacity(usize::try_from(size).unwrap_or(0));
-        let mut n = 0;
-        while let Some(chunk) = self.blob_chunk(id, n).await? {
-            out.extend_from_slice(&chunk);
-            n += 1;
-        }
-        if out.len() as u64 != size {
-            return Err(StoreError::Other(
-                format!("upload blob {id} holds {} bytes, not {size}", out.len()).into(),
-            ));
-        }
-        Ok(out)
-    }
+    Ok(out)
 }

@@ -1,48 +1,227 @@
-//! The service's storage: SQLite through sqlx. Every SQL statement lives in this module, one
-//! file per table group, because the API and the worker share it. The schema is in
-//! `migrations/`, applied when the store opens.
+//! The service's storage, behind one interface ([`Backend`]) with two implementations:
+//! SQLite in one file (the default, embedded: [`sqlite`]) and PostgreSQL for several nodes on
+//! one database ([`postgres`]). Every SQL statement lives under this module; the HTTP, live and
+//! job layers hold a [`Store`], which is the interface, and never name sqlx or SQL. Each
+//! backend's schema is in `migrations/<backend>/`, applied when the store opens.
 
+mod backend;
 mod blobs;
 mod jobs;
 mod keys;
 mod live;
+mod postgres;
 mod sessions;
+mod sqlite;
 
+pub use backend::{Backend, BatchSink, Fut};
 pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
-pub use jobs::{ClaimedJob, RetryPolicy};
-pub use keys::ApiKey;
-pub use live::{BatchSink, NewLive, decode as decode_batch, encode as encode_batch};
+pub use jobs::{ClaimedJob, JobState, RetryPolicy};
+pub use keys::{ApiKey, KEY_PREFIX};
+pub use live::{NewLive, decode as decode_batch, encode as encode_batch};
 pub use sessions::{
-    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status, UploadBody,
+    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
+    UploadBody,
 };
 
-use sqlx::SqlitePool;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use std::path::Path;
+use std::ffi::OsStr;
+use std::fmt;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-/// How long a connection waits for another writer before `SQLITE_BUSY`. Uploads and the
-/// workers write concurrently; their transactions are short, so a few seconds is plenty.
-const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
+/// Which database the service runs on: `--db sqlite:PATH` (or a bare path) or
+/// `--db postgres://…`.
+#[derive(Clone, PartialEq, Eq)]
+pub enum Location {
+    /// A SQLite file, created with its schema if missing.
+    Sqlite(PathBuf),
+    /// A PostgreSQL connection URL (`postgres://` or `postgresql://`); the database must
+    /// exist, its schema is applied at open.
+    Postgres(String),
+}
 
-/// Bytes a WAL file keeps when it starts over (`PRAGMA journal_size_limit`).
-const JOURNAL_SIZE_LIMIT: u64 = 1 << 20;
+impl Location {
+    /// Read `--db`'s value: `postgres://…` or `postgresql://…` is Postgres, `sqlite:PATH` or
+    /// `sqlite://PATH` and any other text without a scheme is a SQLite file. Another scheme
+    /// (`mysql://…`) is refused rather than taken for a file name.
+    pub fn parse(text: &OsStr) -> Result<Self, String> {
+        let Some(s) = text.to_str() else {
+            return Ok(Location::Sqlite(PathBuf::from(text)));
+        };
+        if s.starts_with("postgres://") || s.starts_with("postgresql://") {
+            return Ok(Location::Postgres(s.to_string()));
+        }
+        if let Some(rest) = s.strip_prefix("sqlite:") {
+            let path = rest.strip_prefix("//").unwrap_or(rest);
+            if path.is_empty() {
+                return Err(format!("{s}: no file after `sqlite:`"));
+            }
+            return Ok(Location::Sqlite(PathBuf::from(path)));
+        }
+        if let Some((scheme, _)) = s.split_once("://")
+            && !scheme.is_empty()
+            && scheme
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "+-.".contains(c))
+        {
+            return Err(format!(
+                "{}: unknown database scheme `{scheme}://`; use `sqlite:PATH` (or a path) or \
+                 `postgres://…`",
+                Redacted(s)
+            ));
+        }
+        Ok(Location::Sqlite(PathBuf::from(s)))
+    }
 
-/// Connections of the pool that reads upload chunks (see `Store::chunk_reads`).
-const CHUNK_READERS: u32 = 4;
+    /// What is visibly wrong with it before trying to open it: for a SQLite file, a missing
+    /// directory or a directory in its place ([`path_problem`]).
+    pub fn problem(&self) -> Option<String> {
+        match self {
+            Location::Sqlite(p) => path_problem(p),
+            Location::Postgres(_) => None,
+        }
+    }
+}
 
-/// SQLite's default page size [bytes], which this schema keeps.
-const PAGE_SIZE: u64 = 4096;
+impl From<&Path> for Location {
+    fn from(p: &Path) -> Self {
+        Location::parse(p.as_os_str()).unwrap_or_else(|_| Location::Sqlite(p.to_path_buf()))
+    }
+}
 
-/// Connections in the pool: SQLite has one writer at a time, readers run beside it in WAL mode.
-const MAX_CONNECTIONS: u32 = 8;
+impl From<&PathBuf> for Location {
+    fn from(p: &PathBuf) -> Self {
+        Location::from(p.as_path())
+    }
+}
+
+impl From<PathBuf> for Location {
+    fn from(p: PathBuf) -> Self {
+        Location::from(p.as_path())
+    }
+}
+
+/// The location as an operator reads it in logs and errors: a Postgres URL without its
+/// password.
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Location::Sqlite(p) => write!(f, "{}", p.display()),
+            Location::Postgres(url) => write!(f, "{}", Redacted(url)),
+        }
+    }
+}
+
+impl fmt::Debug for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "Location({self})")
+    }
+}
+
+/// A URL shown with the password of its user info replaced by `***`.
+struct Redacted<'a>(&'a str);
+
+impl fmt::Display for Redacted<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let url = self.0;
+        let Some((scheme, rest)) = url.split_once("://") else {
+            return f.write_str(url);
+        };
+        let authority_end = rest.find(['/', '?', '#']).unwrap_or(rest.len());
+        let (authority, tail) = rest.split_at(authority_end);
+        match authority.rsplit_once('@') {
+            Some((user_info, host)) => match user_info.split_once(':') {
+                Some((user, _)) => write!(f, "{scheme}://{user}:***@{host}{tail}"),
+                None => f.write_str(url),
+            },
+            None => f.write_str(url),
+        }
+    }
+}
+
+/// The database, as the service's layers hold it: the interface, whichever backend is behind
+/// it. Cheap to clone (one `Arc`).
+#[derive(Debug, Clone)]
+pub struct Store(Arc<dyn Backend>);
+
+impl std::ops::Deref for Store {
+    type Target = dyn Backend;
+    fn deref(&self) -> &Self::Target {
+        self.0.as_ref()
+    }
+}
+
+impl Store {
+    /// Open the database at `location` and apply its backend's migrations.
+    pub async fn open(location: impl Into<Location>) -> Result<Self> {
+        Self::open_capped(location, None).await
+    }
+
+    /// [`Store::open`], with a SQLite database kept to `max_bytes` at most (`serve
+    /// --max-db-mib`): a write that would grow it past that fails as a full disk does
+    /// (`StoreError::Full`). Postgres has no such cap of its own (a quota is the database
+    /// server's business): asking for one there is refused.
+    pub async fn open_capped(
+        location: impl Into<Location>,
+        max_bytes: Option<u64>,
+    ) -> Result<Self> {
+        match location.into() {
+            Location::Sqlite(path) => Ok(Store(Arc::new(
+                sqlite::SqliteStore::open(&path, max_bytes).await?,
+            ))),
+            Location::Postgres(url) => {
+                if max_bytes.is_some() {
+                    return Err(StoreError::Other(
+                        "a size cap (--max-db-mib) applies to SQLite databases only; on \
+                         Postgres use the database server's own limits"
+                            .into(),
+                    ));
+                }
+                Ok(Store(Arc::new(postgres::PgStore::open(&url).await?)))
+            }
+        }
+    }
+
+    /// Store the session, its raw upload and its job in one transaction: once this returns,
+    /// the upload survives a crash and will be processed. With an `Idempotency-Key` seen
+    /// before, nothing is stored: the earlier session is returned, or refused if the request
+    /// differs. Two uploads racing with one key meet at the unique index; the loser replays.
+    pub async fn create_session(&self, new: NewSession, body: UploadBody) -> Result<Created> {
+        if let Some(i) = &new.idempotency
+            && let Some(earlier) = self.0.idempotent(new.owner_key_id, i).await?
+        {
+            return Ok(earlier);
+        }
+        let staged = match body {
+            UploadBody::Staged(s) => *s,
+            UploadBody::Bytes(b) => self.stage(&b).await?,
+        };
+        let created = self.0.insert_session(&new, staged.id()).await?;
+        if matches!(created, Created::New(_)) {
+            staged.keep();
+        }
+        Ok(created)
+    }
+
+    /// Begin an upload in chunks.
+    pub async fn blob_writer(&self) -> Result<BlobWriter> {
+        let id = self.0.new_blob().await?;
+        Ok(BlobWriter::new(self.clone(), id))
+    }
+
+    /// Store `bytes` as a blob (an upload already in memory).
+    pub async fn stage(&self, bytes: &[u8]) -> Result<Staged> {
+        let mut w = self.blob_writer().await?;
+        w.write(bytes).await?;
+        w.finish().await
+    }
+}
 
 /// SQLite's primary result code for a full database or disk.
 const SQLITE_FULL: i32 = 13;
 
 /// A storage failure, classified once so the API can answer 404 or 409 without looking at
-/// SQLite error codes.
+/// either database's error codes.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("not found")]
@@ -64,13 +243,7 @@ impl From<sqlx::Error> for StoreError {
             sqlx::Error::Database(d) if d.is_unique_violation() || d.is_foreign_key_violation() => {
                 StoreError::Conflict(d.message().to_string())
             }
-            // SQLITE_FULL (13): the disk is full, or the database reached `max_page_count`.
-            // SQLite reports a write that fails with ENOSPC as this too.
-            sqlx::Error::Database(d)
-                if d.code()
-                    .and_then(|c| c.parse::<i32>().ok())
-                    .is_some_and(|c| c & 0xff == SQLITE_FULL) =>
-            {
+            sqlx::Error::Database(d) if is_full(d.as_ref()) => {
                 StoreError::Full(d.message().to_string())
             }
             sqlx::Error::Io(io) if io.kind() == std::io::ErrorKind::StorageFull => {
@@ -79,6 +252,31 @@ impl From<sqlx::Error> for StoreError {
             _ => StoreError::Other(Box::new(e)),
         }
     }
+}
+
+/// Postgres' SQLSTATE for a full disk (class 53, insufficient resources: `disk_full`).
+const PG_DISK_FULL: &str = "53100";
+
+/// Postgres' SQLSTATE for a write in a read-only transaction (a standby, or
+/// `default_transaction_read_only`).
+const PG_READ_ONLY: &str = "25006";
+
+/// Is it a Postgres error (whose code is a SQLSTATE), rather than SQLite's (a number)?
+fn is_postgres(d: &dyn sqlx::error::DatabaseError) -> bool {
+    d.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+        .is_some()
+}
+
+/// Is it "the disk is full"? SQLITE_FULL (13): the disk is full, or the database reached
+/// `max_page_count` (SQLite reports a write that fails with ENOSPC as this too); Postgres'
+/// `disk_full`.
+fn is_full(d: &dyn sqlx::error::DatabaseError) -> bool {
+    let code = d.code();
+    if is_postgres(d) {
+        return code.as_deref() == Some(PG_DISK_FULL);
+    }
+    code.and_then(|c| c.parse::<i32>().ok())
+        .is_some_and(|c| c & 0xff == SQLITE_FULL)
 }
 
 impl From<sqlx::migrate::MigrateError> for StoreError {
@@ -124,8 +322,8 @@ impl Unwritable {
         matches!(self, Unwritable::ReadOnly(_) | Unwritable::Corrupt(_))
     }
 
-    /// What a failure to open the database says, if it was SQLite's (through the migrator
-    /// too): so that `serve` can tell a corrupt file from a failing machine.
+    /// What a failure to open the database says, if it was the database's (through the
+    /// migrator too): so that `serve` can tell a corrupt file from a failing machine.
     pub fn of_open(e: &StoreError) -> Option<Self> {
         let StoreError::Other(source) = e else {
             return None;
@@ -143,177 +341,27 @@ impl Unwritable {
 
 impl From<&sqlx::Error> for Unwritable {
     fn from(e: &sqlx::Error) -> Self {
+        let text = e.to_string();
+        let sqlx::Error::Database(d) = e else {
+            return Unwritable::Other(text);
+        };
+        if is_postgres(d.as_ref()) {
+            return match d.code().as_deref() {
+                Some(PG_READ_ONLY) => Unwritable::ReadOnly(text),
+                Some(PG_DISK_FULL) => Unwritable::Full(text),
+                _ => Unwritable::Other(text),
+            };
+        }
         // SQLite's primary result codes (the low byte of the extended code):
         // SQLITE_PERM 3, SQLITE_READONLY 8, SQLITE_CORRUPT 11, SQLITE_FULL 13 (as
         // `StoreError::Full`), SQLITE_CANTOPEN 14, SQLITE_NOTADB 26.
-        let code = match e {
-            sqlx::Error::Database(d) => d.code().and_then(|c| c.parse::<i32>().ok()),
-            _ => None,
-        };
-        let text = e.to_string();
+        let code = d.code().and_then(|c| c.parse::<i32>().ok());
         match code.map(|c| c & 0xff) {
             Some(3 | 8 | 14) => Unwritable::ReadOnly(text),
             Some(11 | 26) => Unwritable::Corrupt(text),
             Some(SQLITE_FULL) => Unwritable::Full(text),
             _ => Unwritable::Other(text),
         }
-    }
-}
-
-/// The database: a connection pool with the schema applied.
-#[derive(Debug, Clone)]
-pub struct Store {
-    pool: SqlitePool,
-    /// Connections for reading upload chunks (`/raw`, the worker) alone: many large reads at
-    /// once queue here, never for a connection of `pool` that a small request waits for.
-    chunk_reads: SqlitePool,
-    /// How the pool's connections are opened, for a connection of one's own.
-    options: SqliteConnectOptions,
-    /// One writer at a time in this process. SQLite takes one writer anyway, but a second
-    /// one that finds the lock taken sleeps in SQLite's busy handler, which backs off 1, 2, 5,
-    /// 10, … 100 ms between tries and so waits well past the moment the lock is free. Queued
-    /// here (first come, first served), a writer starts as soon as the one before commits.
-    /// The busy timeout stays for writers in other processes (`pednav keys`).
-    write: Arc<tokio::sync::Mutex<()>>,
-    /// Every writer but the live batch writer queues here first, so that at most one of them
-    /// is ever ahead of the batch writer at `write`: acks wait for one other transaction at
-    /// most, not for a queue of them (two hundred walks ending at once).
-    gate: Arc<tokio::sync::Mutex<()>>,
-    /// The connection `checkpoint` starts the WAL over on (made at its first need).
-    checkpointer: Arc<tokio::sync::Mutex<Option<sqlx::SqliteConnection>>>,
-}
-
-/// The write lock of an ordinary writer (see `Store::gate`).
-struct Writing<'a> {
-    _write: tokio::sync::MutexGuard<'a, ()>,
-    _gate: tokio::sync::MutexGuard<'a, ()>,
-}
-
-impl Store {
-    /// Open (creating if missing) the database at `path` and apply the migrations.
-    /// WAL mode lets the API read while a worker writes; `synchronous = FULL` syncs each
-    /// commit, so an upload answered 202 survives a power cut, not only a crash (NORMAL would
-    /// lose the last commits then); foreign keys are off in SQLite unless asked for.
-    ///
-    /// Two processes may open a new database at once (`serve` and `keys create` started
-    /// together): SQLite cannot wait for the exclusive lock that switching to WAL takes, and
-    /// sqlx's SQLite migrator takes no lock, so both would apply migration 1 and one would
-    /// fail. So opening (creating, WAL, migrations) holds an exclusive lock on a file beside
-    /// the database, `<db>-lock`: the second process waits there and finds the schema applied.
-    /// (Not on the database file itself: closing any descriptor of it drops the POSIX locks
-    /// SQLite holds on it in this process.)
-    pub async fn open(path: &Path) -> Result<Self> {
-        Self::open_capped(path, None).await
-    }
-
-    /// [`Store::open`], with the database kept to `max_bytes` at most (`serve --max-db-mib`):
-    /// a write that would grow it past that fails as a full disk does (`StoreError::Full`).
-    /// SQLite's `max_page_count` is a setting of each connection, so every connection the
-    /// store opens sets it.
-    pub async fn open_capped(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
-        if let Some(problem) = path_problem(path) {
-            return Err(StoreError::Other(problem.into()));
-        }
-        let lock = open_lock(path).await?;
-        let result = Self::open_locked(path, max_bytes).await;
-        drop(lock);
-        result
-    }
-
-    async fn open_locked(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
-        let mut options = SqliteConnectOptions::new()
-            .filename(path)
-            .create_if_missing(true)
-            .journal_mode(SqliteJournalMode::Wal)
-            .synchronous(SqliteSynchronous::Full)
-            .busy_timeout(BUSY_TIMEOUT)
-            // What a WAL that has been checkpointed whole is cut back to when it starts over;
-            // unset, it kept its largest size for ever.
-            .pragma("journal_size_limit", JOURNAL_SIZE_LIMIT.to_string())
-            .foreign_keys(true);
-        if let Some(max) = max_bytes {
-            options = options.pragma("max_page_count", (max / PAGE_SIZE).max(1).to_string());
-        }
-        let pool = SqlitePoolOptions::new()
-            .max_connections(MAX_CONNECTIONS)
-            .connect_with(options.clone())
-            .await?;
-        sqlx::migrate!("./migrations").run(&pool).await?;
-        let chunk_reads = SqlitePoolOptions::new()
-            .max_connections(CHUNK_READERS)
-            .connect_with(options.clone().read_only(true))
-            .await?;
-        Ok(Self {
-            pool,
-            chunk_reads,
-            options,
-            write: Arc::new(tokio::sync::Mutex::new(())),
-            gate: Arc::new(tokio::sync::Mutex::new(())),
-            checkpointer: Arc::default(),
-        })
-    }
-
-    /// Held from before a write transaction begins until it has committed (see `write`).
-    async fn writing(&self) -> Writing<'_> {
-        let gate = self.gate.lock().await;
-        Writing {
-            _write: self.write.lock().await,
-            _gate: gate,
-        }
-    }
-
-    /// Can the database take a write now? One small transaction that commits: it counts one
-    /// more write in `health_probe` (migration 0006), so the commit appends a page to the WAL
-    /// and syncs it as every write does. A read-only file, a corrupt one and a full disk fail
-    /// it as an upload would, where `SELECT 1` answered from a page already cached. It waits
-    /// its turn at the write lock (at most `within`), as an upload does.
-    pub async fn writable(&self, within: Duration) -> std::result::Result<(), Unwritable> {
-        // The pages in use are cached and the commit appends to the WAL, so a file
-        // overwritten under the server would go unseen until a checkpoint reads it: its
-        // header, read anew, says at once.
-        self.header_intact().await?;
-        let attempt = async {
-            let _write = self.writing().await;
-            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-            // One row of its own table (migration 0006): never page 1, see there.
-            sqlx::query("UPDATE health_probe SET writes = writes + 1 WHERE id = 1")
-                .execute(&mut *tx)
-                .await?;
-            tx.commit().await
-        };
-        match tokio::time::timeout(within, attempt).await {
-            Ok(Ok(())) => Ok(()),
-            Ok(Err(e)) => Err(Unwritable::from(&e)),
-            Err(_) => Err(Unwritable::Busy(within)),
-        }
-    }
-
-    /// The database file still starts with SQLite's header (its first 16 bytes, file format
-    /// §1.3: "SQLite format 3" and a NUL).
-    async fn header_intact(&self) -> std::result::Result<(), Unwritable> {
-        const MAGIC: &[u8; 16] = b"SQLite format 3\0";
-        let path = self.options.get_filename().to_path_buf();
-        let head = tokio::task::spawn_blocking(move || -> std::io::Result<[u8; 16]> {
-            use std::io::Read;
-            let mut head = [0u8; 16];
-            std::fs::File::open(&path)?.read_exact(&mut head)?;
-            Ok(head)
-        })
-        .await
-        .map_err(|e| Unwritable::Other(e.to_string()))?;
-        match head {
-            Ok(h) if &h == MAGIC => Ok(()),
-            Ok(_) => Err(Unwritable::Corrupt(
-                "its file no longer starts with SQLite's header".into(),
-            )),
-            Err(e) => Err(Unwritable::Other(format!("reading its file: {e}"))),
-        }
-    }
-
-    /// Close the pool, waiting for connections to be returned.
-    pub async fn close(&self) {
-        self.chunk_reads.close().await;
-        self.pool.close().await;
     }
 }
 
@@ -337,33 +385,6 @@ pub fn path_problem(path: &Path) -> Option<String> {
             path.display(),
             dir.display()
         )
-    })
-}
-
-/// The file whose lock is held while a process opens the database (see `Store::open`).
-fn lock_path(db: &Path) -> std::path::PathBuf {
-    let mut name = db.as_os_str().to_os_string();
-    name.push("-lock");
-    name.into()
-}
-
-/// Take the open lock of database `db`, waiting (off the runtime's threads) while another
-/// process holds it. Released when the file is dropped.
-async fn open_lock(db: &Path) -> Result<std::fs::File> {
-    let path = lock_path(db);
-    tokio::task::spawn_blocking(move || {
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)?;
-        file.lock()?;
-        Ok(file)
-    })
-    .await
-    .map_err(|e| StoreError::Other(e.to_string().into()))?
-    .map_err(|e: std::io::Error| {
-        StoreError::Other(format!("locking {}: {e}", lock_path(db).display()).into())
     })
 }
 

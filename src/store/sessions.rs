@@ -1,10 +1,14 @@
-//! Sessions (one uploaded walk each), their raw uploads and their results.
+//! Sessions (one uploaded walk each), their raw uploads and their results: the records both
+//! backends read and write.
 
-use super::{Result, Staged, Store, StoreError, hex, now_ms, random_bytes, rfc3339};
+use super::{Result, Staged, hex, now_ms, random_bytes};
 
-/// Where a session is in its life.
+/// Where a session is in its life, as the API shows it. (A job's state is [`JobState`]:
+/// a live walk under way has a status but no job.)
+///
+/// [`JobState`]: super::JobState
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Status {
+pub enum SessionStatus {
     /// A live walk under way: its device is streaming it (no job yet).
     Live,
     Queued,
@@ -13,40 +17,35 @@ pub enum Status {
     Failed,
 }
 
-impl Status {
-    pub const ALL: [Status; 5] = [
-        Status::Live,
-        Status::Queued,
-        Status::Running,
-        Status::Done,
-        Status::Failed,
-    ];
-    /// The states a job can be in (a live walk has no job).
-    pub const JOB: [Status; 4] = [
-        Status::Queued,
-        Status::Running,
-        Status::Done,
-        Status::Failed,
+impl SessionStatus {
+    pub const ALL: [SessionStatus; 5] = [
+        SessionStatus::Live,
+        SessionStatus::Queued,
+        SessionStatus::Running,
+        SessionStatus::Done,
+        SessionStatus::Failed,
     ];
 
+    /// Its name in the API (and in the store's `status` column, `live` aside: see
+    /// [`STATUS`]).
     pub fn as_str(self) -> &'static str {
         match self {
-            Status::Live => "live",
-            Status::Queued => "queued",
-            Status::Running => "running",
-            Status::Done => "done",
-            Status::Failed => "failed",
+            SessionStatus::Live => "live",
+            SessionStatus::Queued => "queued",
+            SessionStatus::Running => "running",
+            SessionStatus::Done => "done",
+            SessionStatus::Failed => "failed",
         }
     }
 
     pub fn parse(s: &str) -> Option<Self> {
-        Status::ALL.into_iter().find(|v| v.as_str() == s)
+        SessionStatus::ALL.into_iter().find(|v| v.as_str() == s)
     }
 }
 
-/// A session's status as the API shows it. The table keeps a live walk under way as
-/// `running` (its CHECK constraint predates live walks); it is `live` until its walk ends and
-/// its job is queued, which is what tells it from a job being run.
+/// A session's status as the API shows it, in SQL both backends run. The table keeps a live
+/// walk under way as `running` (SQLite's CHECK constraint predates live walks); it is `live`
+/// until its walk ends and its job is queued, which is what tells it from a job being run.
 pub(super) const STATUS: &str = "CASE WHEN live = 1 AND status = 'running' AND NOT EXISTS \
     (SELECT 1 FROM jobs j WHERE j.session_id = sessions.id) THEN 'live' ELSE status END";
 
@@ -68,11 +67,11 @@ impl From<Vec<u8>> for UploadBody {
 pub enum Raw {
     /// Stored whole (before migration 0005, or a live walk's batches as CSV).
     Whole(Vec<u8>),
-    /// In chunks: read them with [`Store::blob_chunk`].
+    /// In chunks: read them with [`super::Backend::blob_chunk`].
     Chunks { blob: i64, size: u64 },
 }
 
-/// What an upload brings.
+/// What an upload brings, its body aside ([`UploadBody`]).
 #[derive(Debug)]
 pub struct NewSession {
     pub owner_key_id: i64,
@@ -85,7 +84,6 @@ pub struct NewSession {
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
-    pub body: UploadBody,
     /// A reference track uploaded with the walk.
     pub reference: Option<Vec<u8>>,
     /// The `Idempotency-Key` and the hash of the request it came with.
@@ -99,13 +97,13 @@ pub struct Idempotency {
     pub request_hash: String,
 }
 
-/// What [`Store::create_session`] did.
+/// What [`super::Store::create_session`] did.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Created {
     /// A new session, with its upload and its job.
-    New(SessionRow),
+    New(SessionRecord),
     /// The same `Idempotency-Key` and the same request came before: that session, as it is now.
-    Replayed(SessionRow),
+    Replayed(SessionRecord),
     /// The key came before with a different request (session `id`); nothing was stored.
     KeyReused { id: String },
 }
@@ -123,8 +121,8 @@ pub struct Reprocess {
 }
 
 /// A stored session, without its upload and results.
-#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
-pub struct SessionRow {
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionRecord {
     pub id: String,
     pub name: Option<String>,
     pub device: Option<String>,
@@ -132,7 +130,7 @@ pub struct SessionRow {
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
-    pub status: String,
+    pub status: SessionStatus,
     pub error: Option<String>,
     pub created_at: String,
     pub started_at: Option<String>,
@@ -145,10 +143,64 @@ pub struct SessionRow {
     pub params: String,
 }
 
+/// A [`SessionRecord`] as the [`COLUMNS`] read it, with its status as text: the one place
+/// the text becomes a [`SessionStatus`].
+#[derive(Debug, sqlx::FromRow)]
+pub(super) struct SessionRow {
+    id: String,
+    name: Option<String>,
+    device: Option<String>,
+    settings: String,
+    latitude_deg: f64,
+    longitude_deg: f64,
+    height_m: f64,
+    status: String,
+    error: Option<String>,
+    created_at: String,
+    started_at: Option<String>,
+    finished_at: Option<String>,
+    metrics: Option<String>,
+    runs: i64,
+    params: String,
+}
+
+impl TryFrom<SessionRow> for SessionRecord {
+    type Error = super::StoreError;
+    fn try_from(r: SessionRow) -> Result<Self> {
+        let status = SessionStatus::parse(&r.status).ok_or_else(|| {
+            super::StoreError::Other(
+                format!("session {}: unknown status {:?} stored", r.id, r.status).into(),
+            )
+        })?;
+        Ok(SessionRecord {
+            id: r.id,
+            name: r.name,
+            device: r.device,
+            settings: r.settings,
+            latitude_deg: r.latitude_deg,
+            longitude_deg: r.longitude_deg,
+            height_m: r.height_m,
+            status,
+            error: r.error,
+            created_at: r.created_at,
+            started_at: r.started_at,
+            finished_at: r.finished_at,
+            metrics: r.metrics,
+            runs: r.runs,
+            params: r.params,
+        })
+    }
+}
+
+/// Rows read as records.
+pub(super) fn records(rows: Vec<SessionRow>) -> Result<Vec<SessionRecord>> {
+    rows.into_iter().map(SessionRecord::try_from).collect()
+}
+
 /// Which of an owner's sessions to list.
 #[derive(Debug, Clone, Default)]
 pub struct SessionFilter {
-    pub status: Option<Status>,
+    pub status: Option<SessionStatus>,
     /// Only sessions with exactly this device or name.
     pub device: Option<String>,
     pub name: Option<String>,
@@ -172,376 +224,14 @@ pub(super) fn new_id() -> Result<String> {
 
 /// The id prefix of time `ms`: every session created at `ms` or later has an id `>=` it, every
 /// one created before has an id `<` it. So a time range is an id range, on the primary key.
-fn id_prefix(ms: i64) -> String {
+pub(super) fn id_prefix(ms: i64) -> String {
     format!("{:012x}", ms.clamp(0, 0xffff_ffff_ffff))
 }
 
 /// The columns of a [`SessionRow`], `status` as the API shows it ([`STATUS`]).
-static COLUMNS: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
+pub(super) static COLUMNS: std::sync::LazyLock<String> = std::sync::LazyLock::new(|| {
     format!(
         "id, name, device, settings, latitude_deg, longitude_deg, height_m, {STATUS} AS status, \
          error, created_at, started_at, finished_at, metrics, runs, params"
     )
 });
-
-impl Store {
-    /// Store the session, its raw upload and its job in one transaction: once this returns,
-    /// the upload survives a crash and will be processed. With an `Idempotency-Key` seen
-    /// before, nothing is stored: the earlier session is returned, or refused if the request
-    /// differs. Two uploads racing with one key meet at the unique index; the loser replays.
-    pub async fn create_session(&self, new: NewSession) -> Result<Created> {
-        if let Some(i) = &new.idempotency
-            && let Some(earlier) = self.idempotent(new.owner_key_id, i).await?
-        {
-            return Ok(earlier);
-        }
-        let staged = match new.body {
-            UploadBody::Staged(s) => *s,
-            UploadBody::Bytes(b) => self.stage(&b).await?,
-        };
-        let id = new_id()?;
-        let now = now_ms();
-        let _write = self.writing().await;
-        let mut tx = self.pool.begin().await?;
-        let (key, hash) = match &new.idempotency {
-            Some(i) => (Some(i.key.clone()), Some(i.request_hash.clone())),
-            None => (None, None),
-        };
-        let inserted = sqlx::query(
-            "INSERT INTO sessions (id, owner_key_id, name, device, settings, params, \
-             latitude_deg, longitude_deg, height_m, status, created_at, idempotency_key, \
-             request_hash) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?)",
-        )
-        .bind(id.clone())
-        .bind(new.owner_key_id)
-        .bind(new.name)
-        .bind(new.device)
-        .bind(new.settings)
-        .bind(new.params)
-        .bind(new.latitude_deg)
-        .bind(new.longitude_deg)
-        .bind(new.height_m)
-        .bind(rfc3339(now))
-        .bind(key)
-        .bind(hash)
-        .execute(&mut *tx)
-        .await;
-        if let Err(e) = inserted {
-            drop(tx);
-            return match (StoreError::from(e), &new.idempotency) {
-                (StoreError::Conflict(_), Some(i)) => self
-                    .idempotent(new.owner_key_id, i)
-                    .await?
-                    .ok_or_else(|| StoreError::Other("idempotency key conflict vanished".into())),
-                (e, _) => Err(e),
-            };
-        }
-        sqlx::query(
-            "INSERT INTO uploads (session_id, body, reference, body_blob) VALUES (?, X'', ?, ?)",
-        )
-        .bind(id.clone())
-        .bind(new.reference)
-        .bind(staged.id())
-        .execute(&mut *tx)
-        .await?;
-        sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?)")
-            .bind(id.clone())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        staged.keep();
-        Ok(Created::New(self.session_by_id(&id).await?))
-    }
-
-    /// The session an earlier upload with this idempotency key made, if any.
-    async fn idempotent(&self, owner: i64, i: &Idempotency) -> Result<Option<Created>> {
-        let earlier: Option<(String, Option<String>)> = sqlx::query_as(
-            "SELECT id, request_hash FROM sessions WHERE owner_key_id = ? AND idempotency_key = ?",
-        )
-        .bind(owner)
-        .bind(i.key.clone())
-        .fetch_optional(&self.pool)
-        .await?;
-        Ok(match earlier {
-            None => None,
-            Some((id, hash)) if hash.as_deref() == Some(i.request_hash.as_str()) => {
-                Some(Created::Replayed(self.session_by_id(&id).await?))
-            }
-            Some((id, _)) => Some(Created::KeyReused { id }),
-        })
-    }
-
-    /// Queue `owner`'s session `id` again with new settings: its results go, its job starts
-    /// over with no attempts used. A session being processed is refused with `Conflict`, as
-    /// delete is; one that is still queued just takes the new settings.
-    pub async fn reprocess(&self, owner: i64, id: &str, new: Reprocess) -> Result<SessionRow> {
-        let now = now_ms();
-        let _write = self.writing().await;
-        let mut tx = self.pool.begin().await?;
-        // A live walk that stopped before its first batch has nothing to run again.
-        let empty_live: Option<bool> = sqlx::query_scalar(
-            "SELECT live = 1 AND status = 'failed' AND NOT EXISTS (SELECT 1 FROM live_batches b \
-             WHERE b.session_id = s.id) FROM sessions s WHERE id = ? AND owner_key_id = ?",
-        )
-        .bind(id.to_string())
-        .bind(owner)
-        .fetch_optional(&mut *tx)
-        .await?;
-        if empty_live == Some(true) {
-            return Err(StoreError::Conflict(format!(
-                "session {id} is a live walk that stopped before its first batch: it has no \
-                 samples to process"
-            )));
-        }
-        let updated = sqlx::query(
-            "UPDATE sessions SET name = ?, device = ?, settings = ?, params = ?, \
-             latitude_deg = ?, longitude_deg = ?, \
-             height_m = ?, status = 'queued', error = NULL, metrics = NULL, started_at = NULL, \
-             finished_at = NULL, runs = runs + 1 \
-             WHERE id = ? AND owner_key_id = ? AND status <> 'running'",
-        )
-        .bind(new.name)
-        .bind(new.device)
-        .bind(new.settings)
-        .bind(new.params)
-        .bind(new.latitude_deg)
-        .bind(new.longitude_deg)
-        .bind(new.height_m)
-        .bind(id.to_string())
-        .bind(owner)
-        .execute(&mut *tx)
-        .await?;
-        if updated.rows_affected() == 0 {
-            drop(tx);
-            let row = self.session(owner, id).await?;
-            return Err(StoreError::Conflict(if row.status == "live" {
-                format!(
-                    "session {id} is live: its device is still streaming it; reprocess it once \
-                     the walk has ended"
-                )
-            } else {
-                format!(
-                    "session {id} is being processed; reprocess it once its status is done or \
-                     failed"
-                )
-            }));
-        }
-        sqlx::query("DELETE FROM results WHERE session_id = ?")
-            .bind(id.to_string())
-            .execute(&mut *tx)
-            .await?;
-        // A live walk that failed while it streamed (the filter gave up, its device
-        // cancelled it) never had a job: it gets one here, and runs from its stored batches
-        // as an ended walk does. Without it the session stayed queued for ever.
-        sqlx::query(
-            "INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?) \
-             ON CONFLICT (session_id) DO UPDATE SET state = 'queued', attempts = 0, \
-             run_after = excluded.run_after, lease_until = NULL, last_error = NULL",
-        )
-        .bind(id.to_string())
-        .bind(now)
-        .execute(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        self.session_by_id(id).await
-    }
-
-    /// Jobs by state, for `/metrics`: every state, zero included.
-    pub async fn job_counts(&self) -> Result<Vec<(Status, i64)>> {
-        let rows: Vec<(String, i64)> =
-            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
-                .fetch_all(&self.pool)
-                .await?;
-        Ok(Status::JOB
-            .into_iter()
-            .map(|st| {
-                let n = rows
-                    .iter()
-                    .find(|(s, _)| s == st.as_str())
-                    .map_or(0, |(_, n)| *n);
-                (st, n)
-            })
-            .collect())
-    }
-
-    async fn session_by_id(&self, id: &str) -> Result<SessionRow> {
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {} FROM sessions WHERE id = ?",
-            *COLUMNS
-        )))
-        .bind(id.to_string())
-        .fetch_one(&self.pool)
-        .await?)
-    }
-
-    /// Session `id` of `owner`: `NotFound` for another owner's, exactly as for a missing one.
-    pub async fn session(&self, owner: i64, id: &str) -> Result<SessionRow> {
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {} FROM sessions WHERE id = ? AND owner_key_id = ?",
-            *COLUMNS
-        )))
-        .bind(id.to_string())
-        .bind(owner)
-        .fetch_one(&self.pool)
-        .await?)
-    }
-
-    /// `owner`'s sessions, newest first.
-    pub async fn sessions(&self, owner: i64, filter: &SessionFilter) -> Result<Vec<SessionRow>> {
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-            "SELECT {} FROM sessions WHERE owner_key_id = ? \
-             AND (?2 IS NULL OR {STATUS} = ?2) AND (?3 IS NULL OR id < ?3) \
-             AND (?5 IS NULL OR device = ?5) AND (?6 IS NULL OR name = ?6) \
-             AND (?7 IS NULL OR id >= ?7) AND (?8 IS NULL OR id < ?8) \
-             ORDER BY id DESC LIMIT ?4",
-            *COLUMNS
-        )))
-        .bind(owner)
-        .bind(filter.status.map(Status::as_str))
-        .bind(filter.before.clone())
-        .bind(i64::from(filter.limit))
-        .bind(filter.device.clone())
-        .bind(filter.name.clone())
-        .bind(filter.created_after_ms.map(id_prefix))
-        .bind(filter.created_before_ms.map(id_prefix))
-        .fetch_all(&self.pool)
-        .await?)
-    }
-
-    /// The settings JSON of session `id` (for the worker: no owner check).
-    pub async fn session_settings(&self, id: &str) -> Result<String> {
-        Ok(
-            sqlx::query_scalar("SELECT settings FROM sessions WHERE id = ?")
-                .bind(id.to_string())
-                .fetch_one(&self.pool)
-                .await?,
-        )
-    }
-
-    /// The raw upload of session `id` and its reference track (for the worker: no owner
-    /// check).
-    pub async fn upload(&self, id: &str) -> Result<(Vec<u8>, Option<Vec<u8>>)> {
-        // body, reference, body_blob, the blob's size.
-        type Row = (Vec<u8>, Option<Vec<u8>>, Option<i64>, Option<i64>);
-        let row: Option<Row> = sqlx::query_as(
-            "SELECT u.body, u.reference, u.body_blob, b.size FROM uploads u \
-             LEFT JOIN blobs b ON b.id = u.body_blob WHERE u.session_id = ?",
-        )
-        .bind(id.to_string())
-        .fetch_optional(&self.pool)
-        .await?;
-        match row {
-            Some((_, reference, Some(blob), size)) => {
-                let size = u64::try_from(size.unwrap_or(0)).unwrap_or(0);
-                Ok((self.blob_whole(blob, size).await?, reference))
-            }
-            Some((body, reference, None, _)) => Ok((body, reference)),
-            // A live walk's upload is its batches.
-            None => Ok((
-                self.live_upload(id).await?.ok_or(StoreError::NotFound)?,
-                None,
-            )),
-        }
-    }
-
-    /// Was a reference track uploaded with session `id`?
-    pub async fn has_reference(&self, id: &str) -> Result<bool> {
-        let n: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM uploads WHERE session_id = ? AND reference IS NOT NULL",
-        )
-        .bind(id.to_string())
-        .fetch_one(&self.pool)
-        .await?;
-        Ok(n > 0)
-    }
-
-    /// The raw upload of `owner`'s session `id`, byte for byte: where its chunks are, or
-    /// (stored before chunks, or a live walk's) the body itself.
-    pub async fn owned_upload(&self, owner: i64, id: &str) -> Result<Raw> {
-        // The blob's id and size first: a body stored whole is read only if there is no blob.
-        let row: Option<(Option<i64>, Option<i64>)> = sqlx::query_as(
-            "SELECT u.body_blob, b.size FROM uploads u JOIN sessions s ON s.id = u.session_id \
-             LEFT JOIN blobs b ON b.id = u.body_blob WHERE s.id = ? AND s.owner_key_id = ?",
-        )
-        .bind(id.to_string())
-        .bind(owner)
-        .fetch_optional(&self.pool)
-        .await?;
-        match row {
-            Some((Some(blob), size)) => {
-                return Ok(Raw::Chunks {
-                    blob,
-                    size: u64::try_from(size.unwrap_or(0)).unwrap_or(0),
-                });
-            }
-            Some((None, _)) => {
-                let body: Vec<u8> =
-                    sqlx::query_scalar("SELECT body FROM uploads WHERE session_id = ?")
-                        .bind(id.to_string())
-                        .fetch_one(&self.pool)
-                        .await?;
-                return Ok(Raw::Whole(body));
-            }
-            None => {}
-        }
-        // A live walk's upload is its batches (the owner checked first).
-        self.session(owner, id).await?;
-        Ok(Raw::Whole(
-            self.live_upload(id).await?.ok_or(StoreError::NotFound)?,
-        ))
-    }
-
-    /// Delete `owner`'s session `id` and everything stored for it (upload, results, job and
-    /// live batches go with it: `ON DELETE CASCADE`). A session being processed is refused
-    /// with `Conflict`: its worker would otherwise write results for a session that no longer
-    /// exists. A live walk is deleted (its caller closes its sockets first). One statement, so
-    /// a worker cannot claim the job between the check and the delete.
-    pub async fn delete_session(&self, owner: i64, id: &str) -> Result<()> {
-        let _write = self.writing().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? \
-             AND {STATUS} <> 'running'"
-        )))
-        .bind(id.to_string())
-        .bind(owner)
-        .execute(&self.pool)
-        .await?;
-        if done.rows_affected() == 1 {
-            return Ok(());
-        }
-        // Nothing deleted: missing (or another owner's), or running.
-        self.session(owner, id).await?;
-        Err(StoreError::Conflict(format!(
-            "session {id} is being processed; delete it once its status is done or failed"
-        )))
-    }
-
-    /// The stored results of `owner`'s session `id`: the point blob and the footfalls JSON.
-    /// `NotFound` until the session is done.
-    pub async fn results(&self, owner: i64, id: &str) -> Result<(Vec<u8>, String)> {
-        let row: Option<(Vec<u8>, String)> = sqlx::query_as(
-            "SELECT r.points, r.footfalls FROM results r JOIN sessions s ON s.id = r.session_id \
-             WHERE s.id = ? AND s.owner_key_id = ?",
-        )
-        .bind(id.to_string())
-        .bind(owner)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.ok_or(StoreError::NotFound)
-    }
-
-    /// The stored bias series (JSON) of `owner`'s session `id`: `NotFound` until the session
-    /// is done, `None` for results stored before the series were kept.
-    pub async fn biases(&self, owner: i64, id: &str) -> Result<Option<String>> {
-        let row: Option<(Option<String>,)> = sqlx::query_as(
-            "SELECT r.biases FROM results r JOIN sessions s ON s.id = r.session_id \
-             WHERE s.id = ? AND s.owner_key_id = ?",
-        )
-        .bind(id.to_string())
-        .bind(owner)
-        .fetch_optional(&self.pool)
-        .await?;
-        row.map(|(b,)| b).ok_or(StoreError::NotFound)
-    }
-}

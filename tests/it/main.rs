@@ -27,4 +27,5 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod store;
 mod web;

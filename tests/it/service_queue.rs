@@ -5,11 +5,11 @@
 use crate::common;
 
 use common::{Server, short_walk};
-use pednav::store::{ApiKey, Created, NewSession, RetryPolicy, SessionRow, Store};
+use pednav::store::{ApiKey, Created, NewSession, RetryPolicy, SessionRecord, Store, UploadBody};
 use std::time::Duration;
 
-fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
-    NewSession {
+fn new_session(owner: i64, body: Vec<u8>) -> (NewSession, UploadBody) {
+    let new = NewSession {
         owner_key_id: owner,
         name: None,
         device: None,
@@ -23,21 +23,21 @@ fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
         latitude_deg: 45.0,
         longitude_deg: 0.0,
         height_m: 0.0,
-        body: body.into(),
         reference: None,
         idempotency: None,
-    }
+    };
+    (new, body.into())
 }
 
-async fn create(store: &Store, new: NewSession) -> SessionRow {
-    match store.create_session(new).await.expect("session") {
+async fn create(store: &Store, (new, body): (NewSession, UploadBody)) -> SessionRecord {
+    match store.create_session(new, body).await.expect("session") {
         Created::New(row) => row,
         other => panic!("not a new session: {other:?}"),
     }
 }
 
 /// A fresh database with one key (and its secret) and one queued session of the short walk.
-async fn store_with_session() -> (tempfile::TempDir, Store, ApiKey, String, SessionRow) {
+async fn store_with_session() -> (tempfile::TempDir, Store, ApiKey, String, SessionRecord) {
     let dir = tempfile::tempdir().expect("temporary directory");
     let store = Store::open(&dir.path().join("pednav.db"))
         .await
@@ -72,7 +72,8 @@ async fn a_job_left_running_by_a_dead_process_runs_after_restart() {
             .session(key.id, &session.id)
             .await
             .expect("row")
-            .status,
+            .status
+            .as_str(),
         "running"
     );
     store.close().await;
@@ -125,7 +126,12 @@ async fn failures_back_off_then_give_up_and_a_handed_back_job_keeps_its_attempt(
     )
     .await;
     let status = |store: Store, id: String| async move {
-        store.session(key.id, &id).await.expect("row").status
+        store
+            .session(key.id, &id)
+            .await
+            .expect("row")
+            .status
+            .as_str()
     };
 
     // Handed back at shutdown: queued again, the attempt not counted.

@@ -135,7 +135,7 @@ async fn a_job_killed_mid_run_completes_after_restart_with_nothing_lost() {
         assert_eq!(all.len(), WALKS, "an upload answered 202 is missing");
         killed_mid_run = all
             .iter()
-            .find(|r| r.status == "running")
+            .find(|r| r.status == pednav::store::SessionStatus::Running)
             .map(|r| r.id.clone());
         store.close().await;
         if killed_mid_run.is_some() {

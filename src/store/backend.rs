@@ -1,0 +1,178 @@
+//! The store's interface: what the HTTP, live and job layers may ask of a database, grouped
+//! by concern. [`super::sqlite::SqliteStore`] and [`super::postgres::PgStore`] implement it;
+//! [`super::Store`] holds one behind an `Arc` and adds what is the same on both (staging an
+//! upload's chunks, the idempotency check before it). The methods return boxed futures so
+//! that the trait can be used as `dyn Backend` (an `async fn` in a trait cannot, yet).
+
+use super::{
+    ApiKey, ClaimedJob, Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess,
+    Result, RetryPolicy, SessionFilter, SessionRecord, SessionStatus, StoreError, Unwritable,
+};
+use std::future::Future;
+use std::pin::Pin;
+use std::time::Duration;
+
+/// What each method returns: a boxed future of a store result.
+pub type Fut<'a, T, E = StoreError> = Pin<Box<dyn Future<Output = Result<T, E>> + Send + 'a>>;
+
+pub trait Backend: Send + Sync + std::fmt::Debug {
+    // --- API keys (random, shown once, stored as their SHA-256) ---
+
+    /// A new key named `name`: its record and the key itself (which is not stored).
+    fn create_key<'a>(&'a self, name: &'a str) -> Fut<'a, (ApiKey, String)>;
+    /// Every key, revoked ones included, oldest first.
+    fn list_keys(&self) -> Fut<'_, Vec<ApiKey>>;
+    /// Revoke key `id`; `NotFound` if there is none, `Conflict` if it was already revoked
+    /// (of two revokes racing, exactly one succeeds).
+    fn revoke_key(&self, id: i64) -> Fut<'_, ()>;
+    /// The ids of every revoked key, for the server to close their sockets.
+    fn revoked_keys(&self) -> Fut<'_, Vec<i64>>;
+    /// Is key `id` there and not revoked?
+    fn key_is_live(&self, id: i64) -> Fut<'_, bool>;
+    /// The id of the live key `key`, or `None` for an unknown or revoked one.
+    fn authenticate<'a>(&'a self, key: &'a str) -> Fut<'a, Option<i64>>;
+
+    // --- Sessions (one walk each), their uploads and results ---
+
+    /// The session an earlier upload with this idempotency key made, if any.
+    fn idempotent<'a>(&'a self, owner: i64, i: &'a Idempotency) -> Fut<'a, Option<Created>>;
+    /// Store session `new` with the upload in blob `blob` and its job, in one transaction
+    /// (see [`super::Store::create_session`]). A race on the idempotency key is answered as
+    /// the earlier upload.
+    fn insert_session<'a>(&'a self, new: &'a NewSession, blob: i64) -> Fut<'a, Created>;
+    /// Queue `owner`'s session `id` again with new settings: its results go, its job starts
+    /// over with no attempts used. A session being processed (or live) is refused with
+    /// `Conflict`; one still queued just takes the new settings.
+    fn reprocess<'a>(&'a self, owner: i64, id: &'a str, new: Reprocess) -> Fut<'a, SessionRecord>;
+    /// Jobs by state, for `/metrics`: every state, zero included.
+    fn job_counts(&self) -> Fut<'_, Vec<(JobState, i64)>>;
+    /// Session `id` of `owner`: `NotFound` for another owner's, exactly as for a missing one.
+    fn session<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, SessionRecord>;
+    /// `owner`'s sessions, newest first.
+    fn sessions<'a>(&'a self, owner: i64, filter: &'a SessionFilter)
+    -> Fut<'a, Vec<SessionRecord>>;
+    /// The settings JSON of session `id` (for the worker: no owner check).
+    fn session_settings<'a>(&'a self, id: &'a str) -> Fut<'a, String>;
+    /// The raw upload of session `id` and its reference track (for the worker: no owner
+    /// check); a live walk's is its batches as CSV.
+    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, (Vec<u8>, Option<Vec<u8>>)>;
+    /// Was a reference track uploaded with session `id`?
+    fn has_reference<'a>(&'a self, id: &'a str) -> Fut<'a, bool>;
+    /// The raw upload of `owner`'s session `id`, byte for byte: where its chunks are, or
+    /// (stored before chunks, or a live walk's) the body itself.
+    fn owned_upload<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, Raw>;
+    /// Delete `owner`'s session `id` and everything stored for it. A session being processed
+    /// is refused with `Conflict`; the check and the delete are one statement.
+    fn delete_session<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, ()>;
+    /// The stored results of `owner`'s session `id`: the point blob and the footfalls JSON.
+    /// `NotFound` until the session is done.
+    fn results<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, (Vec<u8>, String)>;
+    /// The stored bias series (JSON) of `owner`'s session `id`: `NotFound` until the session
+    /// is done, `None` for results stored before the series were kept.
+    fn biases<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, Option<String>>;
+
+    // --- The job queue: a job is claimed with a lease; an expired lease is claimed again ---
+
+    /// Take the oldest ready job (queued and due, or running with an expired lease) for
+    /// `lease`, and mark its session running. Two workers (of any nodes) never take the same
+    /// job.
+    fn claim_job(&self, lease: Duration) -> Fut<'_, Option<ClaimedJob>>;
+    /// Extend the lease of a running job.
+    fn heartbeat_job<'a>(&'a self, job: &'a ClaimedJob, lease: Duration) -> Fut<'a, ()>;
+    /// Store the results and mark the job and its session done.
+    fn complete_job<'a>(
+        &'a self,
+        job: &'a ClaimedJob,
+        metrics: &'a str,
+        points: Vec<u8>,
+        footfalls: &'a str,
+        biases: &'a str,
+    ) -> Fut<'a, ()>;
+    /// Record a failed attempt. A `permanent` failure or the last allowed attempt fails the
+    /// session with `error`; otherwise the job waits its backoff. Returns whether the session
+    /// is now `failed`.
+    fn fail_job<'a>(
+        &'a self,
+        job: &'a ClaimedJob,
+        error: &'a str,
+        permanent: bool,
+        policy: &'a RetryPolicy,
+    ) -> Fut<'a, bool>;
+    /// Hand a job back to the queue untouched (the server is shutting down): the attempt
+    /// does not count.
+    fn release_job<'a>(&'a self, job: &'a ClaimedJob) -> Fut<'a, ()>;
+
+    // --- Live walks: created by `start`, fed batch by batch, ended with a job ---
+
+    /// A new live session with no job (status `live`): the job is queued when it ends.
+    fn create_live(&self, new: NewLive) -> Fut<'_, SessionRecord>;
+    /// `owner`'s live session `id` that has not ended yet; `NotFound` otherwise.
+    fn open_live<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, SessionRecord> {
+        Box::pin(async move {
+            let row = self.session(owner, id).await?;
+            if row.status == SessionStatus::Live {
+                Ok(row)
+            } else {
+                Err(StoreError::NotFound)
+            }
+        })
+    }
+    /// The live walks under way (not ended, not failed): (owner, id) of each.
+    fn live_under_way(&self) -> Fut<'_, Vec<(i64, String)>>;
+    /// Every batch of live session `id`, in order: (seq, samples).
+    fn batches<'a>(&'a self, id: &'a str) -> Fut<'a, Vec<(i64, Vec<u8>)>>;
+    /// Batch `seq` of live session `id` as stored, and the one before it (`None` where there
+    /// is none), to judge a resend of `seq` by.
+    fn batch_and_before<'a>(
+        &'a self,
+        id: &'a str,
+        seq: i64,
+    ) -> Fut<'a, (Option<Vec<u8>>, Option<Vec<u8>>)>;
+    /// End live session `id`: its job is queued; its batches stay and are its upload.
+    fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()>;
+    /// Fail live session `id` with `error`. Its batches stay: `/raw` gives what was accepted.
+    fn fail_live<'a>(&'a self, id: &'a str, error: &'a str) -> Fut<'a, ()>;
+    /// A connection of its own for the live batch writer's group commits.
+    fn batch_sink(&self) -> Fut<'_, Box<dyn BatchSink>>;
+    /// Housekeeping the batch writer's commits leave to another connection, once a second:
+    /// on SQLite, bounding the WAL (see there); nothing on Postgres.
+    fn checkpoint(&self) -> Fut<'_, ()>;
+
+    // --- Upload blobs, in chunks ---
+
+    /// A new, empty blob: its id.
+    fn new_blob(&self) -> Fut<'_, i64>;
+    /// Chunk `n` of blob `blob`, committed before this returns.
+    fn put_chunk(&self, blob: i64, n: i64, data: Vec<u8>) -> Fut<'_, ()>;
+    /// Blob `blob` is complete: `size` bytes.
+    fn finish_blob(&self, blob: i64, size: u64) -> Fut<'_, ()>;
+    /// Delete blob `blob` and its chunks (an upload cut off or refused).
+    fn delete_blob(&self, blob: i64) -> Fut<'_, ()>;
+    /// Delete every blob no upload names: uploads cut off by the end of the last run. Only a
+    /// server starting on a database no other process writes to may call this: it would
+    /// delete uploads under way (with several nodes on one database, see the Postgres
+    /// implementation's age limit).
+    fn sweep_blobs(&self) -> Fut<'_, u64>;
+    /// Chunk `n` of blob `blob`, or `None` past its last; large reads never hold a
+    /// connection a small request waits for.
+    fn blob_chunk(&self, blob: i64, n: i64) -> Fut<'_, Option<Vec<u8>>>;
+
+    // --- Readiness ---
+
+    /// Can the database take a write now? One small transaction that commits, within
+    /// `within` (waiting its turn as an upload would).
+    fn writable(&self, within: Duration) -> Fut<'_, (), Unwritable>;
+    /// Close the connections, waiting for them to be returned.
+    fn close(&self) -> Pin<Box<dyn Future<Output = ()> + Send + '_>>;
+}
+
+/// The live batch writer's connection: stores a group of batches (of any sessions) in one
+/// commit, and answers each batch on its own.
+pub trait BatchSink: Send {
+    /// Keep `batches` (session id, seq, samples): each gets its own result, so that a batch
+    /// that breaks a constraint (its session deleted mid-walk) fails alone.
+    fn append<'a>(
+        &'a mut self,
+        batches: &'a [(String, i64, Vec<u8>)],
+    ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>>;
+}
