@@ -33,9 +33,11 @@ paths:
       summary: Readiness, whether the service can accept work.
       description: |
         200 when the database takes a write (one small transaction that commits, and its
-        file's header read anew); 503 with the reason when it cannot: read-only, corrupt, a
-        full disk, no turn at the write lock within 0.5 s, or no probe back for 3 s. The
-        write is probed once a second in the background; the answer is the last probe's.
+        file's header read anew) and has room for one more 1 MiB upload chunk (free pages,
+        pages left under `--max-db-mib`, the disk's free space); 503 with the reason when it
+        cannot: read-only, corrupt, full (how much is left, on the disk or under the cap), no
+        turn at the write lock within 0.5 s, or no probe back for 3 s. The database is probed
+        once a second in the background; the answer is the last probe's.
       security: []
       responses:
         "200":

@@ -483,6 +483,14 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
                 Failure::Other(anyhow::anyhow!(line))
             });
         }
+        // A full one is still served (its walks can be read and deleted to make room), but
+        // not ready for new work: `/healthz` says 503 until there is room.
+        if let Err(u) = store.room().await.and_then(|r| r.check()) {
+            tracing::warn!(
+                "--db {}: {u}; /healthz answers 503 until there is room",
+                args.db.display()
+            );
+        }
         let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
             Ok(l) => l,
             Err(e) => {

@@ -1,5 +1,6 @@
 //! `/healthz`'s readiness answer without a write in the request. Whether the database takes a
-//! write (`Store::writable`: a commit, synced, and the file's header read anew) is probed every
+//! write (`Store::writable`: a commit, synced, and the file's header read anew) and has room
+//! for one more upload chunk (`Store::room`: SQLite's page counts and the disk's free space) is probed every
 //! [`PROBE_EVERY`] by one task, and `/healthz` answers from the last probe: a commit's sync
 //! costs 5–100 ms on a busy disk, which a probe that must answer within 50 ms (issue 14, with
 //! 24 large `/raw` reads under way) cannot pay itself. The answer is at most [`STALE_AFTER`]
@@ -66,7 +67,14 @@ impl Readiness {
     }
 }
 
+/// A commit that succeeds says the file is writable, not that it has room: the probe's own
+/// row is rewritten in place. The room left is counted after it (`Store::room`).
 async fn probe(store: &Store) -> (Instant, Result<(), String>) {
-    let result = store.writable(WRITE_WAIT).await.map_err(|e| e.to_string());
+    let result = async {
+        store.writable(WRITE_WAIT).await?;
+        store.room().await?.check()
+    }
+    .await
+    .map_err(|e| e.to_string());
     (Instant::now(), result)
 }

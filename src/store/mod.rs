@@ -6,12 +6,14 @@ mod blobs;
 mod jobs;
 mod keys;
 mod live;
+mod room;
 mod sessions;
 
 pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, RetryPolicy};
 pub use keys::ApiKey;
 pub use live::{BatchSink, NewLive, decode as decode_batch, encode as encode_batch};
+pub use room::{MIN_ROOM, Room};
 pub use sessions::{
     Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status, UploadBody,
 };

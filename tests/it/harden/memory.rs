@@ -1,6 +1,7 @@
 //! Issue 14, severe item 5 and two defects: an upload streams into chunks and `/raw` gives
 //! it back byte for byte; a gzip body is decoded against the limit (a bomb is 413); a full
-//! database answers 507 on upload and closes a live walk with 4507, not 4029. Memory itself
+//! database answers 507 on upload and closes a live walk with 4507, not 4029, and `/healthz`
+//! says 503 while it is full. Memory itself
 //! is measured by `scripts/abuse.sh`, not here: these check the behaviour that bounds it.
 
 use super::{WAIT, recv, send, ws};
@@ -233,7 +234,7 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
 
 /// The database's cap in the full-disk tests: room for the schema and a few small rows. A
 /// capped database fails its writes with SQLITE_FULL exactly as a full disk does.
-const CAP: u64 = 1 << 20;
+const CAP: u64 = 4 << 20;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
@@ -319,5 +320,65 @@ async fn a_live_walk_on_a_full_disk_is_closed_with_4507_not_blamed_on_the_device
         last["detail"].as_str().unwrap().contains("storage is full"),
         "{last}"
     );
+    server.stop().await;
+}
+
+/// Poll `/healthz` until it answers `want`, or fail after [`WAIT`]; the last answer's body.
+async fn healthz_until(server: &Server, want: StatusCode) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + WAIT;
+    loop {
+        let resp = server.get("/healthz", None).await.expect("healthz");
+        let status = resp.status();
+        let body: serde_json::Value = resp.json().await.expect("healthz body");
+        if status == want {
+            return body;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "healthz still {status}: {body}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn healthz_is_503_while_the_database_is_full_and_200_once_room_is_made() {
+    let server = Server::start_with(|c| c.max_db_bytes = Some(CAP)).await;
+    let key = server.key("alice");
+    // Small uploads until one no longer fits: each is far below the one chunk of room a
+    // ready database keeps, so the last accepted one leaves less than that.
+    let small = short_walk()[..100_000].to_vec();
+    let mut ids = Vec::new();
+    loop {
+        let resp = post(&server, &key, small.clone(), None).await;
+        match resp.status() {
+            StatusCode::ACCEPTED => {
+                let body: serde_json::Value = resp.json().await.expect("202 body");
+                ids.push(body["id"].as_str().expect("id").to_string());
+            }
+            StatusCode::INSUFFICIENT_STORAGE => break,
+            other => panic!("upload {}: {other}", ids.len() + 1),
+        }
+        assert!(
+            ids.len() < 100,
+            "a 4 MiB database took 100 uploads of 100 KB"
+        );
+    }
+    assert!(ids.len() >= 5, "only {} uploads fitted", ids.len());
+    let p = healthz_until(&server, StatusCode::SERVICE_UNAVAILABLE).await;
+    let detail = p["detail"].as_str().expect("detail");
+    assert!(
+        detail.contains("full") && detail.contains("size cap (--max-db-mib)"),
+        "{p}"
+    );
+    // Deleting walks frees their pages, which are room again.
+    for id in &ids[..ids.len() / 2] {
+        let resp = server
+            .delete(&format!("/v1/sessions/{id}"), &key)
+            .await
+            .expect("delete");
+        assert_eq!(resp.status(), StatusCode::NO_CONTENT, "delete {id}");
+    }
+    healthz_until(&server, StatusCode::OK).await;
     server.stop().await;
 }
