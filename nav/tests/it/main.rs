@@ -6,3 +6,4 @@ mod sim_config;
 mod sim_errors;
 mod sim_strapdown;
 mod sim_walk;
+mod timing;
