@@ -275,6 +275,42 @@ impl Ekf {
         out
     }
 
+    /// `Φ x` for the transition of one mechanization step, without forming `Φ`: the
+    /// smoother's forward pass (see [`crate::smoother`]). `F x` has `x_v` in the p rows,
+    /// `A x_θ + B x_a` in the v rows and `B x_g` in the θ rows (`A = −[f_n×]`, `B = −C_b^n`).
+    pub fn transition(terms: &StepTerms, dt: f64, x: &State) -> State {
+        use idx::*;
+        let a = -skew(&terms.f_n) * dt;
+        let b = -terms.c_nb * dt;
+        let xv = x.fixed_rows::<3>(V).into_owned();
+        let xth = x.fixed_rows::<3>(TH).into_owned();
+        let xa = x.fixed_rows::<3>(BA).into_owned();
+        let xg = x.fixed_rows::<3>(BG).into_owned();
+        let mut out = *x;
+        out.fixed_rows_mut::<3>(P).add_assign(&(xv * dt));
+        out.fixed_rows_mut::<3>(V).add_assign(&(a * xth + b * xa));
+        out.fixed_rows_mut::<3>(TH).add_assign(&(b * xg));
+        out
+    }
+
+    /// The process noise densities [`Ekf::predict`] adds `dt` of.
+    pub fn process_noise(&self) -> ProcessNoise {
+        self.q
+    }
+
+    /// `Q dt x` for the diagonal process noise one [`Ekf::predict`] over `dt` adds.
+    pub fn noise_times(q: &ProcessNoise, dt: f64, x: &State) -> State {
+        use idx::*;
+        let mut out = State::zeros();
+        for i in 0..3 {
+            out[V + i] = q.vel * dt * x[V + i];
+            out[TH + i] = q.att * dt * x[TH + i];
+            out[BA + i] = q.accel_bias * dt * x[BA + i];
+            out[BG + i] = q.gyro_bias * dt * x[BG + i];
+        }
+        out
+    }
+
     /// 1σ of a state block, from the diagonal of `P`.
     pub fn sigma(&self, block: usize) -> Vector3<f64> {
         Vector3::new(
@@ -409,6 +445,18 @@ mod tests {
         let lambda = State::from_fn(|i, _| (i as f64 * 0.37).sin());
         let got = Ekf::transition_transpose(&StepTerms { f_n, c_nb: c }, dt, &lambda);
         assert!((got - phi.transpose() * lambda).norm() < 1e-14);
+    }
+
+    /// The smoother's forward step equals the dense `Φ x`.
+    #[test]
+    fn transition_equals_the_dense_product() {
+        let f_n = Vector3::new(-0.8, 2.1, -9.9);
+        let c = *nalgebra::Rotation3::from_euler_angles(-0.4, 1.1, 0.9).matrix();
+        let dt = 0.006;
+        let phi = Cov::identity() + dense_f(&f_n, &c) * dt;
+        let x = State::from_fn(|i, _| (i as f64 * 0.61).cos());
+        let got = Ekf::transition(&StepTerms { f_n, c_nb: c }, dt, &x);
+        assert!((got - phi * x).norm() < 1e-14);
     }
 
     /// A random covariance: `L Lᵀ` plus a floor, with state scales as different as a walk's

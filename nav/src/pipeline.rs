@@ -614,7 +614,7 @@ impl Runner {
             steps: 0,
             min_stance_s: cfg.min_stance_s,
             last_statistic: f64::NAN,
-            smoother: cfg.smoothing.then(Smoother::default),
+            smoother: cfg.smoothing.then(|| Smoother::new(q)),
             // A rotating IMU observes its vertical bias through the turn (paper §2.2), and its
             // stances turn about y: no zero-angular-rate update there.
             zaru: (!rotating && f.stance_rate_sigma > 0.0).then(|| RateWatch {
@@ -658,6 +658,7 @@ impl Runner {
     fn process(&mut self, d: Decision, sink: &mut impl Sink) -> Result<(), Error> {
         let s = d.sample;
         let mut transition = None;
+        let mut extra_att = None;
         if let Some(prev) = self.prev {
             let dt = s.t - prev.t;
             let f = (prev.accel + s.accel) * 0.5 - self.accel_bias;
@@ -675,24 +676,26 @@ impl Runner {
                     let q_n = terms.c_nb * Matrix3::from_diagonal(&q_b) * terms.c_nb.transpose();
                     let mut th = self.ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
                     th += q_n;
+                    extra_att = Some(q_n);
                 }
             }
             transition = Some((terms, dt));
         }
-        // What the smoother needs of the prior, before the update changes it (copied only when
-        // smoothing: `P` is 225 numbers).
-        let prior = if self.smoother.is_some() {
-            Some((self.nav, self.accel_bias, self.gyro_bias, self.ekf.p))
-        } else {
-            None
-        };
+        // What the smoother needs of the prior, before the update changes it (`P`, 225
+        // numbers, only where the smoother asks for it: a segment's first sample).
+        let prior = self.smoother.as_ref().map(|sm| {
+            let p = sm
+                .needs_prior_cov(transition.is_some())
+                .then(|| Box::new(self.ekf.p));
+            (self.nav, self.accel_bias, self.gyro_bias, p)
+        });
         let mut updates = [None, None];
         if d.stance {
             // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
             let scale = (d.statistic / d.full_weight_below).max(1.0);
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
             self.correct(&u.dx);
-            updates[0] = Some((u.k, u.s_inv_y, u.block));
+            updates[0] = Some(u);
             if let Some(w) = &mut self.platform
                 && d.statistic < d.full_weight_below
             {
@@ -719,7 +722,7 @@ impl Runner {
                     // `take` gives an isotropic R: its diagonal is all of it.
                     let u = self.ekf.zaru(&y, &r.diagonal(), s.t)?;
                     self.correct(&u.dx);
-                    updates[1] = Some((u.k, u.s_inv_y, u.block));
+                    updates[1] = Some(u);
                 }
             }
         }
@@ -795,6 +798,7 @@ impl Runner {
                     gyro_bias,
                     p_prior,
                     transition,
+                    extra_att,
                     updates,
                 });
                 if segment_end || sm.is_full() {

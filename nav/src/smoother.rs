@@ -13,23 +13,35 @@
 //! λ_{k−1} = Φ_{k−1}ᵀ λ̃_k
 //! ```
 //!
-//! starting from `λ = 0` after the segment's last sample. Information from later segments is
-//! not used (each segment is smoothed on its own), which keeps memory bounded by one segment,
-//! capped at [`MAX_SEGMENT`] samples. Live tracking does not smooth: its track is the forward
-//! filter's.
+//! starting from `λ = 0` after the segment's last sample.
+//!
+//! `P_k⁻` is not kept for every sample (225 numbers, most of a sample's record): only for the
+//! segment's first. From there `δx` is carried forward. With `P_{k+1}⁻ = Φ_k P_k⁺ Φ_kᵀ + Q_k`,
+//! `P_k⁻ λ̃_k = K_k y_k + P_k⁺ λ_k` (because `P_k⁻ (I − K_k H)ᵀ = P_k⁺` for the optimal gain,
+//! which the Joseph form keeps) and `λ_k = Φ_kᵀ λ̃_{k+1}`:
+//!
+//! ```text
+//! δx_{k+1} = P_{k+1}⁻ λ̃_{k+1} = Φ_k P_k⁺ λ_k + Q_k λ̃_{k+1} = Φ_k (δx_k − K_k y_k) + Q_k λ̃_{k+1}
+//! ```
+//!
+//! (`K_k y_k` the correction the forward filter made at `k`, all its updates together; the
+//! same identity holds for each of the sequential scalar updates in turn). This is the same
+//! smoother, exactly in exact arithmetic; it costs `Φ x` and a diagonal `Q x` a sample instead
+//! of a 15×15 product, and a record a third the size.
+//!
+//! Information from later segments is not used (each segment is smoothed on its own), which
+//! keeps memory bounded by one segment, capped at [`MAX_SEGMENT`] samples. Live tracking does
+//! not smooth: its track is the forward filter's.
 
 use crate::attitude::exp;
-use crate::ekf::{Cov, Ekf, State, idx};
+use crate::ekf::{Cov, Ekf, ProcessNoise, State, Update, idx};
 use crate::mechanization::StepTerms;
 use crate::pipeline::Estimate;
-use nalgebra::{SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+use std::ops::AddAssign;
 
 /// Most samples held for one segment (10 s at 200 Hz); a longer segment is smoothed in parts.
 pub const MAX_SEGMENT: usize = 2048;
-
-/// One update as the backward pass needs it: the gains and weighted innovations of its three
-/// scalar updates, and the block `H` measures (see [`crate::ekf::Update`]).
-pub(crate) type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 
 /// What the forward filter knew at one sample, for the backward pass.
 #[derive(Debug, Clone)]
@@ -42,22 +54,90 @@ pub(crate) struct Record {
     pub q: UnitQuaternion<f64>,
     pub accel_bias: Vector3<f64>,
     pub gyro_bias: Vector3<f64>,
-    /// `P` before this sample's update.
-    pub p_prior: Cov,
+    /// `P` before this sample's update, where [`Smoother::needs_prior_cov`] asks for it.
+    pub p_prior: Option<Box<Cov>>,
     /// The step from the previous sample into this one.
     pub transition: Option<(StepTerms, f64)>,
+    /// Attitude noise the step added besides the process noise (a clipped gyro's), NED.
+    pub extra_att: Option<Matrix3<f64>>,
     /// The updates at this sample in the order made (a ZUPT, a zero-angular-rate update).
-    pub updates: [Option<Applied>; 2],
+    pub updates: [Option<Update>; 2],
 }
 
-#[derive(Debug, Clone, Default)]
+/// A record as held: its updates are kept apart (most samples have none).
+#[derive(Debug, Clone)]
+struct Held {
+    est: Estimate,
+    p: Vector3<f64>,
+    v: Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    accel_bias: Vector3<f64>,
+    gyro_bias: Vector3<f64>,
+    transition: Option<(StepTerms, f64)>,
+    extra_att: Option<Matrix3<f64>>,
+    /// How many of [`Smoother::updates`] are this sample's (the next ones after the previous
+    /// sample's).
+    updates: u8,
+    /// `K y`: every update's correction at this sample, summed.
+    correction: State,
+}
+
+/// One scalar-update triple as the backward pass needs it: the gains, the weighted
+/// innovations, and the first state measured (see [`Update`]).
+type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
+
+#[derive(Debug, Clone)]
 pub(crate) struct Smoother {
-    buf: Vec<Record>,
+    q: ProcessNoise,
+    buf: Vec<Held>,
+    updates: Vec<Applied>,
+    /// `P⁻` at the records that restart the forward pass (the segment's first), by index.
+    covs: Vec<(usize, Box<Cov>)>,
+    /// `λ̃` of each record, from the backward pass (kept to save its allocation).
+    lambdas: Vec<State>,
 }
 
 impl Smoother {
+    /// A smoother for a filter with process noise `q` (what [`Ekf::predict`] adds).
+    pub fn new(q: ProcessNoise) -> Self {
+        Self {
+            q,
+            buf: Vec::new(),
+            updates: Vec::new(),
+            covs: Vec::new(),
+            lambdas: Vec::new(),
+        }
+    }
+
+    /// Whether the next record must carry `P⁻`: it starts a segment, or it has no step from
+    /// a previous sample to carry the smoothed error forward over.
+    pub fn needs_prior_cov(&self, has_transition: bool) -> bool {
+        self.buf.is_empty() || !has_transition
+    }
+
     pub fn push(&mut self, r: Record) {
-        self.buf.push(r);
+        let mut correction = State::zeros();
+        let mut count = 0;
+        for u in r.updates.iter().flatten() {
+            correction += u.dx;
+            self.updates.push((u.k, u.s_inv_y, u.block));
+            count += 1;
+        }
+        if let Some(p) = r.p_prior {
+            self.covs.push((self.buf.len(), p));
+        }
+        self.buf.push(Held {
+            est: r.est,
+            p: r.p,
+            v: r.v,
+            q: r.q,
+            accel_bias: r.accel_bias,
+            gyro_bias: r.gyro_bias,
+            transition: r.transition,
+            extra_att: r.extra_att,
+            updates: count,
+            correction,
+        });
     }
 
     pub fn is_full(&self) -> bool {
@@ -67,29 +147,168 @@ impl Smoother {
     /// Smooth the segment held, hand its estimates out in time order, and start a new one.
     pub fn flush(&mut self, mut emit: impl FnMut(&Estimate)) {
         use idx::*;
+        // Backward: λ̃ of every record.
+        self.lambdas.clear();
         let mut lambda = State::zeros();
-        for r in self.buf.iter_mut().rev() {
+        let mut next_update = self.updates.len();
+        for r in self.buf.iter().rev() {
             let mut lt = lambda;
             // Updates at one sample are steps with no time between them: undone last first.
-            for (k, s_inv_y, block) in r.updates.iter().rev().flatten() {
+            let first = next_update - usize::from(r.updates);
+            for (k, s_inv_y, block) in self.updates[first..next_update].iter().rev() {
                 // Hᵀ S⁻¹ y + (I − K H)ᵀ λ, H the identity on the three states from `block`.
                 lt = Ekf::update_transpose(k, s_inv_y, *block, &lt);
             }
-            let dx = r.p_prior * lt;
+            next_update = first;
+            self.lambdas.push(lt);
+            lambda = match &r.transition {
+                Some((terms, dt)) => Ekf::transition_transpose(terms, *dt, &lt),
+                None => State::zeros(),
+            };
+        }
+        self.lambdas.reverse();
+        // Forward: δx_k, from P⁻ where held, else carried over the step (see the module doc).
+        let mut covs = self.covs.iter().peekable();
+        let mut after = State::zeros(); // δx_{k−1} − K_{k−1} y_{k−1}
+        for (i, (r, lt)) in self.buf.iter_mut().zip(&self.lambdas).enumerate() {
+            let dx = match (covs.next_if(|(at, _)| *at == i), &r.transition) {
+                (Some((_, p)), _) => **p * lt,
+                (None, Some((terms, dt))) => {
+                    let mut dx =
+                        Ekf::transition(terms, *dt, &after) + Ekf::noise_times(&self.q, *dt, lt);
+                    if let Some(m) = &r.extra_att {
+                        let add = m * lt.fixed_rows::<3>(TH);
+                        dx.fixed_rows_mut::<3>(TH).add_assign(&add);
+                    }
+                    dx
+                }
+                // `needs_prior_cov` asks for `P⁻` here: not reached.
+                (None, None) => State::zeros(),
+            };
+            after = dx - r.correction;
             r.est.p = r.p + dx.fixed_rows::<3>(P);
             r.est.v = r.v + dx.fixed_rows::<3>(V);
             let dth: Vector3<f64> = dx.fixed_rows::<3>(TH).into_owned();
             r.est.q = UnitQuaternion::new_normalize((exp(&dth) * r.q).into_inner());
             r.est.accel_bias = r.accel_bias + dx.fixed_rows::<3>(BA);
             r.est.gyro_bias = r.gyro_bias + dx.fixed_rows::<3>(BG);
-            lambda = match &r.transition {
-                Some((terms, dt)) => Ekf::transition_transpose(terms, *dt, &lt),
-                None => State::zeros(),
-            };
         }
         for r in &self.buf {
             emit(&r.est);
         }
         self.buf.clear();
+        self.updates.clear();
+        self.covs.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ekf::ProcessNoise;
+
+    /// The forward carry of `δx` from the segment's one `P⁻` gives what `P_k⁻ λ̃_k` with every
+    /// sample's own `P⁻` gives (the form it replaces), over a segment of swing and stance
+    /// steps with ZUPTs, zero-angular-rate updates and clipped-gyro attitude noise.
+    #[test]
+    fn the_forward_carry_equals_every_samples_own_covariance() {
+        let q = ProcessNoise {
+            vel: 1e-3,
+            att: 1e-6,
+            accel_bias: 1e-8,
+            gyro_bias: 1e-10,
+        };
+        let mut p0 = Cov::zeros();
+        for i in 0..15 {
+            p0[(i, i)] = [1e-6, 1e-4, 1e-4, 1e-3, 1e-7][i / 3];
+        }
+        let mut ekf = Ekf::new(p0, q, 0.01);
+        let mut sm = Smoother::new(q);
+        let mut priors = Vec::new();
+        let mut records = Vec::new();
+        let dt = 0.005;
+        let est = Estimate {
+            t: 0.0,
+            p: Vector3::zeros(),
+            v: Vector3::zeros(),
+            q: UnitQuaternion::identity(),
+            stationary: false,
+            zupt_statistic: 0.0,
+            steps: 0,
+            accel_bias: Vector3::zeros(),
+            accel_bias_sigma: Vector3::zeros(),
+            gyro_bias: Vector3::zeros(),
+            gyro_bias_sigma: Vector3::zeros(),
+        };
+        for k in 0..400 {
+            let x = k as f64 * 0.05;
+            let terms = StepTerms {
+                f_n: Vector3::new(3.0 * x.sin(), 2.0 * (1.3 * x).cos(), -9.8 + x.cos()),
+                c_nb: *nalgebra::Rotation3::from_euler_angles(0.3 * x, -0.2, 0.7 * x.sin())
+                    .matrix(),
+            };
+            let transition = (k > 0).then_some((terms, dt));
+            let mut extra_att = None;
+            if k > 0 {
+                ekf.predict(&terms, dt);
+                if k % 37 == 5 {
+                    let m = Matrix3::from_diagonal(&Vector3::new(2e-5, 7e-5, 1e-6));
+                    let m = terms.c_nb * m * terms.c_nb.transpose();
+                    let mut th = ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    th += m;
+                    extra_att = Some(m);
+                }
+            }
+            priors.push(ekf.p);
+            let p_prior = sm
+                .needs_prior_cov(transition.is_some())
+                .then(|| Box::new(ekf.p));
+            let mut updates = [None, None];
+            // Stances of 30 samples every 100, a zero-angular-rate update in some.
+            if k % 100 >= 70 {
+                let v = Vector3::new(0.01 * x.sin(), -0.02, 0.005 * x.cos());
+                updates[0] = Some(ekf.zupt_weighted(&v, 1.0 + (k % 3) as f64, 0.0).unwrap());
+                if k % 10 == 0 {
+                    let y = Vector3::new(1e-4, -2e-4, 5e-5);
+                    updates[1] = Some(ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
+                }
+            }
+            let r = Record {
+                est,
+                p: Vector3::zeros(),
+                v: Vector3::zeros(),
+                q: UnitQuaternion::identity(),
+                accel_bias: Vector3::zeros(),
+                gyro_bias: Vector3::zeros(),
+                p_prior,
+                transition,
+                extra_att,
+                updates,
+            };
+            records.push(r.clone());
+            sm.push(r);
+        }
+        assert_eq!(sm.covs.len(), 1, "one P⁻ held for the segment");
+        let mut got = Vec::new();
+        sm.flush(|e| got.push(e.p));
+        // The form replaced: δx_k = P_k⁻ λ̃_k, every sample's P⁻ held.
+        let mut want = vec![Vector3::zeros(); records.len()];
+        let mut lambda = State::zeros();
+        for (k, r) in records.iter().enumerate().rev() {
+            let mut lt = lambda;
+            for u in r.updates.iter().rev().flatten() {
+                lt = Ekf::update_transpose(&u.k, &u.s_inv_y, u.block, &lt);
+            }
+            want[k] = (priors[k] * lt).fixed_rows::<3>(idx::P).into_owned();
+            lambda = match &r.transition {
+                Some((terms, dt)) => Ekf::transition_transpose(terms, *dt, &lt),
+                None => State::zeros(),
+            };
+        }
+        let scale = want.iter().map(|w| w.norm()).fold(0.0, f64::max);
+        assert!(scale > 1e-6, "the smoother moves the track: {scale}");
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert!((g - w).norm() < 1e-9 * scale, "sample {k}: {g:?} vs {w:?}");
+        }
     }
 }
