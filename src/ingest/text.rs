@@ -11,9 +11,15 @@ use super::{AccelUnit, Caller, Format, GyroUnit, Raw, TimeUnit};
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
 
 /// Reads lines of at most [`MAX_LINE_BYTES`], without the `\n` or `\r\n`, counting them from 1.
+///
+/// A line that lies whole in the input's buffer (all but about one in sixty of a CSV's) is
+/// handed out where it lies, and consumed when the next is asked for; only a line split
+/// across two fills of the buffer is copied.
 pub(crate) struct LineReader<R> {
     inner: R,
     buf: Vec<u8>,
+    /// Bytes of `inner`'s buffer the line last handed out took, not yet consumed.
+    pending: usize,
     line_no: u64,
     /// After an error there are no more lines (the error did not consume its cause).
     failed: bool,
@@ -24,13 +30,15 @@ impl<R: BufRead> LineReader<R> {
         Self {
             inner,
             buf: Vec::new(),
+            pending: 0,
             line_no: 0,
             failed: false,
         }
     }
 
     /// The input, positioned after the last line read.
-    pub fn into_inner(self) -> R {
+    pub fn into_inner(mut self) -> R {
+        self.inner.consume(std::mem::take(&mut self.pending));
         self.inner
     }
 
@@ -39,6 +47,7 @@ impl<R: BufRead> LineReader<R> {
         if self.failed {
             return None;
         }
+        self.inner.consume(std::mem::take(&mut self.pending));
         let line_no = match self.read_line() {
             Ok(Some(n)) => n,
             Ok(None) => return None,
@@ -47,7 +56,26 @@ impl<R: BufRead> LineReader<R> {
                 return Some(Err(e));
             }
         };
-        match std::str::from_utf8(&self.buf) {
+        let line = if self.pending > 0 {
+            // In place; `fill_buf` on a buffer not yet consumed returns it as it is.
+            let at = Location::Line(line_no);
+            match self.inner.fill_buf() {
+                Ok(bytes) if bytes.len() >= self.pending => &bytes[..self.pending - 1],
+                Ok(_) => {
+                    self.failed = true;
+                    let e = std::io::Error::other("the input's buffer changed between two reads");
+                    return Some(Err(IngestError::new(at, IngestErrorKind::Io(e))));
+                }
+                Err(e) => {
+                    self.failed = true;
+                    return Some(Err(IngestError::new(at, IngestErrorKind::Io(e))));
+                }
+            }
+        } else {
+            &self.buf[..]
+        };
+        let line = line.strip_suffix(b"\r").unwrap_or(line);
+        match std::str::from_utf8(line) {
             Ok(line) => Some(Ok((line_no, line))),
             Err(_) => {
                 self.failed = true;
@@ -57,7 +85,9 @@ impl<R: BufRead> LineReader<R> {
         }
     }
 
-    /// Read the next line into `buf`, without its line end; its number, or `None` at the end.
+    /// Find the next line: whole in the input's buffer (`pending` is then its length with
+    /// its `\n`), or else copied into `buf` without its `\n`. Its number, or `None` at the
+    /// end.
     fn read_line(&mut self) -> Result<Option<u64>, IngestError> {
         self.buf.clear();
         let at = Location::Line(self.line_no + 1);
@@ -73,13 +103,17 @@ impl<R: BufRead> LineReader<R> {
                 }
                 break; // last line without a line end
             }
-            let (take, found_end) = match available.iter().position(|&b| b == b'\n') {
+            let (take, found_end) = match memchr::memchr(b'\n', available) {
                 Some(i) => (i, true),
                 None => (available.len(), false),
             };
             if self.buf.len() + take > MAX_LINE_BYTES {
                 let limit = MAX_LINE_BYTES;
                 return Err(IngestError::new(at, IngestErrorKind::LineTooLong { limit }));
+            }
+            if found_end && self.buf.is_empty() {
+                self.pending = take + 1;
+                break;
             }
             self.buf.extend_from_slice(&available[..take]);
             self.inner.consume(take + usize::from(found_end));
@@ -88,9 +122,6 @@ impl<R: BufRead> LineReader<R> {
             }
         }
         self.line_no += 1;
-        if self.buf.last() == Some(&b'\r') {
-            self.buf.pop();
-        }
         Ok(Some(self.line_no))
     }
 }
@@ -206,15 +237,18 @@ pub(crate) struct FallbackTime {
 
 /// Fields of a line, split as the layout says.
 pub(crate) enum Fields<'a> {
-    Comma(std::str::Split<'a, char>),
+    /// At a one-byte (ASCII) delimiter: the rest of the line, `None` after the last field.
+    Byte(Option<&'a str>, u8),
+    Char(std::str::Split<'a, char>),
     Whitespace(std::str::SplitWhitespace<'a>),
 }
 
 impl<'a> Fields<'a> {
     pub fn new(split: Split, line: &'a str) -> Self {
         match split {
-            Split::Comma => Fields::Comma(line.split(',')),
-            Split::Char(c) => Fields::Comma(line.split(c)),
+            Split::Comma => Fields::Byte(Some(line), b','),
+            Split::Char(c) if c.is_ascii() => Fields::Byte(Some(line), c as u8),
+            Split::Char(c) => Fields::Char(line.split(c)),
             Split::Whitespace => Fields::Whitespace(line.split_whitespace()),
         }
     }
@@ -224,15 +258,42 @@ impl<'a> Iterator for Fields<'a> {
     type Item = &'a str;
     fn next(&mut self) -> Option<&'a str> {
         match self {
-            Fields::Comma(it) => it.next().map(str::trim),
+            Fields::Byte(rest, delimiter) => {
+                let line = (*rest)?;
+                // An ASCII byte never falls inside a UTF-8 character: both slices are text.
+                Some(trim(match memchr::memchr(*delimiter, line.as_bytes()) {
+                    Some(i) => {
+                        *rest = Some(&line[i + 1..]);
+                        &line[..i]
+                    }
+                    None => {
+                        *rest = None;
+                        line
+                    }
+                }))
+            }
+            Fields::Char(it) => it.next().map(trim),
             Fields::Whitespace(it) => it.next(),
         }
     }
 }
 
+/// `str::trim`, which a field that starts and ends with a visible ASCII character (nearly
+/// every one) is spared: every character `trim` removes is ASCII at or below the space, or
+/// not ASCII.
+fn trim(field: &str) -> &str {
+    let visible = |b: Option<&u8>| b.is_some_and(|&b| b > b' ' && b.is_ascii());
+    let bytes = field.as_bytes();
+    if visible(bytes.first()) && visible(bytes.last()) {
+        field
+    } else {
+        field.trim()
+    }
+}
+
 /// Parse one field as a finite number, naming the column if it is not.
 pub(crate) fn parse_number(column: &str, text: &str) -> Result<f64, IngestErrorKind> {
-    let text = text.trim();
+    let text = trim(text);
     if text.is_empty() {
         return Err(IngestErrorKind::EmptyField {
             column: column.to_string(),
@@ -600,6 +661,56 @@ mod tests {
             Ok((4, "c".into())),
         ];
         assert_eq!(got, want);
+    }
+
+    /// Lines handed out in place and lines copied across two fills of a small buffer (a
+    /// `\r\n` split between them too) read the same, and the input is left after the last
+    /// line read.
+    #[test]
+    fn lines_read_the_same_whatever_the_buffer_splits() {
+        let input = b"t,ax\r\n0.005,1.5\r\n\n0.010,-2\r\nlast \xc3\xa9";
+        let whole = lines_of(input);
+        assert_eq!(whole.len(), 5);
+        assert_eq!(whole[4], Ok((5, "last \u{e9}".into())));
+        for capacity in 1..=input.len() + 1 {
+            let mut r = LineReader::new(std::io::BufReader::with_capacity(capacity, &input[..]));
+            let mut got = Vec::new();
+            for _ in 0..2 {
+                let (n, l) = r.next_line().expect("a line").expect("text");
+                got.push(Ok((n, l.to_string())));
+            }
+            let mut rest = String::new();
+            std::io::Read::read_to_string(&mut r.into_inner(), &mut rest).unwrap();
+            assert_eq!(got[..], whole[..2], "buffer of {capacity}");
+            assert_eq!(rest, "\n0.010,-2\r\nlast \u{e9}", "buffer of {capacity}");
+            let mut r = LineReader::new(std::io::BufReader::with_capacity(capacity, &input[..]));
+            let mut all = Vec::new();
+            while let Some(next) = r.next_line() {
+                all.push(
+                    next.map(|(n, l)| (n, l.to_string()))
+                        .map_err(|e| e.to_string()),
+                );
+            }
+            assert_eq!(all, whole, "buffer of {capacity}");
+        }
+    }
+
+    /// Fields split at an ASCII delimiter or another character are trimmed as `str::trim`
+    /// trims them (Unicode spaces too).
+    #[test]
+    fn fields_are_split_and_trimmed() {
+        let fields = |split, line| Fields::new(split, line).collect::<Vec<_>>();
+        assert_eq!(
+            fields(Split::Comma, " a ,b,\u{a0}c\u{2003},,\td\x0b"),
+            ["a", "b", "c", "", "d"]
+        );
+        assert_eq!(fields(Split::Char(';'), "1;2 ; 3"), ["1", "2", "3"]);
+        assert_eq!(
+            fields(Split::Char('\u{a6}'), "1\u{a6} 2\u{a6}"),
+            ["1", "2", ""]
+        );
+        assert_eq!(fields(Split::Comma, ""), [""]);
+        assert_eq!(fields(Split::Comma, "\u{e9},x"), ["\u{e9}", "x"]);
     }
 
     #[test]
