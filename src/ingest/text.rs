@@ -299,7 +299,7 @@ pub(crate) fn parse_number(column: &str, text: &str) -> Result<f64, IngestErrorK
             column: column.to_string(),
         });
     }
-    match text.parse::<f64>() {
+    match parse_f64(text) {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => Err(IngestErrorKind::NotFinite {
             column: column.to_string(),
@@ -310,6 +310,12 @@ pub(crate) fn parse_number(column: &str, text: &str) -> Result<f64, IngestErrorK
             text: excerpt(text, 40),
         }),
     }
+}
+
+/// `str::parse::<f64>`, by `fast-float2` first: both give the correctly rounded value, and
+/// a text the crate refuses goes to the standard library, whose verdict stands.
+fn parse_f64(text: &str) -> Result<f64, std::num::ParseFloatError> {
+    fast_float2::parse::<f64, _>(text).or_else(|_| text.parse::<f64>())
 }
 
 /// Parse a data row into `[t, ax, ay, az, gx, gy, gz]` in the file's own units.
@@ -711,6 +717,23 @@ mod tests {
         );
         assert_eq!(fields(Split::Comma, ""), [""]);
         assert_eq!(fields(Split::Comma, "\u{e9},x"), ["\u{e9}", "x"]);
+    }
+
+    proptest::proptest! {
+        /// The faster parse takes exactly the texts `str::parse::<f64>` takes, to the same
+        /// bits: decimals, exponents, signs, `inf`/`nan` spellings and near misses of each.
+        #[test]
+        fn numbers_parse_as_the_standard_library_parses_them(
+            text in "[+-]?([0-9]{0,20}(\\.[0-9]{0,20})?([eE][+-]?[0-9]{0,4})?|(?i:inf|infinity|nan|in|nana|infinit))[ ,x]?",
+        ) {
+            let want = text.parse::<f64>().map(f64::to_bits).ok();
+            proptest::prop_assert_eq!(parse_f64(&text).map(f64::to_bits).ok(), want);
+            proptest::prop_assert_eq!(
+                fast_float2::parse::<f64, _>(&text).map(f64::to_bits).ok(),
+                want,
+                "the crate alone"
+            );
+        }
     }
 
     #[test]
