@@ -11,7 +11,6 @@
 pub mod api;
 pub mod cli;
 pub mod evaluate;
-pub mod experiment;
 pub mod geo;
 pub mod ingest;
 pub mod jobs;

@@ -30,7 +30,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => run_simulate(&args),
         Command::Serve(args) => run_serve(&args),
         Command::Keys(args) => run_keys(&args),
-        Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
+        Command::Experiment(args) => paper::command::run(&args).map_err(Failure::Other),
         Command::Evaluate(args) => run_evaluate(&args),
         Command::Replay(args) => runtime()
             .and_then(|rt| rt.block_on(pednav::replay::run(&args)))

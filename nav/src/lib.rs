@@ -32,7 +32,6 @@ pub mod config;
 pub mod earth;
 pub mod ekf;
 pub mod error;
-pub mod experiment;
 pub mod imu;
 pub mod mechanization;
 pub mod metrics;

@@ -153,7 +153,7 @@ pub fn evaluate(walk: &Walk, settings: &Settings) -> WalkResult {
 
 /// Evaluate every walk, two at a time (the experiments' pool), in the order given.
 pub fn evaluate_all(walks: &[Walk], settings: &Settings) -> Vec<WalkResult> {
-    nav::experiment::parallel(walks, |w| evaluate(w, settings))
+    paper::parallel(walks, |w| evaluate(w, settings))
 }
 
 fn run(walk: &Walk, settings: &Settings) -> Result<(Scores, Summary), String> {

@@ -281,7 +281,7 @@ fn bad_settings_are_refused_and_the_gyro_noise_is_reported() {
 /// walk must give the same figures (the files hold the exact samples; the one pipeline).
 #[test]
 fn an_experiment_walk_is_what_process_gives_on_the_file() {
-    use nav::experiment::walks::{self, Method};
+    use paper::walks::{self, Method};
     // Relative agreement: the reference comparison interpolates at the truth's own times,
     // which is exact up to rounding (p0 + (p − p0)·1).
     const REL_TOL: f64 = 1e-9;

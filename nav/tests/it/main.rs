@@ -1,6 +1,5 @@
 //! The navigation crate's integration tests, in one binary (one link instead of six).
 
-mod experiment;
 mod filter_sim;
 mod sim_config;
 mod sim_errors;

@@ -1,8 +1,8 @@
 //! §4's heading initialisation: its table and figure.
 
-use super::super::data::{HeadingCaseOut, HeadingOut};
-use super::super::svg;
 use super::HEADING_FIGURE;
+use crate::data::{HeadingCaseOut, HeadingOut};
+use crate::svg;
 use std::fmt::Write;
 
 pub fn heading_markdown(out: &HeadingOut) -> String {

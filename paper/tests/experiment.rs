@@ -1,13 +1,13 @@
-//! The paper's orderings, checked on the experiments of `nav::experiment` (shortened where
+//! The paper's orderings, checked on the experiments of the `paper` crate (shortened where
 //! that cannot change the figures checked). Each ordering is an assertion helper with a
 //! test that feeds it the broken ordering and sees it fail, so none of them can pass
 //! vacuously.
 
 use nav::config::GyroBiasInit;
-use nav::experiment::convergence::{self, Convergence, median_ttc};
-use nav::experiment::heading::{self, Case};
-use nav::experiment::walks::{self, Method, Row, reduction_percent};
 use nav::rotation::Rotation;
+use paper::convergence::{self, Convergence, median_ttc};
+use paper::heading::{self, Case};
+use paper::walks::{self, Method, Row, reduction_percent};
 
 /// The stationary runs of the experiments, whole: a TTC is the last time the error left the
 /// band, and some seeds leave it after 1000 s (scheme 4 to 0.01 °/s), so a shorter run would

@@ -1,9 +1,9 @@
 //! Figs. 4 and 5: the stationary runs' tables and figures.
 
-use super::super::data::{ConvergenceSetupOut, RatesOut, SchemesOut, TtcOut};
-use super::super::svg::{self, Line, PALETTE, Panel};
 use super::{RATES_FIGURE, SCHEMES_FIGURE, faster, list, max_f, secs, verdict};
-use nav::experiment::convergence::Convergence;
+use crate::convergence::Convergence;
+use crate::data::{ConvergenceSetupOut, RatesOut, SchemesOut, TtcOut};
+use crate::svg::{self, Line, PALETTE, Panel};
 use std::fmt::Write;
 
 /// The paper's TTCs read from its text (§3.2: to 0.1 °/s; §3.3: to 0.01 °/s) [s].

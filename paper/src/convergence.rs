@@ -14,11 +14,11 @@
 //! figure fitted to the paper: see [`Setup::gyro_noise_rad_rt_s`].
 
 use super::{DEG, TruthSink, at_site, run};
-use crate::config::{Config, GyroBiasInit};
-use crate::error::Error;
-use crate::pipeline::Estimate;
-use crate::rotation::Rotation;
-use crate::sim::{ImuErrorModel, SimConfig, SimSample};
+use nav::config::{Config, GyroBiasInit};
+use nav::error::Error;
+use nav::pipeline::Estimate;
+use nav::rotation::Rotation;
+use nav::sim::{ImuErrorModel, SimConfig, SimSample};
 
 /// The filter's bias random walks in the stationary runs [m/s²/√s, rad/s/√s]: the simulated
 /// biases are constant, so the filter's walks are a floor that keeps its covariance from

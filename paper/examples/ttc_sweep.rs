@@ -2,7 +2,7 @@
 //! does not publish: the filter's noise and priors, or the simulated sensor's errors.
 //!
 //! ```text
-//! cargo run --release -p nav --example ttc_sweep -- PARAM V1,V2,… [SEEDS] [DURATION_S] [CASES]
+//! cargo run --release -p paper --example ttc_sweep -- PARAM V1,V2,… [SEEDS] [DURATION_S] [CASES]
 //! ```
 //!
 //! `PARAM` is one of the names matched in `set` below, each with what it changes: a
@@ -26,9 +26,9 @@
 //! `PER_SEED=1`, each case's TTCs to 0.1 and 0.01 °/s seed by seed.
 //! `docs/paper-reproduction.md` reports the sweep.
 
-use nav::experiment::convergence::{self, Convergence, median_ttc};
-use nav::experiment::parallel;
 use nav::rotation::Rotation;
+use paper::convergence::{self, Convergence, median_ttc};
+use paper::parallel;
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 

@@ -12,11 +12,11 @@
 
 use super::walks::{self, Method};
 use super::{DEG, TruthSink, at_site, run};
-use crate::config::GyroBiasInit;
-use crate::error::Error;
-use crate::metrics::{RefPoint, ReferenceComparison};
-use crate::pipeline::Estimate;
-use crate::sim::{SimSample, Simulator};
+use nav::config::GyroBiasInit;
+use nav::error::Error;
+use nav::metrics::{RefPoint, ReferenceComparison};
+use nav::pipeline::Estimate;
+use nav::sim::{SimSample, Simulator};
 
 /// One setting: the standstill before the first step, the part of it the aligner may use,
 /// and where the gyro bias starts.

@@ -7,14 +7,12 @@
 //! on (§3.1). Different trials have different seeds, hence different units.
 
 use super::{DEG, TruthSink, at_site, run};
-use crate::config::{Config, GyroBiasInit};
-use crate::error::Error;
-use crate::metrics::{
-    RefPoint, ReferenceComparison, ReferenceMetrics, WalkAccumulator, WalkMetrics,
-};
-use crate::pipeline::{Estimate, Footfall};
-use crate::rotation::Rotation;
-use crate::sim::{SimConfig, SimMeta, SimSample, Simulator};
+use nav::config::{Config, GyroBiasInit};
+use nav::error::Error;
+use nav::metrics::{RefPoint, ReferenceComparison, ReferenceMetrics, WalkAccumulator, WalkMetrics};
+use nav::pipeline::{Estimate, Footfall};
+use nav::rotation::Rotation;
+use nav::sim::{SimConfig, SimMeta, SimSample, Simulator};
 
 pub use super::convergence::BiasPoint;
 
@@ -180,7 +178,7 @@ struct Metrics {
     reference: ReferenceComparison,
 }
 
-impl crate::pipeline::Sink for Metrics {
+impl nav::pipeline::Sink for Metrics {
     fn estimate(&mut self, e: &Estimate) {
         self.walk.estimate(e);
         self.reference.estimate(e);

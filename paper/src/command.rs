@@ -1,19 +1,15 @@
 //! `pednav experiment`: the paper's experiments on simulated data, run in-process through the
-//! same pipeline as `pednav process` ([`nav::experiment`] holds the experiments themselves),
+//! same pipeline as `pednav process` ([the harness](crate) holds the experiments themselves),
 //! printed as tables or JSON, and with `--out DIR` written as a Markdown report with SVG
 //! figures. The cases of an experiment are independent, so they run on every core.
 //!
 //! `docs/paper-reproduction.md` puts the results beside the paper's.
 
-mod data;
-pub mod report;
-pub mod svg;
-
-pub use data::{HeadingOut, RatesOut, SchemesOut, WalksOut};
-
-use crate::cli::{ExperimentArgs, ExperimentKind, ExperimentOutput, ExperimentRuns};
+use crate::args::{ExperimentArgs, ExperimentKind, ExperimentOutput, ExperimentRuns};
+use crate::data::{self, HeadingOut, RatesOut, SchemesOut, WalksOut};
+use crate::report;
+use crate::{convergence, heading, parallel, walks};
 use anyhow::{Context, Result};
-use nav::experiment::{convergence, heading, parallel, walks};
 use std::io::Write;
 use std::path::Path;
 

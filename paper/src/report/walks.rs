@@ -1,9 +1,9 @@
 //! Table 1 and Figs. 6 and 7: the walks' table and figures.
 
-use super::super::data::WalksOut;
-use super::super::svg::{self, Line, PALETTE, Panel};
 use super::{BIAS_FIGURE, TABLE_FIGURE};
-use nav::experiment::walks::{Method, TrackPoint, WalkResult};
+use crate::data::WalksOut;
+use crate::svg::{self, Line, PALETTE, Panel};
+use crate::walks::{Method, TrackPoint, WalkResult};
 use std::fmt::Write;
 
 pub fn tracks_figure_name(trial: u32) -> String {

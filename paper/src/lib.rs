@@ -15,17 +15,24 @@
 //! Every setting the paper does not publish is a named constant or field with its reason;
 //! `docs/paper-reproduction.md` lists them with the results.
 
+pub mod args;
+pub mod command;
 pub mod convergence;
+mod data;
 pub mod heading;
+pub mod report;
+pub mod svg;
 pub mod walks;
+
+pub use data::{HeadingOut, RatesOut, SchemesOut, WalksOut};
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::config::Config;
-use crate::error::Error;
-use crate::pipeline::{Estimate, Footfall, Pipeline, Sink};
-use crate::sim::{SimConfig, SimSample, Simulator};
+use nav::config::Config;
+use nav::error::Error;
+use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
+use nav::sim::{SimConfig, SimSample, Simulator};
 
 pub(crate) const DEG: f64 = std::f64::consts::PI / 180.0;
 

@@ -1,10 +1,10 @@
 //! What `pednav experiment … --json` prints, in display units (°/s, degrees, metres, seconds),
 //! built from the core's results.
 
+use crate::convergence::{self, Convergence, MIN_HOLD_S, TOLERANCES_RAD_S, median_ttc};
+use crate::heading::{self, Case, Outcome};
+use crate::walks::{self, Method, Row, WalkResult, reduction_percent};
 use nav::config::GyroBiasInit;
-use nav::experiment::convergence::{self, Convergence, MIN_HOLD_S, TOLERANCES_RAD_S, median_ttc};
-use nav::experiment::heading::{self, Case, Outcome};
-use nav::experiment::walks::{self, Method, Row, WalkResult, reduction_percent};
 use nav::rotation::Rotation;
 use serde::Serialize;
 
