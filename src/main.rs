@@ -30,7 +30,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => run_simulate(&args),
         Command::Serve(args) => run_serve(&args),
         Command::Keys(args) => run_keys(&args),
-        Command::Experiment(args) => pednav::experiment::run(&args).map_err(Failure::Other),
+        Command::Experiment(args) => paper::command::run(&args).map_err(Failure::Other),
         Command::Evaluate(args) => run_evaluate(&args),
         Command::Replay(args) => runtime()
             .and_then(|rt| rt.block_on(pednav::replay::run(&args)))
@@ -499,6 +499,14 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
             } else {
                 Failure::Other(anyhow::anyhow!(line))
             });
+        }
+        // A full one is still served (its walks can be read and deleted to make room), but
+        // not ready for new work: `/healthz` says 503 until there is room.
+        if let Err(u) = store.room().await.and_then(|r| r.check()) {
+            tracing::warn!(
+                "--db {}: {u}; /healthz answers 503 until there is room",
+                args.db.display()
+            );
         }
         let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
             Ok(l) => l,

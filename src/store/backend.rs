@@ -6,11 +6,15 @@
 
 use super::{
     ApiKey, ClaimedJob, Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess,
-    Result, RetryPolicy, SessionFilter, SessionRecord, SessionStatus, StoreError, Unwritable,
+    Result, RetryPolicy, Room, SessionFilter, SessionRecord, SessionStatus, StoreError, Unwritable,
 };
 use std::future::Future;
 use std::pin::Pin;
 use std::time::Duration;
+
+/// A stored batch and the one before it (`None` where there is none): what a resend of the
+/// batch is judged by (`Backend::batch_and_before`).
+pub type BatchAndBefore = (Option<Vec<u8>>, Option<Vec<u8>>);
 
 /// What each method returns: a boxed future of a store result.
 pub type Fut<'a, T, E = StoreError> = Pin<Box<dyn Future<Output = Result<T, E>> + Send + 'a>>;
@@ -123,11 +127,7 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     fn batches<'a>(&'a self, id: &'a str) -> Fut<'a, Vec<(i64, Vec<u8>)>>;
     /// Batch `seq` of live session `id` as stored, and the one before it (`None` where there
     /// is none), to judge a resend of `seq` by.
-    fn batch_and_before<'a>(
-        &'a self,
-        id: &'a str,
-        seq: i64,
-    ) -> Fut<'a, (Option<Vec<u8>>, Option<Vec<u8>>)>;
+    fn batch_and_before<'a>(&'a self, id: &'a str, seq: i64) -> Fut<'a, BatchAndBefore>;
     /// End live session `id`: its job is queued; its batches stay and are its upload.
     fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()>;
     /// Fail live session `id` with `error`. Its batches stay: `/raw` gives what was accepted.
@@ -162,6 +162,9 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Can the database take a write now? One small transaction that commits, within
     /// `within` (waiting its turn as an upload would).
     fn writable(&self, within: Duration) -> Fut<'_, (), Unwritable>;
+    /// How much more the database can hold ([`Room`]), measured now: `/healthz` is 503 when
+    /// it is less than one upload chunk.
+    fn room(&self) -> Fut<'_, Room, Unwritable>;
     /// Close the connections, waiting for them to be returned.
     fn close(&self) -> Pin<Box<dyn Future<Output = ()> + Send + '_>>;
 }

@@ -10,6 +10,7 @@ mod jobs;
 mod keys;
 mod live;
 mod postgres;
+mod room;
 mod sessions;
 mod sqlite;
 
@@ -18,6 +19,7 @@ pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, JobState, RetryPolicy};
 pub use keys::{ApiKey, KEY_PREFIX};
 pub use live::{NewLive, decode as decode_batch, encode as encode_batch};
+pub use room::{MIN_ROOM, Room};
 pub use sessions::{
     Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
     UploadBody,

@@ -8,8 +8,8 @@
 use super::sessions::{COLUMNS, STATUS, SessionRow, id_prefix, new_id, records};
 use super::{
     ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, NewLive,
-    NewSession, Raw, Reprocess, Result, RetryPolicy, SessionFilter, SessionRecord, SessionStatus,
-    StoreError, Unwritable, blobs, jobs, keys, live, now_ms, rfc3339,
+    NewSession, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord,
+    SessionStatus, StoreError, Unwritable, blobs, jobs, keys, live, now_ms, rfc3339,
 };
 use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions};
 use sqlx::{ConnectOptions, Connection, Postgres, QueryBuilder};
@@ -744,7 +744,7 @@ impl Backend for PgStore {
         &'a self,
         id: &'a str,
         seq: i64,
-    ) -> Fut<'a, (Option<Vec<u8>>, Option<Vec<u8>>)> {
+    ) -> Fut<'a, super::backend::BatchAndBefore> {
         Box::pin(async move {
             let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
                 "SELECT seq, samples FROM live_batches WHERE session_id = $1 \
@@ -893,6 +893,18 @@ impl Backend for PgStore {
                 Ok(Err(e)) => Err(Unwritable::from(&e)),
                 Err(_) => Err(Unwritable::Busy(within)),
             }
+        })
+    }
+
+    /// The database server's disk is out of this process's sight, and Postgres has no size
+    /// cap of its own: no limit is reported here. A full disk fails the write probe instead
+    /// (`disk_full`, read as `Unwritable::Full`), so `/healthz` still says 503 for it.
+    fn room(&self) -> Fut<'_, Room, Unwritable> {
+        Box::pin(async move {
+            Ok(Room {
+                cap: u64::MAX,
+                disk: None,
+            })
         })
     }
 

@@ -6,12 +6,13 @@ mod blobs;
 mod jobs;
 mod keys;
 mod live;
+mod room;
 mod sessions;
 
 use super::{
     ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, NewLive,
-    NewSession, Raw, Reprocess, Result, RetryPolicy, SessionFilter, SessionRecord, StoreError,
-    Unwritable, path_problem,
+    NewSession, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord,
+    StoreError, Unwritable, path_problem,
 };
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -322,7 +323,7 @@ impl Backend for SqliteStore {
         &'a self,
         id: &'a str,
         seq: i64,
-    ) -> Fut<'a, (Option<Vec<u8>>, Option<Vec<u8>>)> {
+    ) -> Fut<'a, crate::store::backend::BatchAndBefore> {
         Box::pin(SqliteStore::batch_and_before(self, id, seq))
     }
     fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()> {
@@ -360,6 +361,9 @@ impl Backend for SqliteStore {
     }
     fn writable(&self, within: Duration) -> Fut<'_, (), Unwritable> {
         Box::pin(SqliteStore::writable(self, within))
+    }
+    fn room(&self) -> Fut<'_, Room, Unwritable> {
+        Box::pin(SqliteStore::room(self))
     }
     fn close(&self) -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send + '_>> {
         Box::pin(SqliteStore::close(self))

@@ -47,9 +47,7 @@ impl Db {
                 })
             }
             Kind::Postgres => {
-                let Some(server) = postgres_url(test) else {
-                    return None;
-                };
+                let server = postgres_url(test)?;
                 let name = format!(
                     "pednav_test_{}",
                     pednav::store::hex(&pednav::store::random_bytes::<6>().expect("random"))
