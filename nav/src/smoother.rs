@@ -170,7 +170,16 @@ impl Smoother {
         // Forward: δx_k, from P⁻ where held, else carried over the step (see the module doc).
         let mut covs = self.covs.iter().peekable();
         let mut after = State::zeros(); // δx_{k−1} − K_{k−1} y_{k−1}
-        for (i, (r, lt)) in self.buf.iter_mut().zip(&self.lambdas).enumerate() {
+        // The segment's last record is its forward estimate as it stands: with λ = 0 after
+        // it, δx = P⁻ Hᵀ S⁻¹ y = K y, the forward filter's own correction. Carried forward,
+        // it would come out a few units in the last place off, and the walk's final
+        // estimates (what the metrics report) would not be the track's last row.
+        let smoothed = self.buf.len().saturating_sub(1);
+        for (i, (r, lt)) in self.buf[..smoothed]
+            .iter_mut()
+            .zip(&self.lambdas)
+            .enumerate()
+        {
             let dx = match (covs.next_if(|(at, _)| *at == i), &r.transition) {
                 (Some((_, p)), _) => **p * lt,
                 (None, Some((terms, dt))) => {
@@ -272,6 +281,12 @@ mod tests {
                     let y = Vector3::new(1e-4, -2e-4, 5e-5);
                     updates[1] = Some(ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
                 }
+            }
+            // The forward estimate is the prior nominal state (zero here) plus the updates'
+            // corrections: what the smoother hands out as it stands at a segment's end.
+            let mut est = est;
+            for u in updates.iter().flatten() {
+                est.p += u.dx.fixed_rows::<3>(idx::P);
             }
             let r = Record {
                 est,
