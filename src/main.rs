@@ -396,27 +396,31 @@ fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
         .context("starting the async runtime")
 }
 
-/// Resolves on SIGINT (Ctrl-C) or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
+/// A future that resolves on SIGINT (Ctrl-C) or SIGTERM. The handlers are installed here,
+/// not when the future is first polled: the server says "listening" before its accept loop
+/// first polls it, and a SIGTERM in between (a test stopping a server it has just used, on a
+/// loaded machine) would otherwise meet the default action and kill the process unclean.
+fn shutdown_signal() -> io::Result<impl Future<Output = ()> + Send + 'static> {
     #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
+    let stop = {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut int = signal(SignalKind::interrupt())?;
+        let mut term = signal(SignalKind::terminate())?;
+        async move {
+            tokio::select! {
+                _ = int.recv() => {}
+                _ = term.recv() => {}
             }
-            Err(_) => std::future::pending::<()>().await,
         }
     };
     #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {}
-        _ = term => {}
-    }
-    tracing::info!("shutting down: finishing requests, handing running jobs back");
+    let stop = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    Ok(async move {
+        stop.await;
+        tracing::info!("shutting down: finishing requests, handing running jobs back");
+    })
 }
 
 /// How long `serve` waits at start for its write check (another process may hold the lock:
@@ -491,6 +495,7 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
                 args.db.display()
             );
         }
+        let shutdown = shutdown_signal().context("installing the signal handlers")?;
         let listener = match tokio::net::TcpListener::bind(args.listen.as_str()).await {
             Ok(l) => l,
             Err(e) => {
@@ -506,7 +511,7 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
             listener.local_addr().context("the listening address")?,
             args.db.display()
         );
-        pednav::server::serve_store(config, store, listener, shutdown_signal())
+        pednav::server::serve_store(config, store, listener, shutdown)
             .await
             .context("serving")?;
         Ok(())
