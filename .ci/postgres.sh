@@ -27,8 +27,11 @@ case "$cmd" in
 start)
     port=${3:?the port}
     if ! ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql >/dev/null
+        # Root installs it; another user through sudo (a CI runner's usual setup).
+        sudo=()
+        [ "$(id -u)" = 0 ] || sudo=(sudo)
+        "${sudo[@]}" apt-get update -qq
+        "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql >/dev/null
     fi
     bin=$(bindir)
     mkdir -p "$dir"

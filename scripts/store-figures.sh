@@ -1,14 +1,19 @@
 #!/usr/bin/env bash
 # Issue 16's figures, on SQLite and on Postgres in one run: upload→done for a 10-minute walk,
-# GETs per second of a session and of a stored trajectory, and jobs per second for a queue of
-# 200 uploads on one node and (Postgres) on two nodes sharing the database. The real server on
-# loopback (release build); Postgres is a throwaway cluster (.ci/postgres.sh). Prints figures
-# (medians of RUNS runs where a figure is timed per run); asserts nothing.
-# RUNS (default 5), GET_SECONDS (default 5), GET_CLIENTS (default 8), QUEUE (default 200).
+# GETs per second of a session and of a stored trajectory, the live ack p99 with DEVICES
+# devices streaming at once (examples/live_load, as scripts/live-load.sh), and jobs per second
+# for a queue of QUEUE uploads on one node and (Postgres) on two nodes sharing the database.
+# The real server on loopback (release build); Postgres is a throwaway cluster
+# (.ci/postgres.sh). Prints figures (medians of RUNS runs where a figure is timed per run);
+# asserts nothing.
+# RUNS (default 5), GET_SECONDS (default 5), GET_CLIENTS (default 8), QUEUE (default 200),
+# DEVICES (default 200), LIVE_SECONDS (default 20).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet --locked
-bin=$(realpath "${CARGO_TARGET_DIR:-target}")/release/pednav
+cargo build --release --quiet --locked --bin pednav --example live_load
+target=$(realpath "${CARGO_TARGET_DIR:-target}")
+bin=$target/release/pednav
+load=$target/release/examples/live_load
 dir=$(mktemp -d)
 pg_port=${PG_PORT:-54339}
 servers=()
@@ -127,6 +132,11 @@ print(f"{label}: queue of {queue} x-io uploads on {len(ports)} node(s) of 2 work
       f"{queue / took:.1f} jobs/s ({took:.1f} s from the first upload to the last done; "
       f"uploads took {uploaded:.1f} s)")
 PY
+  # Last, so that the jobs of the walks it ends delay none of the figures above.
+  if [ $# = 1 ]; then
+    printf '%s: live, ' "$label"
+    "$load" "ws://127.0.0.1:$1" "$key" "$dir/walk/imu.csv" "${DEVICES:-200}" "${LIVE_SECONDS:-20}" | sed -n 1p
+  fi
   stop_nodes
 }
 

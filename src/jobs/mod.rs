@@ -3,8 +3,9 @@
 //! lease, runs the navigation on a thread of its own, heartbeats while it runs and stores the
 //! result. On Postgres the workers of every node on the database share the queue (claims skip
 //! rows another worker holds locked); a node that dies leaves its job's lease to run out, and
-//! another node's worker claims it again. A node is woken by its own uploads at once and by
-//! other nodes' at its next poll ([`POLL`]).
+//! another node's worker claims it again. A node's workers are woken at once by a job queued
+//! on any node (its own directly, other nodes' through the store's queue watch, a Postgres
+//! notification), and look at the queue every [`POLL`] anyway.
 //!
 //! Why not apalis: apalis 1.0 with its SQLite backend builds against the store's own database
 //! driver (no second copy of it or of libsqlite3), but it keeps its own tables and migrations
@@ -66,14 +67,43 @@ impl Queue {
     }
 
     /// Start `n` workers; they stop when `shutdown` turns true, handing back a job they hold.
+    /// With them, the watch of the database's queue ([`Store::watch_queue`]: other nodes'
+    /// jobs), which stops then too.
     pub fn spawn_workers(&self, n: u32, shutdown: watch::Receiver<bool>) -> Vec<JoinHandle<()>> {
-        (0..n)
+        let mut handles: Vec<_> = (0..n)
             .map(|i| {
                 let q = self.clone();
                 let rx = shutdown.clone();
                 tokio::spawn(async move { q.work(i, rx).await })
             })
-            .collect()
+            .collect();
+        if n > 0 {
+            let q = self.clone();
+            handles.push(tokio::spawn(async move { q.watch(shutdown).await }));
+        }
+        handles
+    }
+
+    /// Wake a worker for each job queued on the database, until `shutdown`; a failed watch
+    /// is started again after [`POLL`] (the workers' poll covers the gap).
+    async fn watch(self, mut shutdown: watch::Receiver<bool>) {
+        let wake = self.wake.clone();
+        let notify = move || wake.notify_one();
+        while !*shutdown.borrow() {
+            tokio::select! {
+                r = self.store.watch_queue(&notify) => match r {
+                    Ok(()) => return,
+                    Err(e) => {
+                        warn!("watching the job queue failed: {e}");
+                        tokio::select! {
+                            _ = tokio::time::sleep(POLL) => {}
+                            _ = shutdown.changed() => {}
+                        }
+                    }
+                },
+                _ = shutdown.changed() => {}
+            }
+        }
     }
 
     async fn work(self, worker: u32, mut shutdown: watch::Receiver<bool>) {

@@ -600,7 +600,10 @@ async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, w
     }
 }
 
-/// After a restart: each walk left under way waits for its device as a dropped one does.
+/// After a restart: each walk left under way waits for its device as a dropped one does. On a
+/// database several nodes share, a walk under way may be another node's, its device connected
+/// there: it is ended here only once its batches have stopped coming for a whole
+/// `abandon_after` (a walk still fed is looked at again after another one).
 pub async fn abandon_all(state: AppState) {
     let open_walks = match state.store.live_under_way().await {
         Ok(w) => w,
@@ -612,10 +615,21 @@ pub async fn abandon_all(state: AppState) {
     for (owner, id) in open_walks {
         let state = state.clone();
         tokio::spawn(async move {
-            tokio::time::sleep(state.hub.abandon_after).await;
-            // Taken up since (a resume rebuilt it): that connection sees to it.
-            if state.hub.get(&id).is_some() {
-                return;
+            let mut seen = match state.store.last_batch(&id).await {
+                Ok(n) => n,
+                Err(e) => return tracing::warn!(session = %id, "abandoned live walk: {e}"),
+            };
+            loop {
+                tokio::time::sleep(state.hub.abandon_after).await;
+                // Taken up since (a resume rebuilt it): that connection sees to it.
+                if state.hub.get(&id).is_some() {
+                    return;
+                }
+                match state.store.last_batch(&id).await {
+                    Ok(n) if n != seen => seen = n,
+                    Ok(_) => break,
+                    Err(e) => return tracing::warn!(session = %id, "abandoned live walk: {e}"),
+                }
             }
             match open(&state, owner, &id).await {
                 Ok(live) => abandon(state, live, None, Duration::ZERO).await,

@@ -105,6 +105,14 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Hand a job back to the queue untouched (the server is shutting down): the attempt
     /// does not count.
     fn release_job<'a>(&'a self, job: &'a ClaimedJob) -> Fut<'a, ()>;
+    /// Call `wake` each time a job is queued by any process on the database, until an error
+    /// ends the watch. On SQLite, whose one server wakes its own workers, there is nothing to
+    /// watch: it returns at once. On Postgres, other nodes' uploads wake this node's workers
+    /// through a notification.
+    fn watch_queue<'a>(&'a self, wake: &'a (dyn Fn() + Send + Sync)) -> Fut<'a, ()> {
+        let _ = wake;
+        Box::pin(async { Ok(()) })
+    }
 
     // --- Live walks: created by `start`, fed batch by batch, ended with a job ---
 
@@ -123,6 +131,9 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     }
     /// The live walks under way (not ended, not failed): (owner, id) of each.
     fn live_under_way(&self) -> Fut<'_, Vec<(i64, String)>>;
+    /// The number of the last batch stored for live session `id`, 0 before the first: a walk
+    /// whose number still grows is being fed, by this node or (on a shared database) another.
+    fn last_batch<'a>(&'a self, id: &'a str) -> Fut<'a, i64>;
     /// Every batch of live session `id`, in order: (seq, samples).
     fn batches<'a>(&'a self, id: &'a str) -> Fut<'a, Vec<(i64, Vec<u8>)>>;
     /// Batch `seq` of live session `id` as stored, and the one before it (`None` where there

@@ -32,6 +32,21 @@ const ACQUIRE: Duration = Duration::from_secs(10);
 /// (SQLite's sweep, with one process, takes every one at start).
 const SWEEP_AGE: Duration = Duration::from_secs(24 * 3600);
 
+/// The channel a node's transaction that queues a job notifies at its commit, and every
+/// node's workers listen on ([`Backend::watch_queue`]): a node is woken by another node's
+/// upload at once, not at its next poll.
+const QUEUE_CHANNEL: &str = "pednav_jobs";
+
+/// Tell every node's workers, at this transaction's commit, that a job is ready (Postgres
+/// delivers a notification only if the transaction commits).
+async fn queued(tx: &mut sqlx::Transaction<'_, Postgres>) -> Result<()> {
+    sqlx::query("SELECT pg_notify($1, '')")
+        .bind(QUEUE_CHANNEL)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
 /// A PostgreSQL database: connection pools with the schema applied.
 #[derive(Debug, Clone)]
 pub struct PgStore {
@@ -262,6 +277,7 @@ impl Backend for PgStore {
             .bind(now)
             .execute(&mut *tx)
             .await?;
+            queued(&mut tx).await?;
             tx.commit().await?;
             Ok(Created::New(self.session_by_id(&id).await?))
         })
@@ -333,6 +349,7 @@ impl Backend for PgStore {
             .bind(now)
             .execute(&mut *tx)
             .await?;
+            queued(&mut tx).await?;
             tx.commit().await?;
             self.session_by_id(id).await
         })
@@ -688,6 +705,7 @@ impl Backend for PgStore {
                 .bind(job.session_id.clone())
                 .execute(&mut *tx)
                 .await?;
+            queued(&mut tx).await?;
             tx.commit().await?;
             Ok(())
         })
@@ -725,6 +743,17 @@ impl Backend for PgStore {
                  AND NOT EXISTS (SELECT 1 FROM jobs j WHERE j.session_id = s.id)",
             )
             .fetch_all(&self.pool)
+            .await?)
+        })
+    }
+
+    fn last_batch<'a>(&'a self, id: &'a str) -> Fut<'a, i64> {
+        Box::pin(async move {
+            Ok(sqlx::query_scalar(
+                "SELECT COALESCE(MAX(seq), 0)::BIGINT FROM live_batches WHERE session_id = $1",
+            )
+            .bind(id.to_string())
+            .fetch_one(&self.pool)
             .await?)
         })
     }
@@ -775,6 +804,7 @@ impl Backend for PgStore {
                 .bind(id.to_string())
                 .execute(&mut *tx)
                 .await?;
+            queued(&mut tx).await?;
             tx.commit().await?;
             Ok(())
         })
@@ -905,6 +935,19 @@ impl Backend for PgStore {
                 cap: u64::MAX,
                 disk: None,
             })
+        })
+    }
+
+    fn watch_queue<'a>(&'a self, wake: &'a (dyn Fn() + Send + Sync)) -> Fut<'a, ()> {
+        Box::pin(async move {
+            let mut listener = sqlx::postgres::PgListener::connect_with(&self.pool).await?;
+            listener.listen(QUEUE_CHANNEL).await?;
+            loop {
+                // `recv` connects again by itself after a lost connection (notifications
+                // sent meanwhile are lost: the workers' poll finds those jobs).
+                listener.recv().await?;
+                wake();
+            }
         })
     }
 

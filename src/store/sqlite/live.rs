@@ -52,6 +52,16 @@ impl SqliteStore {
         .await?)
     }
 
+    /// The number of the last batch of live session `id`, 0 before the first.
+    pub async fn last_batch(&self, id: &str) -> Result<i64> {
+        Ok(sqlx::query_scalar(
+            "SELECT COALESCE(MAX(seq), 0) FROM live_batches WHERE session_id = ?",
+        )
+        .bind(id.to_string())
+        .fetch_one(&self.pool)
+        .await?)
+    }
+
     /// Every batch of live session `id`, in order.
     pub async fn batches(&self, id: &str) -> Result<Vec<(i64, Vec<u8>)>> {
         Ok(sqlx::query_as(

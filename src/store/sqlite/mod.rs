@@ -316,6 +316,9 @@ impl Backend for SqliteStore {
     fn live_under_way(&self) -> Fut<'_, Vec<(i64, String)>> {
         Box::pin(SqliteStore::live_under_way(self))
     }
+    fn last_batch<'a>(&'a self, id: &'a str) -> Fut<'a, i64> {
+        Box::pin(SqliteStore::last_batch(self, id))
+    }
     fn batches<'a>(&'a self, id: &'a str) -> Fut<'a, Vec<(i64, Vec<u8>)>> {
         Box::pin(SqliteStore::batches(self, id))
     }

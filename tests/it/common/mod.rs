@@ -4,6 +4,7 @@
 #![allow(dead_code)] // each test file uses its own part of this
 
 use pednav::Config;
+use pednav::store::Location;
 use reqwest::{Client, Response, StatusCode};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -23,7 +24,10 @@ const POLL: Duration = Duration::from_millis(50);
 
 pub struct Server {
     pub base: String,
+    /// The SQLite file (for tests that look into it); see `location` for the database itself.
     pub db: PathBuf,
+    /// Where the database is: this SQLite file, or a Postgres database (`start_at`).
+    pub location: Location,
     pub client: Client,
     stop: Option<oneshot::Sender<()>>,
     handle: Option<JoinHandle<Result<(), pednav::server::ServeError>>>,
@@ -44,7 +48,21 @@ impl Server {
     /// Start on the database `pednav.db` in `dir` (which may already hold one).
     pub async fn start_in(dir: TempDir, tune: impl FnOnce(&mut Config)) -> Self {
         let db = dir.path().join("pednav.db");
-        let mut config = Config::new(&db);
+        Self::start_on(dir, Location::Sqlite(db), tune).await
+    }
+
+    /// Start on the database at `location`, of either backend (which may already hold one).
+    pub async fn start_at(location: Location, tune: impl FnOnce(&mut Config)) -> Self {
+        let dir = tempfile::tempdir().expect("temporary directory");
+        Self::start_on(dir, location, tune).await
+    }
+
+    async fn start_on(dir: TempDir, location: Location, tune: impl FnOnce(&mut Config)) -> Self {
+        let db = match &location {
+            Location::Sqlite(p) => p.clone(),
+            Location::Postgres(_) => dir.path().join("no-sqlite-file"),
+        };
+        let mut config = Config::new(location.clone());
         tune(&mut config);
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
@@ -57,6 +75,7 @@ impl Server {
         let server = Self {
             base,
             db,
+            location,
             client: Client::new(),
             stop: Some(stop),
             handle: Some(handle),
@@ -73,7 +92,7 @@ impl Server {
 
     /// A new API key, made as a user would: the last line `pednav keys create` prints.
     pub fn key(&self, name: &str) -> String {
-        keys_create(&self.db, name)
+        keys_create(Path::new(&db_arg(&self.location)), name)
     }
 
     pub fn url(&self, path: &str) -> String {
@@ -145,6 +164,14 @@ impl Server {
         }
         let dir = tempfile::tempdir().expect("temporary directory");
         std::mem::replace(&mut self._dir, dir)
+    }
+}
+
+/// The value `--db` takes for `location`.
+pub fn db_arg(location: &Location) -> String {
+    match location {
+        Location::Sqlite(p) => format!("sqlite:{}", p.display()),
+        Location::Postgres(url) => url.clone(),
     }
 }
 

@@ -508,12 +508,14 @@ pub async fn live_walks(store: Store) {
             .map(|i| [t0 + f64::from(i) * 0.01, 0.0, 0.0, 9.81, 0.1, 0.2, 0.3])
             .collect()
     };
+    assert_eq!(store.last_batch(&row.id).await.expect("last"), 0);
     let mut sink = store.batch_sink().await.expect("sink");
     let batches = vec![
         (row.id.clone(), 1, pednav::store::encode_batch(&rows(0.0))),
         (row.id.clone(), 2, pednav::store::encode_batch(&rows(0.03))),
     ];
     assert!(sink.append(&batches).await.iter().all(Result::is_ok));
+    assert_eq!(store.last_batch(&row.id).await.expect("last"), 2);
     let (two, one) = store.batch_and_before(&row.id, 2).await.expect("pair");
     assert_eq!(two.as_deref(), Some(batches[1].2.as_slice()));
     assert_eq!(one.as_deref(), Some(batches[0].2.as_slice()));

@@ -9,6 +9,7 @@
 
 mod cases;
 mod nodes;
+mod service;
 
 use pednav::store::{Location, Store};
 use sqlx::Connection;

@@ -5,7 +5,7 @@
 #![cfg(unix)]
 
 use super::{Db, Kind};
-use crate::common::{BIN, JOB_DEADLINE, short_walk};
+use crate::common::{BIN, JOB_DEADLINE};
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -13,6 +13,11 @@ use std::time::{Duration, Instant};
 
 /// The nodes' lease: A's job is B's this long after A died.
 const LEASE_S: &str = "2";
+/// Uploads of the first part, each an 8-minute walk (the CLI processes one in about 0.2 s
+/// here): A's one worker has about two seconds of work queued, twice B's poll (1 s).
+const FIRST_UPLOADS: usize = 8;
+/// Uploads of the second part, sent at once.
+const SECOND_UPLOADS: usize = 6;
 /// How long a node may take to start on a loaded machine.
 const PATIENCE: Duration = Duration::from_secs(30);
 
@@ -162,12 +167,11 @@ async fn two_nodes_share_the_queue_and_survive_a_kill() {
     let mut a = Node::start(&url);
     let b = Node::start(&url);
     let client = reqwest::Client::new();
-    let walk = short_walk();
-    // A 4-minute simulated walk at 200 Hz (~48,000 samples), as scripts/service-latency.sh
+    // An 8-minute simulated walk at 200 Hz (~96,000 samples), as scripts/service-latency.sh
     // makes its 10-minute one.
     let sim = tempfile::tempdir().expect("temporary directory");
     let made = Command::new(BIN)
-        .args(["simulate", "--rounds", "8", "--scheme", "2", "--out"])
+        .args(["simulate", "--rounds", "16", "--scheme", "2", "--out"])
         .arg(sim.path().join("walk"))
         .output()
         .expect("simulate");
@@ -178,10 +182,11 @@ async fn two_nodes_share_the_queue_and_survive_a_kill() {
     );
     let long = std::fs::read(sim.path().join("walk").join("imu.csv")).expect("the walk");
 
-    // Six walks to A, which has one worker: B's worker takes some of them.
+    // Eight long walks to A, which has one worker: its jobs queue up behind it for seconds,
+    // while B's idle worker looks at the queue once a second (its poll): B takes some.
     let mut first = Vec::new();
-    for _ in 0..6 {
-        first.push(upload(&client, &a, &key, &walk).await);
+    for _ in 0..FIRST_UPLOADS {
+        first.push(upload(&client, &a, &key, &long).await);
     }
     all_done(&client, &b, &key, &first).await;
     let (by_a, by_b) = (a.done(), b.done());
@@ -198,13 +203,13 @@ async fn two_nodes_share_the_queue_and_survive_a_kill() {
         !by_a.is_empty(),
         "A processed none of its uploads: B {by_b:?}"
     );
-
-    // Four long walks to A (a job of a second or more); A is killed with SIGKILL while it
-    // runs one of them.
-    let mut second = Vec::new();
-    for _ in 0..4 {
-        second.push(upload(&client, &a, &key, &long).await);
-    }
+    // Six long walks to A at once, so that jobs are queued behind both nodes' workers when
+    // the last is accepted (one at a time, an upload takes longer than its job); A is killed
+    // with SIGKILL while it runs one of them.
+    let second: Vec<String> = futures_util::future::join_all(
+        (0..SECOND_UPLOADS).map(|_| upload(&client, &a, &key, &long)),
+    )
+    .await;
     let deadline = Instant::now() + JOB_DEADLINE;
     let inflight = loop {
         if let Some(id) = second
