@@ -24,6 +24,7 @@ pub mod readiness;
 pub mod replay;
 pub mod revocation;
 pub mod server;
+pub mod settings;
 pub mod simulate;
 pub mod store;
 pub mod telemetry;

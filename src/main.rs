@@ -12,6 +12,7 @@ use pednav::cli::{
 use pednav::ingest::{SampleReader, read_reference};
 use pednav::output::{FullOutput, TrajectoryCsv};
 use pednav::process::{self, ProcessError, Summary};
+use pednav::settings::{Settings, Source};
 use std::fs::File;
 use std::io::{self, BufReader, IsTerminal, Read, Write};
 use std::path::Path;
@@ -145,10 +146,12 @@ fn bad(path: &Path, e: impl std::fmt::Display) -> Failure {
 }
 
 fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
-    let settings = args.settings.to_settings(args.fit_heading);
+    let settings = Settings {
+        fit_heading: args.fit_heading,
+        ..args.settings.clone()
+    };
     settings
-        .nav
-        .validate()
+        .validate(Source::Cli)
         .map_err(|e| Failure::Bad(BadInput(e.to_string())))?;
     let file = File::open(&args.file).map_err(|e| bad(&args.file, e))?;
     let total = file.metadata().map(|m| m.len()).unwrap_or(0);
@@ -216,10 +219,13 @@ fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
 
 fn run_evaluate(args: &EvaluateArgs) -> Result<(), Failure> {
     use pednav::evaluate::{self, discover, report};
-    let settings = args.settings.to_settings(true);
+    // Every walk is compared with its truth after the heading fit (as `process --fit-heading`).
+    let settings = Settings {
+        fit_heading: true,
+        ..args.settings.clone()
+    };
     settings
-        .nav
-        .validate()
+        .validate(Source::Cli)
         .map_err(|e| Failure::Bad(BadInput(e.to_string())))?;
     let found = discover::from_args(&args.paths, &args.loops, &args.reference, &args.gcp)
         .map_err(|e| Failure::Bad(BadInput(e)))?;

@@ -2,26 +2,14 @@
 //! paper's metrics out. `pednav process` runs it on a file; the service will run the same
 //! function on an upload, so their metrics cannot differ.
 
-use crate::ingest::{IngestError, IngestOptions, Location, ReferencePoint, SampleReader, Warning};
-use nav::config::Config;
+use crate::ingest::{IngestError, Location, ReferencePoint, SampleReader, Warning};
+use crate::settings::Settings;
 use nav::imu::ImuSample;
 use nav::metrics::{RefPoint, ReferenceComparison, WalkAccumulator};
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink, Stance};
 use nav::rotation::Rotation;
 use serde::Serialize;
 use std::io::BufRead;
-
-/// Everything that decides how a walk is processed.
-#[derive(Debug, Clone, Default)]
-pub struct Settings {
-    pub ingest: IngestOptions,
-    pub nav: Config,
-    /// Fit the initial heading (one rotation about the start) before comparing with the
-    /// reference track (field note 7).
-    pub fit_heading: bool,
-    /// The walk is declared a closed loop (`--loop`, `loop=true`).
-    pub closed_loop: bool,
-}
 
 /// Why a walk could not be processed.
 #[derive(Debug, thiserror::Error)]
@@ -214,7 +202,7 @@ pub fn run<R: BufRead + Send>(
     reference: Option<&[ReferencePoint]>,
     sink: &mut impl Sink,
 ) -> Result<Summary, ProcessError> {
-    let mut pipeline = Pipeline::new(settings.nav.clone())?;
+    let mut pipeline = Pipeline::new(settings.nav_config())?;
     let mut fan = Fan {
         walk: WalkAccumulator::default(),
         reference: reference.map(|r| ReferenceComparison::new(ref_points(r))),
@@ -309,8 +297,7 @@ pub fn run<R: BufRead + Send>(
     let al = pipeline.alignment().ok_or(nav::Error::Empty)?;
     let stats = reader.stats();
     let (accel_unit, gyro_unit) = reader.units();
-    let from_standstill =
-        settings.nav.filter.gyro_bias_init == nav::config::GyroBiasInit::Standstill;
+    let from_standstill = settings.gyro_bias_start == crate::settings::BiasStart::Standstill;
     Ok(Summary {
         samples: walk.samples,
         duration_s: walk.duration_s,
@@ -366,6 +353,8 @@ pub fn run<R: BufRead + Send>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ingest::IngestOptions;
+    use nav::config::Config;
 
     /// Counts the estimates it is sent.
     #[derive(Default)]

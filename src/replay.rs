@@ -2,9 +2,10 @@
 //! real time or faster, printing the positions the server sends back (tab-separated, one a
 //! line, after a header) and a summary on stderr.
 
-use crate::cli::{ReplayArgs, RotationMode};
+use crate::cli::ReplayArgs;
 use crate::ingest::SampleReader;
 use crate::live::protocol::{READ_BUFFER, SUBPROTOCOL};
+use crate::settings::{LAYOUT, Settings, Source};
 use anyhow::{Context, Result, bail};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
@@ -18,36 +19,32 @@ use tokio_tungstenite::tungstenite::protocol::WebSocketConfig;
 /// How long to wait for the server's answer to `start` or `end`, and for the last acks.
 const ANSWER: Duration = Duration::from_secs(60);
 
-/// The start settings: the walk settings a device would declare. Samples go in SI units,
+/// The start settings: the walk settings as given, less those a live walk does not take (the
+/// samples have one layout), with the start's longitude. Samples go in SI units and seconds,
 /// whatever the file's, since they are converted on reading.
 fn start_settings(args: &ReplayArgs) -> Value {
-    let s = &args.settings;
-    let rotation = match s.rotation {
-        RotationMode::None => "none",
-        RotationMode::Auto => "auto",
-        RotationMode::Continuous => "continuous",
-        RotationMode::BackAndForth => "back-and-forth",
+    let mut settings = match serde_json::to_value(&args.settings) {
+        Ok(Value::Object(m)) => m,
+        _ => serde_json::Map::new(),
     };
+    for k in LAYOUT.into_iter().chain(["fit_heading", "time_unit"]) {
+        settings.remove(k);
+    }
     let name = args
         .file
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    json!({
-        "accel_unit": "mps2",
-        "gyro_unit": "rad",
-        "rotation": rotation,
-        "rotation_rate_deg_s": s.rotation_rate_deg_s,
-        "rotation_span_deg": s.rotation_span_deg,
-        "heading_deg": s.heading_deg,
-        "latitude_deg": s.latitude_deg,
-        "longitude_deg": args.longitude_deg,
-        "height_m": s.height_m,
-        "no_earth_rate": s.no_earth_rate,
-        "no_smoothing": s.no_smoothing,
-        "name": name,
-        "device": "pednav replay",
-    })
+    for (k, v) in [
+        ("accel_unit", json!("mps2")),
+        ("gyro_unit", json!("rad")),
+        ("longitude_deg", json!(args.longitude_deg)),
+        ("name", json!(name)),
+        ("device", json!("pednav replay")),
+    ] {
+        settings.insert(k.into(), v);
+    }
+    Value::Object(settings)
 }
 
 /// What the caller gave is wrong (a flag's value, the file, a key the server refuses): the
@@ -87,8 +84,14 @@ pub async fn run(args: &ReplayArgs) -> Result<()> {
     let url = live_url(&args.url)?;
     let path = args.file.display();
     let file = std::fs::File::open(&args.file).map_err(|e| bad(format!("{path}: {e}")))?;
-    let settings = args.settings.to_settings(false);
-    let reader = SampleReader::new(BufReader::new(file), &settings.ingest)
+    // Checked here, so that a bad value is named as the flag it came in.
+    Settings {
+        longitude_deg: args.longitude_deg,
+        ..args.settings.clone()
+    }
+    .validate(Source::Cli)
+    .map_err(|e| bad(e.to_string()))?;
+    let reader = SampleReader::new(BufReader::new(file), &args.settings.ingest)
         .map_err(|e| bad(format!("{path}: {e}")))?;
     let mut rows: Vec<[f64; 7]> = Vec::new();
     for s in reader {

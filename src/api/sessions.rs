@@ -5,6 +5,7 @@ use super::auth::Owner;
 use super::dto::{Session, SessionList};
 use super::error::{ApiError, ApiResult};
 use super::upload::{self, Upload};
+use crate::settings::Source;
 use crate::store::{
     Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRow, Status,
     StoreError, UploadBody, parse_rfc3339,
@@ -77,11 +78,11 @@ pub async fn create(
         let settings = if upload::is_multipart(&parts.headers)? {
             if query.contains_key("fit_heading") {
                 // Refused by name, as for a raw upload.
-                upload::parse_settings(&query, upload::Source::Query)?;
+                upload::query_settings(&query)?;
             }
             None
         } else {
-            Some(upload::parse_settings(&query, upload::Source::Query)?)
+            Some(upload::query_settings(&query)?)
         };
         Ok((idempotency_key, query, settings))
     })();
@@ -97,8 +98,8 @@ pub async fn create(
         None => {
             upload::read_multipart(parts, reader, &state.store, state.body_limit, query).await?
         }
-        Some(settings) => Upload {
-            settings,
+        Some(parsed) => Upload {
+            parsed,
             body: upload::stage(&state.store, reader).await?,
             reference: None,
         },
@@ -108,18 +109,18 @@ pub async fn create(
         key,
         request_hash: upload.request_hash(),
     });
-    let s = upload.settings;
+    let p = upload.parsed;
     let created = state
         .store
         .create_session(NewSession {
             owner_key_id: owner,
-            settings: serde_json::to_string(&s.job).map_err(ApiError::internal)?,
-            params: serde_json::to_string(&s.params).map_err(ApiError::internal)?,
-            latitude_deg: s.job.walk.latitude_deg,
-            longitude_deg: s.longitude_deg,
-            height_m: s.job.walk.height_m,
-            name: s.name,
-            device: s.device,
+            settings: serde_json::to_string(&p.settings).map_err(ApiError::internal)?,
+            params: serde_json::to_string(&p.given).map_err(ApiError::internal)?,
+            latitude_deg: p.settings.latitude_deg,
+            longitude_deg: p.settings.longitude_deg,
+            height_m: p.settings.height_m,
+            name: p.labels.name,
+            device: p.labels.device,
             body: UploadBody::Staged(Box::new(upload.body)),
             reference: upload.reference,
             idempotency: idempotency.clone(),
@@ -157,7 +158,7 @@ pub async fn reprocess(
     let changes = if body.is_empty() {
         serde_json::Map::new()
     } else if essence == "application/json" || essence.is_empty() {
-        upload::settings_object(upload::Source::Reprocess, &body)?
+        upload::settings_object(Source::Reprocess, &body)?
     } else {
         return Err(ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -173,7 +174,7 @@ pub async fn reprocess(
         .await
         .map_err(not_found(&id))?;
     let parsed = upload::reprocess_settings(&row.params, &changes)?;
-    if parsed.job.fit_heading && !state.store.has_reference(&id).await? {
+    if parsed.settings.fit_heading && !state.store.has_reference(&id).await? {
         return Err(upload::no_reference(
             "reprocess field fit_heading",
             &format!("session {id} was uploaded without one"),
@@ -185,13 +186,13 @@ pub async fn reprocess(
             owner,
             &id,
             Reprocess {
-                name: parsed.name,
-                device: parsed.device,
-                settings: serde_json::to_string(&parsed.job).map_err(ApiError::internal)?,
-                params: serde_json::to_string(&parsed.params).map_err(ApiError::internal)?,
-                latitude_deg: parsed.job.walk.latitude_deg,
-                longitude_deg: parsed.longitude_deg,
-                height_m: parsed.job.walk.height_m,
+                name: parsed.labels.name,
+                device: parsed.labels.device,
+                settings: serde_json::to_string(&parsed.settings).map_err(ApiError::internal)?,
+                params: serde_json::to_string(&parsed.given).map_err(ApiError::internal)?,
+                latitude_deg: parsed.settings.latitude_deg,
+                longitude_deg: parsed.settings.longitude_deg,
+                height_m: parsed.settings.height_m,
             },
         )
         .await

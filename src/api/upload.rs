@@ -4,23 +4,19 @@
 //! in one [`Upload`], checked the same way.
 
 use super::error::{ApiError, ApiResult};
-use crate::cli::WalkSettings;
-use crate::ingest::{Caller, IngestOptions, SampleReader, read_reference};
-use crate::jobs::run::JobSettings;
+use crate::ingest::{Caller, SampleReader, read_reference};
+use crate::settings::{self, Labels, SettingError, Settings, Source};
 use crate::store::{Staged, Store, hex};
 use axum::body::{Body, Bytes};
 use axum::extract::Multipart;
 use axum::extract::multipart::MultipartError;
 use axum::http::{HeaderMap, StatusCode, header};
-use serde_json::Value;
+use serde_json::{Map, Value};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 
-/// Fields of an upload beside the walk settings: where the walk starts in longitude (the
-/// settings hold latitude and height), the reference comparison, and the labels.
-const EXTRA: [&str; 4] = ["longitude_deg", "fit_heading", "name", "device"];
 /// Longest `Idempotency-Key` accepted.
 const MAX_IDEMPOTENCY_KEY: usize = 255;
 
@@ -28,232 +24,58 @@ const MAX_IDEMPOTENCY_KEY: usize = 255;
 const RAW_TYPES: [&str; 4] = ["application/octet-stream", "text/csv", "text/plain", ""];
 const MULTIPART: &str = "multipart/form-data";
 
-/// Where a setting came from, for error messages.
-#[derive(Debug, Clone, Copy)]
-pub enum Source {
-    Query,
-    Metadata,
-    Reprocess,
-    /// A live walk's `start` message.
-    Live,
-}
-
-impl Source {
-    fn name(self) -> &'static str {
-        match self {
-            Source::Query => "query parameter",
-            Source::Metadata => "setting",
-            Source::Reprocess => "reprocess field",
-            Source::Live => "start setting",
-        }
-    }
-}
-
-/// Settings parsed and checked.
+/// An upload's settings, parsed and checked.
 #[derive(Debug, Clone)]
 pub struct Parsed {
-    pub job: JobSettings,
-    pub longitude_deg: f64,
-    pub name: Option<String>,
-    pub device: Option<String>,
-    /// Everything given, as given (labels included), for a reprocess to start from.
-    pub params: BTreeMap<String, String>,
+    pub settings: Settings,
+    pub labels: Labels,
+    /// What the caller gave (labels included; `null`s left out), typed as the JSON of
+    /// settings: the session's `params`, for a reprocess to lay its changes over.
+    pub given: Map<String, Value>,
 }
 
-/// Parse the settings `params` (name, value as the query spells it).
-pub fn parse_settings(params: &BTreeMap<String, String>, from: Source) -> ApiResult<Parsed> {
-    let what = from.name();
-    if matches!(from, Source::Query) && params.contains_key("fit_heading") {
+fn refused(e: SettingError) -> ApiError {
+    ApiError::bad_request(e.to_string())
+}
+
+/// Parse and check the settings `given` by `from`.
+pub fn parse_settings(from: Source, mut given: Map<String, Value>) -> ApiResult<Parsed> {
+    let (settings, labels) = settings::parse(from, &given).map_err(refused)?;
+    given.retain(|_, v| !v.is_null());
+    Ok(Parsed {
+        settings,
+        labels,
+        given,
+    })
+}
+
+/// The settings of a raw upload: its query parameters (name, value as sent). `fit_heading`
+/// is refused by name: only a multipart upload carries a reference track.
+pub fn query_settings(params: &BTreeMap<String, String>) -> ApiResult<Parsed> {
+    if params.contains_key("fit_heading") {
         return Err(no_reference(
             "query parameter fit_heading",
             "only a multipart upload carries one: give fit_heading in its metadata part beside \
              the reference part",
         ));
     }
-    let known = WalkSettings::param_names();
-    if let Some(k) = params
-        .keys()
-        .find(|k| !known.contains(k) && !EXTRA.contains(&k.as_str()))
-    {
-        // A live walk's rows have one layout and no reference track: it takes no layout
-        // setting and no heading fit.
-        let live = matches!(from, Source::Live);
-        let accepted: Vec<&str> = known
-            .iter()
-            .map(String::as_str)
-            .chain(EXTRA)
-            .filter(|n| {
-                !(live
-                    && matches!(
-                        *n,
-                        "format" | "columns" | "delimiter" | "skip_rows" | "fit_heading"
-                    ))
-            })
-            .collect();
-        return Err(ApiError::bad_request(format!(
-            "{what} {k}: unknown; accepted: {}",
-            accepted.join(", ")
-        )));
-    }
-    let walk = WalkSettings::from_params(
-        params
-            .iter()
-            .filter(|(k, _)| !EXTRA.contains(&k.as_str()))
-            .map(|(k, v)| (k.as_str(), v.as_str())),
+    parse_settings(
+        Source::Query,
+        settings::from_query(params).map_err(refused)?,
     )
-    .map_err(|e| ApiError::bad_request(format!("{what} {}: {}", e.name, e.message)))?;
-    let longitude_deg = match params.get("longitude_deg") {
-        None => 0.0,
-        Some(v) => v
-            .parse::<f64>()
-            .ok()
-            .filter(|x| (-180.0..=180.0).contains(x))
-            .ok_or_else(|| {
-                ApiError::bad_request(format!(
-                    "{what} longitude_deg: expected degrees in [-180, 180], got {v:?}"
-                ))
-            })?,
-    };
-    let fit_heading = match params.get("fit_heading").map(String::as_str) {
-        None | Some("false" | "0") => false,
-        Some("true" | "1") => true,
-        Some(v) => {
-            return Err(ApiError::bad_request(format!(
-                "{what} fit_heading: expected true or false, got {v:?}"
-            )));
-        }
-    };
-    let label = |name: &str| -> ApiResult<Option<String>> {
-        match params.get(name) {
-            Some(v) => match crate::label::problem(v) {
-                Some(p) => Err(ApiError::bad_request(format!("{what} {name}: {p}"))),
-                None => Ok(Some(v.clone())),
-            },
-            None => Ok(None),
-        }
-    };
-    // The CLI ignores a rate or sweep that its rotation mode does not use; the API refuses
-    // one out of range whatever the mode, as its schema says.
-    // A floor of 0.001 (°/s, °) keeps a denormal from turning into zero radians.
-    let w = &walk;
-    if !(w.rotation_rate_deg_s >= 0.001 && w.rotation_rate_deg_s < 572.95) {
-        return Err(ApiError::bad_request(format!(
-            "{what} rotation_rate_deg_s: must be from 0.001 to below 572.95 °/s (10 rad/s), \
-             got {}",
-            w.rotation_rate_deg_s
-        )));
-    }
-    if !(w.rotation_span_deg >= 0.001 && w.rotation_span_deg <= 720.0) {
-        return Err(ApiError::bad_request(format!(
-            "{what} rotation_span_deg: must be from 0.001 to 720°, got {}",
-            w.rotation_span_deg
-        )));
-    }
-    let job = JobSettings { walk, fit_heading };
-    job.walk
-        .to_settings(fit_heading)
-        .nav
-        .validate()
-        .map_err(|e| ApiError::bad_request(format!("settings: {e}")))?;
-    Ok(Parsed {
-        job,
-        longitude_deg,
-        name: label("name")?,
-        device: label("device")?,
-        params: params.clone(),
-    })
 }
 
 /// The settings of a reprocess: the stored `params` with `changes` laid over them (a `null`
 /// removes a setting, so it takes its default; for a label, removes the label).
-pub fn reprocess_settings(
-    stored: &str,
-    changes: &serde_json::Map<String, Value>,
-) -> ApiResult<Parsed> {
-    let mut params: BTreeMap<String, String> =
-        serde_json::from_str(stored).map_err(ApiError::internal)?;
+pub fn reprocess_settings(stored: &str, changes: &Map<String, Value>) -> ApiResult<Parsed> {
+    let mut given = settings::stored_given(stored).map_err(ApiError::internal)?;
     for (k, v) in changes {
-        match json_param(Source::Reprocess, k, v)? {
-            Some(v) => params.insert(k.clone(), v),
-            None => params.remove(k),
+        match v {
+            Value::Null => given.remove(k),
+            v => given.insert(k.clone(), v.clone()),
         };
     }
-    parse_settings(&params, Source::Reprocess)
-}
-
-/// The JSON type a setting takes in the metadata part and a reprocess body (`openapi.yaml`'s
-/// `Settings`): a switch is a boolean, a named choice or label a string, the rest numbers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
-    Boolean,
-    Text,
-    Number,
-    /// A count: a JSON number without a fraction.
-    Integer,
-}
-
-const BOOLEANS: [&str; 4] = ["no_earth_rate", "no_smoothing", "fit_heading", "loop"];
-const INTEGERS: [&str; 1] = ["skip_rows"];
-const TEXTS: [&str; 11] = [
-    "format",
-    "accel_unit",
-    "gyro_unit",
-    "columns",
-    "time_unit",
-    "delimiter",
-    "rotation",
-    "detector",
-    "gyro_bias_start",
-    "name",
-    "device",
-];
-
-fn kind(name: &str) -> Kind {
-    if BOOLEANS.contains(&name) {
-        Kind::Boolean
-    } else if TEXTS.contains(&name) {
-        Kind::Text
-    } else if INTEGERS.contains(&name) {
-        Kind::Integer
-    } else {
-        Kind::Number
-    }
-}
-
-/// A JSON value as the query would spell it, if it has the setting's type; `null` for "not
-/// given". An unknown name passes through, for [`parse_settings`] to refuse by name.
-fn json_param(from: Source, name: &str, v: &Value) -> ApiResult<Option<String>> {
-    let wrong = |expected: &str| {
-        Err(ApiError::bad_request(format!(
-            "{} {name}: expected {expected}, got {v}",
-            from.name()
-        )))
-    };
-    if !EXTRA.contains(&name) && !WalkSettings::param_names().iter().any(|n| n == name) {
-        return Ok(Some(v.to_string()));
-    }
-    match (kind(name), v) {
-        (_, Value::Null) => Ok(None),
-        (Kind::Text, Value::String(s)) => Ok(Some(s.clone())),
-        (Kind::Boolean, Value::Bool(b)) => Ok(Some(b.to_string())),
-        (Kind::Number, Value::Number(n)) => Ok(Some(n.to_string())),
-        (Kind::Integer, Value::Number(n)) if n.is_u64() => Ok(Some(n.to_string())),
-        (Kind::Text, _) => wrong("a string"),
-        (Kind::Boolean, _) => wrong("true or false"),
-        (Kind::Number, _) => wrong("a number"),
-        (Kind::Integer, _) => wrong("a whole number"),
-    }
-}
-
-/// Settings from a JSON object (a live `start`'s `settings`), typed as the metadata part's.
-pub fn json_settings(from: Source, object: &serde_json::Map<String, Value>) -> ApiResult<Parsed> {
-    let mut params = BTreeMap::new();
-    for (k, v) in object {
-        if let Some(v) = json_param(from, k, v)? {
-            params.insert(k.clone(), v);
-        }
-    }
-    parse_settings(&params, from)
+    parse_settings(Source::Reprocess, given)
 }
 
 /// A JSON object of settings, as the `metadata` part and the reprocess body hold.
@@ -278,7 +100,7 @@ pub fn settings_object(from: Source, bytes: &[u8]) -> ApiResult<serde_json::Map<
 /// A whole upload, read and checked, ready to store: the walk file already in chunks.
 #[derive(Debug)]
 pub struct Upload {
-    pub settings: Parsed,
+    pub parsed: Parsed,
     pub body: Staged,
     pub reference: Option<Vec<u8>>,
 }
@@ -287,11 +109,12 @@ impl Upload {
     /// SHA-256 of everything that decides the session: the settings as given, the walk and
     /// the reference. Two requests with one `Idempotency-Key` must agree on it. The walk
     /// enters by its length and its own SHA-256, taken as it streamed in. (Hashes stored
-    /// before uploads were streamed hashed the walk itself: a retry across that upgrade with
+    /// before uploads were streamed hashed the walk itself, and those stored before the
+    /// settings had one type hashed them as query text: a retry across either upgrade with
     /// the same key is refused as a different upload, 422.)
     pub fn request_hash(&self) -> String {
         let mut h = Sha256::new();
-        let params = serde_json::to_vec(&self.settings.params).unwrap_or_default();
+        let params = serde_json::to_vec(&self.parsed.given).unwrap_or_default();
         h.update((params.len() as u64).to_le_bytes());
         h.update(&params);
         h.update(self.body.size.to_le_bytes());
@@ -709,18 +532,17 @@ pub async fn read_multipart(
             "the multipart body has no imu part: it carries the walk file",
         ));
     };
-    let mut params = query;
+    let mut given = settings::from_query(&query).map_err(refused)?;
     if let Some(m) = metadata {
         // The metadata's value wins over the query's; its `null` is "not given here".
         for (k, v) in settings_object(Source::Metadata, &m)? {
-            if let Some(v) = json_param(Source::Metadata, &k, &v)? {
-                params.insert(k, v);
+            if !v.is_null() {
+                given.insert(k, v);
             }
         }
     }
-    let settings = parse_settings(&params, Source::Metadata)?;
     Ok(Upload {
-        settings,
+        parsed: parse_settings(Source::Metadata, given)?,
         body,
         reference,
     })
@@ -766,8 +588,7 @@ fn head(body: &Staged) -> &[u8] {
 /// reference track that cannot be read. A bad line further into the walk fails the job,
 /// naming the line; the reference is small and read whole.
 pub fn check_files(upload: &Upload) -> ApiResult<()> {
-    let mut opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
-    opts.caller = Caller::Http;
+    let opts = upload.parsed.settings.ingest_for(Caller::Http);
     if let Err(e) = SampleReader::new(head(&upload.body), &opts) {
         return Err(ApiError::new(
             StatusCode::UNPROCESSABLE_ENTITY,
@@ -791,32 +612,11 @@ pub fn check_files(upload: &Upload) -> ApiResult<()> {
             }
         }
     }
-    if upload.settings.job.fit_heading && upload.reference.is_none() {
+    if upload.parsed.settings.fit_heading && upload.reference.is_none() {
         return Err(no_reference(
             "setting fit_heading",
             "send it as the reference part of this multipart upload",
         ));
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Every setting has its JSON type, checked against what the CLI's parser takes: a number
-    /// setting takes 0.5, a named choice refuses it, a switch takes `true` and refuses 0.5. A
-    /// new setting that is not a number fails here until it is listed.
-    #[test]
-    fn every_setting_has_the_json_type_its_parser_takes() {
-        for name in WalkSettings::param_names() {
-            let takes = |v: &str| WalkSettings::from_params([(name.as_str(), v)]).is_ok();
-            match kind(&name) {
-                Kind::Number => assert!(takes("0.5"), "{name} is not a number"),
-                Kind::Text => assert!(!takes("0.5"), "{name} takes a number"),
-                Kind::Boolean => assert!(takes("true") && !takes("0.5"), "{name}"),
-                Kind::Integer => assert!(takes("2") && !takes("0.5"), "{name}"),
-            }
-        }
-    }
 }

@@ -9,7 +9,8 @@ pub mod report;
 pub mod truth;
 
 use crate::ingest::{ReferencePoint, SampleReader};
-use crate::process::{self, Settings, Summary};
+use crate::process::{self, Summary};
+use crate::settings::Settings;
 use gcp::{ControlPointScore, TrackFrame};
 use nav::nalgebra::{Rotation2, Vector2};
 use nav::pipeline::{Estimate, Footfall, Sink};

@@ -101,6 +101,7 @@ pub use csv::{CANONICAL_COLUMNS, write_canonical_csv_header, write_canonical_csv
 pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePair, Warning};
 pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
+pub(crate) use options::Named;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
 pub use stream::{BatchChecks, BatchRefused, Checked};

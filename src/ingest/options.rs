@@ -1,27 +1,25 @@
 //! What the caller chooses: the format and the units, with the names the CLI and the API use.
+//! [`IngestOptions`] is the reading part of [`crate::settings::Settings`], which flattens it
+//! into its flags and its JSON, so each option is declared here once.
 
 use std::fmt;
 use std::str::FromStr;
 
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::G;
 use super::mapping::{ColumnMap, Delimiter, TimeUnit};
 
 /// A file format, or `Auto` to recognise it from the content.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Format {
     #[default]
     Auto,
     Csv,
     Xio,
     Pyshoe,
-    #[serde(rename = "openshoe")]
     OpenShoe,
-    #[serde(rename = "microstrain")]
     MicroStrain,
-    #[serde(rename = "sensorconnect")]
     SensorConnect,
     Px4,
     Movella,
@@ -131,8 +129,7 @@ impl fmt::Display for Format {
 }
 
 /// Unit of the accelerometer columns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AccelUnit {
     /// m/s².
     Mps2,
@@ -171,8 +168,7 @@ impl fmt::Display for AccelUnit {
 }
 
 /// Unit of the gyro columns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum GyroUnit {
     /// rad/s.
     Rad,
@@ -210,31 +206,109 @@ impl fmt::Display for GyroUnit {
     }
 }
 
-/// How to read an input.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// Serialized as its name, and read back with its `FromStr`: the JSON of a setting takes
+/// what its query parameter and flag take (any case), and a wrong name is refused with the
+/// list of the right ones.
+macro_rules! serde_by_name {
+    ($($t:ty),*) => {$(
+        impl Serialize for $t {
+            fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+                s.serialize_str(self.name())
+            }
+        }
+        impl<'de> Deserialize<'de> for $t {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+                let text = String::deserialize(d)?;
+                text.parse().map_err(serde::de::Error::custom)
+            }
+        }
+    )*};
+}
+serde_by_name!(Format, AccelUnit, GyroUnit);
+
+/// How to read an input: flags of `pednav process` (flattened into the walk settings), fields
+/// of a session's settings JSON, and what [`super::SampleReader::new`] takes.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize, clap::Args)]
+#[serde(default)]
 pub struct IngestOptions {
-    /// `Auto` (the default) recognises the format from the content.
+    /// Input format; `auto` recognises each by content.
+    #[arg(long, default_value = "auto", value_parser = Named::new(&Format::ALL.map(Format::name), text::<Format>))]
     pub format: Format,
-    /// `None`: the format's own unit (canonical CSV: m/s²). `Some` overrides it.
+    /// Accelerometer unit of the samples [default: the format's own, m/s² for canonical
+    /// CSV]; given, it overrides the unit any format reads in.
+    #[arg(long, value_parser = Named::new(&AccelUnit::ALL.map(AccelUnit::name), text::<AccelUnit>))]
     pub accel_unit: Option<AccelUnit>,
-    /// `None`: the format's own unit (canonical CSV: rad/s). `Some` overrides it.
+    /// Gyro unit of the samples [default: the format's own, rad/s for canonical CSV];
+    /// given, it overrides the unit any format reads in.
+    #[arg(long, value_parser = Named::new(&GyroUnit::ALL.map(GyroUnit::name), text::<GyroUnit>))]
     pub gyro_unit: Option<GyroUnit>,
-    /// A declared layout: which field holds which value. Reads the file as
-    /// [`Format::Columns`] (the format must be `Auto` or `Columns`).
-    #[serde(default)]
+    /// Declare the layout of a file no known layout matches: `t=Time,ax=Acc_X,ay=…,az=…,
+    /// gx=…,gy=…,gz=…`, header names or 1-based field indexes. It reads the file as
+    /// [`Format::Columns`] (the format must be `auto` or `columns`).
+    #[arg(long, value_parser = text::<ColumnMap>)]
     pub columns: Option<ColumnMap>,
-    /// `None`: the format's own (seconds for every text layout). Not for binary input.
-    #[serde(default)]
+    /// Unit of the time column: s, ms, us or ns (every known text layout is in seconds).
+    #[arg(long, value_parser = text::<TimeUnit>)]
     pub time_unit: Option<TimeUnit>,
-    /// Field delimiter of a declared layout (default comma); only with `columns`.
-    #[serde(default)]
+    /// Field delimiter of a `--columns` layout: comma (the default), semicolon, tab, space,
+    /// pipe or one character.
+    #[arg(long, value_parser = text::<Delimiter>)]
     pub delimiter: Option<Delimiter>,
-    /// Lines to drop before the header (or, with indexes only, before the data).
-    #[serde(default)]
+    /// Lines to drop before the header (a preamble); with `--columns` of indexes only, before
+    /// the first data row.
+    #[arg(long, default_value_t = 0)]
     pub skip_rows: u64,
     /// Whose options these are, for the words of the messages; not part of a setting.
     #[serde(skip)]
+    #[arg(skip)]
     pub caller: Caller,
+}
+
+/// A value parsed with its type's own `FromStr`, its error as the message.
+pub(crate) fn text<T: FromStr>(s: &str) -> Result<T, String>
+where
+    T::Err: fmt::Display,
+{
+    s.parse().map_err(|e: T::Err| e.to_string())
+}
+
+/// A clap value parser for a named choice that parses with the type's own `FromStr` (so its
+/// error lists the names, on the command line and over HTTP alike) and shows the names in
+/// `--help`.
+#[derive(Clone)]
+pub(crate) struct Named<T> {
+    names: Vec<&'static str>,
+    parse: fn(&str) -> Result<T, String>,
+}
+
+impl<T> Named<T> {
+    pub(crate) fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
+        Self {
+            names: names.to_vec(),
+            parse,
+        }
+    }
+}
+
+impl<T: Clone + Send + Sync + 'static> clap::builder::TypedValueParser for Named<T> {
+    type Value = T;
+
+    fn parse_ref(
+        &self,
+        cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &std::ffi::OsStr,
+    ) -> Result<T, clap::Error> {
+        self.parse.parse_ref(cmd, arg, value)
+    }
+
+    fn possible_values(
+        &self,
+    ) -> Option<Box<dyn Iterator<Item = clap::builder::PossibleValue> + '_>> {
+        Some(Box::new(
+            self.names.iter().map(clap::builder::PossibleValue::new),
+        ))
+    }
 }
 
 /// Who gives the options, so that a message names each the way its caller writes it: a flag

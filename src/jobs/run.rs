@@ -1,9 +1,9 @@
 //! One job: the stored upload through [`crate::process::run`], into what the store keeps.
 //! Blocking and CPU-bound: the worker calls it on tokio's blocking pool.
 
-use crate::cli::WalkSettings;
 use crate::ingest::{Caller, SampleReader, read_reference};
 use crate::process::{self, ProcessError};
+use crate::settings::Settings;
 use nav::pipeline::{Estimate, Footfall, Sink};
 
 /// Bytes per stored trajectory point: t, north, east, down as little-endian f64.
@@ -149,24 +149,11 @@ impl Sink for Collect {
     }
 }
 
-/// What a job runs with: the walk settings, and what `pednav process` takes beside them.
-/// Stored as the session's `settings` JSON (one flat object, named like the parameters).
-#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct JobSettings {
-    #[serde(flatten)]
-    pub walk: WalkSettings,
-    /// `--fit-heading`: fit the initial heading before comparing with the reference track.
-    #[serde(default)]
-    pub fit_heading: bool,
-}
-
 /// Process `upload` with `settings` (the session's stored settings JSON), against the
 /// `reference` track if one was uploaded: what `pednav process --json [--reference R]
 /// [--fit-heading]` does with the same files.
 pub fn run(upload: &[u8], reference: Option<&[u8]>, settings: &str) -> Result<Output, RunError> {
-    let job: JobSettings = serde_json::from_str(settings)
-        .map_err(|e| RunError::Internal(format!("stored settings unreadable: {e}")))?;
-    let mut settings = job.walk.to_settings(job.fit_heading);
+    let mut settings = Settings::from_stored(settings).map_err(RunError::Internal)?;
     // The session's error is read over HTTP: its fixes are named as query parameters.
     settings.ingest.caller = Caller::Http;
     let bad = |e: ProcessError| RunError::Bad(e.to_string());

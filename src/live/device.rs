@@ -9,7 +9,8 @@ use super::session::{CANCELLED, ENDED, Live, Note, Refused, Taken};
 use crate::api::AppState;
 use crate::api::auth::Owner;
 use crate::api::error::{ApiError, ApiResult};
-use crate::api::upload::{self, Source};
+use crate::api::upload;
+use crate::settings::{LAYOUT, Source};
 use crate::store::{NewLive, StoreError};
 use axum::extract::State;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
@@ -327,34 +328,31 @@ impl Device {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
-        if let Some(k) = ["format", "columns", "delimiter", "skip_rows"]
-            .into_iter()
-            .find(|k| settings.contains_key(*k))
-        {
+        if let Some(k) = LAYOUT.iter().find(|k| settings.contains_key(**k)) {
             return Err(format!(
                 "start setting {k}: live samples are always [t, ax, ay, az, gx, gy, gz] rows; declare their units with accel_unit, gyro_unit and time_unit"
             ));
         }
-        let mut parsed = upload::json_settings(Source::Live, &settings).map_err(|e| e.detail)?;
-        if parsed.job.fit_heading {
+        let mut parsed = upload::parse_settings(Source::Live, settings).map_err(|e| e.detail)?;
+        if parsed.settings.fit_heading {
             return Err(upload::no_reference(
                 "start setting fit_heading",
                 "a live walk has none (upload the walk with one to fit its heading)",
             )
             .detail);
         }
-        parsed.job.walk.format = crate::ingest::Format::Csv;
+        parsed.settings.ingest.format = crate::ingest::Format::Csv;
         let store = &self.state.store;
         let created = store
             .create_live(NewLive {
                 owner_key_id: self.owner,
-                name: parsed.name.clone(),
-                device: parsed.device.clone(),
-                settings: serde_json::to_string(&parsed.job).map_err(|e| e.to_string())?,
-                params: serde_json::to_string(&parsed.params).map_err(|e| e.to_string())?,
-                latitude_deg: parsed.job.walk.latitude_deg,
-                longitude_deg: parsed.longitude_deg,
-                height_m: parsed.job.walk.height_m,
+                name: parsed.labels.name.clone(),
+                device: parsed.labels.device.clone(),
+                settings: serde_json::to_string(&parsed.settings).map_err(|e| e.to_string())?,
+                params: serde_json::to_string(&parsed.given).map_err(|e| e.to_string())?,
+                latitude_deg: parsed.settings.latitude_deg,
+                longitude_deg: parsed.settings.longitude_deg,
+                height_m: parsed.settings.height_m,
             })
             .await;
         let row = match created {

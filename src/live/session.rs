@@ -12,7 +12,7 @@
 use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::ingest::BatchChecks;
-use crate::jobs::run::JobSettings;
+use crate::settings::Settings;
 use crate::store::{SessionRow, Store, StoreError, decode_batch as decode, encode_batch as encode};
 use nav::imu::ImuSample;
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
@@ -189,22 +189,23 @@ struct Engine {
 
 impl Engine {
     fn new(row: &SessionRow) -> Result<Self, String> {
-        let job: JobSettings = serde_json::from_str(&row.settings)
-            .map_err(|e| format!("stored settings unreadable: {e}"))?;
-        let mut settings = job.walk.to_settings(false);
+        let settings = Settings::from_stored(&row.settings)?;
         // Live positions are the forward filter's; the stored session is smoothed afterwards
         // if its settings say so.
-        settings.nav.smoothing = false;
+        let nav = nav::config::Config {
+            smoothing: false,
+            ..settings.nav_config()
+        };
         let frame = LocalFrame::new(Geodetic {
             lat_deg: row.latitude_deg,
             lon_deg: row.longitude_deg,
             height_m: row.height_m,
         });
         Ok(Self {
-            pipeline: Pipeline::new(settings.nav).map_err(|e| e.to_string())?,
-            accel_si: job.walk.accel_unit.map_or(1.0, |u| u.to_si()),
-            gyro_si: job.walk.gyro_unit.map_or(1.0, |u| u.to_si()),
-            time_si: job.walk.time_unit.map_or(1.0, |u| u.to_si()),
+            pipeline: Pipeline::new(nav).map_err(|e| e.to_string())?,
+            accel_si: settings.ingest.accel_unit.map_or(1.0, |u| u.to_si()),
+            gyro_si: settings.ingest.gyro_unit.map_or(1.0, |u| u.to_si()),
+            time_si: settings.ingest.time_unit.map_or(1.0, |u| u.to_si()),
             emitter: Emitter {
                 frame: Some(frame),
                 ..Emitter::default()
@@ -488,9 +489,9 @@ fn same_batch(resent: &[Vec<f64>], stored: &[[f64; ROW]], before: Before) -> boo
 
 /// The checks for a walk with `row`'s settings.
 fn checks(row: &SessionRow) -> Result<BatchChecks, String> {
-    let job: JobSettings = serde_json::from_str(&row.settings)
-        .map_err(|e| format!("stored settings unreadable: {e}"))?;
-    Ok(BatchChecks::new(&job.walk.to_settings(false).ingest))
+    Ok(BatchChecks::new(
+        &Settings::from_stored(&row.settings)?.ingest,
+    ))
 }
 
 /// Rows that an aligned walk's runner filters on its own task (~0.4 ms at most); a longer

@@ -27,4 +27,5 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod settings_stored;
 mod web;

@@ -8,7 +8,7 @@
 //! rewrite that the reader could not follow fails loudly rather than passing.
 
 use pednav::api::route_table;
-use pednav::cli::WalkSettings;
+use pednav::settings::Settings;
 use std::collections::BTreeSet;
 
 const SPEC: &str = include_str!("../../openapi.yaml");
@@ -75,13 +75,21 @@ fn the_spec_describes_exactly_the_routes_served() {
 
 #[test]
 fn the_spec_lists_every_walk_setting_the_upload_takes() {
-    for name in WalkSettings::param_names() {
-        let declared = SPEC.contains(&format!("name: {name},"))
+    for name in Settings::names() {
+        // `fit_heading` needs the reference part, so a raw upload's query refuses it.
+        let declared = name == "fit_heading"
+            || SPEC.contains(&format!("name: {name},"))
             || SPEC.contains(&format!("name: {name}\n"))
             || SPEC.contains(&format!("parameters/{name}\""));
         assert!(
             declared,
             "openapi.yaml does not declare query parameter {name}"
+        );
+        // And the `Settings` schema (the metadata part, a reprocess, a live start), whose
+        // properties are written at eight spaces.
+        assert!(
+            SPEC.contains(&format!("\n        {name}:")),
+            "openapi.yaml's Settings schema does not list {name}"
         );
     }
 }

@@ -14,11 +14,7 @@ fn new_session(owner: i64, body: Vec<u8>) -> NewSession {
         name: None,
         device: None,
         // The defaults, as an upload without parameters stores them.
-        settings: serde_json::to_string(&pednav::jobs::run::JobSettings {
-            walk: pednav::cli::WalkSettings::from_params([]).expect("defaults"),
-            fit_heading: false,
-        })
-        .expect("JSON"),
+        settings: serde_json::to_string(&pednav::settings::Settings::default()).expect("JSON"),
         params: "{}".into(),
         latitude_deg: 45.0,
         longitude_deg: 0.0,
