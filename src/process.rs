@@ -354,7 +354,6 @@ pub fn run<R: BufRead + Send>(
 mod tests {
     use super::*;
     use crate::ingest::IngestOptions;
-    use nav::config::Config;
 
     /// Counts the estimates it is sent.
     #[derive(Default)]
@@ -395,7 +394,7 @@ mod tests {
         // What the filter gives for the good rows fed one by one, unfinished (as a walk that
         // fails is left).
         let mut sequential = Count::default();
-        let mut pipeline = Pipeline::new(Config::default()).unwrap();
+        let mut pipeline = Pipeline::new(Settings::default().nav_config()).unwrap();
         let reader = SampleReader::new(whole.as_bytes(), &IngestOptions::default()).unwrap();
         for sample in reader {
             pipeline.push(sample.unwrap(), &mut sequential).unwrap();

@@ -123,7 +123,9 @@ impl Walk {
             rx.mark_unchanged();
             (rx, l.track.failures(), l.track.clone())
         };
-        let (history, positions) = track.subscribe(after);
+        // The walk's last message, if sent, was this walk's own `end` or `cancel` (or a
+        // deletion): its device hears it from the connection that sent it or was closed.
+        let (history, positions, _last) = track.subscribe(after);
         let walk = Self {
             live,
             mine,

@@ -105,9 +105,16 @@ pub struct Note {
 /// the watchers, and whether the filter gave up.
 #[derive(Debug)]
 pub struct Track {
-    positions: std::sync::Mutex<Vec<Position>>,
+    positions: std::sync::Mutex<Sent>,
     tx: broadcast::Sender<Note>,
     failed: watch::Sender<Option<String>>,
+}
+
+/// What the track has sent: every position, and the walk's last message once it is sent.
+#[derive(Debug, Default)]
+struct Sent {
+    positions: Vec<Position>,
+    last: Option<Note>,
 }
 
 impl Track {
@@ -119,20 +126,31 @@ impl Track {
         }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<Position>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Sent> {
         self.positions.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// The positions after time `after` (all with `f64::NEG_INFINITY`), and a subscription
-    /// to the ones to come, under one lock: none falls between them or comes twice.
-    pub fn subscribe(&self, after: f64) -> (Vec<Position>, broadcast::Receiver<Note>) {
-        let positions = self.lock();
-        let from = positions.partition_point(|p| p.t <= after);
-        (positions[from..].to_vec(), self.tx.subscribe())
+    /// The positions after time `after` (all with `f64::NEG_INFINITY`), a subscription to the
+    /// ones to come, and the walk's last message if it has been sent (`ended`, `cancelled`),
+    /// under one lock: none falls between them or comes twice, and a watcher whose socket
+    /// opened as the walk ended still hears how it ended (the receiver alone would only see
+    /// the channel close).
+    pub fn subscribe(
+        &self,
+        after: f64,
+    ) -> (Vec<Position>, broadcast::Receiver<Note>, Option<Note>) {
+        let sent = self.lock();
+        let from = sent.positions.partition_point(|p| p.t <= after);
+        (
+            sent.positions[from..].to_vec(),
+            self.tx.subscribe(),
+            sent.last.clone(),
+        )
     }
 
     fn publish(&self, new: &[Position]) {
-        let mut positions = self.lock();
+        let mut sent = self.lock();
+        let positions = &mut sent.positions;
         positions.extend_from_slice(new);
         for p in new {
             let _ = self.tx.send(Note {
@@ -144,15 +162,22 @@ impl Track {
 
     /// Tell every subscriber the walk has ended.
     pub fn ended(&self, id: &str) {
-        let _ = self.tx.send(Note {
+        self.last(Note {
             text: ServerMsg::Ended { session_id: id }.text().into(),
             last: Some(ENDED),
         });
     }
 
+    /// Send the walk's last message and keep it for subscribers still to come.
+    fn last(&self, note: Note) {
+        let mut sent = self.lock();
+        sent.last = Some(note.clone());
+        let _ = self.tx.send(note);
+    }
+
     /// Tell every subscriber the walk was cancelled (or its session deleted), and why.
     pub fn cancelled(&self, id: &str, reason: &str) {
-        let _ = self.tx.send(Note {
+        self.last(Note {
             text: ServerMsg::Cancelled {
                 session_id: id,
                 reason,
@@ -620,5 +645,30 @@ impl Sink for Emitter {
 
     fn footfall(&mut self, _f: &Footfall) {
         self.footfall_pending = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A watcher whose subscription comes after the walk ended still hears `ended` (seen in
+    /// the full suite: a watcher's task ran after the walk's `end`, saw the channel close and
+    /// closed with no `ended`); one subscribed before hears it on the channel, once.
+    #[test]
+    fn a_subscriber_after_the_end_hears_how_the_walk_ended() {
+        let track = Track::new();
+        let (_, mut early, none) = track.subscribe(f64::NEG_INFINITY);
+        assert!(none.is_none(), "nothing has ended yet");
+        track.ended("s1");
+        let heard = early
+            .try_recv()
+            .expect("the early subscriber hears the end");
+        assert_eq!(heard.last, Some(ENDED));
+        let (_, mut late, last) = track.subscribe(f64::NEG_INFINITY);
+        let last = last.expect("the late subscriber is told the walk's end");
+        assert_eq!(last.last, Some(ENDED));
+        assert_eq!(last.text, heard.text);
+        assert!(late.try_recv().is_err(), "and it is not sent twice");
     }
 }

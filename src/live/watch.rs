@@ -123,13 +123,20 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
     // The history and the subscription at once: no position falls between them.
     let track = live.lock().await.track.clone();
     drop(live);
-    let (history, mut rx) = track.subscribe(f64::NEG_INFINITY);
+    let (history, mut rx, last) = track.subscribe(f64::NEG_INFINITY);
     drop(track);
     for p in history {
         let text = ServerMsg::Position(p).text();
         if !w.send(Message::Text(text.into())).await {
             return;
         }
+    }
+    // The walk ended (or was cancelled) between `open` and the subscription.
+    if let Some(note) = last {
+        if w.send(Message::Text(Utf8Bytes::from(&*note.text))).await {
+            w.close(NORMAL, note.last.unwrap_or(ENDED)).await;
+        }
+        return;
     }
     // A standing walk sends nothing: pings keep the connection open through proxies, and a
     // watcher that answers nothing (no pong) for IDLE is closed.
