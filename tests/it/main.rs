@@ -27,5 +27,6 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod settings_stored;
 mod store;
 mod web;
