@@ -10,20 +10,25 @@
 # DEVICES (default 200), LIVE_SECONDS (default 20).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release --quiet --locked --bin pednav --example live_load
+# The build the test suite makes (the binary and examples/live_load with the suite's features),
+# so that running this after the tests rebuilds nothing.
+cargo test --workspace --release --locked --no-run --quiet
 target=$(realpath "${CARGO_TARGET_DIR:-target}")
 bin=$target/release/pednav
 load=$target/release/examples/live_load
 dir=$(mktemp -d)
+# The cluster's own directory (not under $dir, which only root may enter when root runs
+# this: the cluster runs as the postgres user then).
+pg_dir=$(mktemp -d)
 pg_port=${PG_PORT:-54339}
 servers=()
 cleanup() {
   for s in "${servers[@]}"; do kill "$s" 2>/dev/null || true; wait "$s" 2>/dev/null || true; done
-  .ci/postgres.sh stop "$dir/pg" 2>/dev/null || true
-  rm -rf "$dir"
+  .ci/postgres.sh stop "$pg_dir" 2>/dev/null || true
+  rm -rf "$dir" "$pg_dir"
 }
 trap cleanup EXIT
-pg=$(.ci/postgres.sh start "$dir/pg" "$pg_port")
+pg=$(.ci/postgres.sh start "$pg_dir" "$pg_port")
 "$bin" simulate --out "$dir/walk" --rounds 21 --scheme 2 >/dev/null
 echo "$(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg); 10-minute walk: $(($(wc -l <"$dir/walk/imu.csv") - 1)) samples"
 
@@ -71,7 +76,12 @@ def status(c, sid):
 
 def wait_done(c, sid):
     while True:
-        s = status(c, sid)
+        try:
+            s = status(c, sid)
+        except (http.client.RemoteDisconnected, ConnectionError):
+            # The server closes a keep-alive connection left idle (while the uploads ran).
+            c.close()
+            continue
         if s in ("done", "failed"):
             return s
         time.sleep(0.005)
