@@ -93,6 +93,13 @@ paths:
         arrives (in chunks of 1 MiB), so its size costs the server no memory; with
         `Content-Encoding: gzip` it is decoded as it arrives and stored decoded, and the
         decoded size is what `--max-upload-mib` limits (413 past it, naming the limit).
+        A multi-file export (Sensor Logger, phyphox, MetaWear) is uploaded as its zip
+        (`application/zip`, or any raw type: a zip is told by its first bytes), stored as
+        sent (`/raw` gives the zip back); its accelerometer and gyroscope files are found
+        and merged on one time base. Its decoded files count against `--max-upload-mib`
+        too: a zip that fits in the first MiB is checked whole at once (413 for one that
+        decodes past the limit, 422 for one that holds no walk, naming the file inside
+        it); a larger one is checked by its job, whose session then fails saying why.
       parameters:
         - name: Content-Encoding
           in: header
@@ -115,7 +122,9 @@ paths:
           description: |
             Units are told, not guessed, but checked: at the first standstill |accel| near
             1 m/s² means g and near 9.8 g means m/s²; gyro noise at rest jumping by over
-            0.1 rad/s from sample to sample, or swings above 20 rad/s, mean °/s; a sample rate
+            0.1 rad/s from sample to sample, or swings above 20 rad/s, mean °/s, and so does
+            a rate at rest that never falls below 0.2 rad/s where the layout states no unit
+            (canonical CSV, `columns`; every vendor layout documents its own); a sample rate
             outside 20 Hz to 5 kHz that a `time_unit` would bring inside names it. The walk
             is then refused (422, or the session's `error`) naming the parameter to pass, as
             `gyro_unit=deg`.
@@ -206,6 +215,8 @@ paths:
         content:
           application/octet-stream:
             schema: { type: string, contentMediaType: application/octet-stream }
+          application/zip:
+            schema: { type: string, contentMediaType: application/zip }
           text/csv:
             schema: { type: string }
             example: |
@@ -225,7 +236,7 @@ paths:
                 reference: { type: string, contentMediaType: text/csv }
             encoding:
               metadata: { contentType: application/json }
-              imu: { contentType: "application/octet-stream, text/csv, text/plain" }
+              imu: { contentType: "application/octet-stream, application/zip, text/csv, text/plain" }
               reference: { contentType: "text/csv, text/plain" }
       responses:
         "202":
@@ -683,7 +694,7 @@ components:
     format:
       name: format
       in: query
-      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns], default: auto }
+      schema: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, sensorlogger, phyphox, metawear, columns], default: auto }
   responses:
     Problem:
       description: RFC 9457 problem details.
@@ -895,7 +906,7 @@ components:
         "not given".
       additionalProperties: false
       properties:
-        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns, null] }
+        format: { enum: [auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, sensorlogger, phyphox, metawear, columns, null] }
         accel_unit: { enum: [mps2, g, null] }
         gyro_unit: { enum: [rad, deg, null] }
         # As the query parameters of the same names (the patterns are stricter than the server).

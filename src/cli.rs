@@ -296,8 +296,10 @@ pub struct WalkSettings {
 
 #[derive(Debug, Args)]
 pub struct ProcessArgs {
-    /// The walk: canonical CSV, x-io or PyShoe CSV, OpenShoe text log, or MicroStrain binary.
-    pub file: PathBuf,
+    /// The walk, in any layout below; a multi-file export (Sensor Logger, phyphox, MetaWear)
+    /// as its zip, its directory, or its accelerometer and gyroscope files.
+    #[arg(value_name = "FILE", required = true, num_args = 1..)]
+    pub files: Vec<PathBuf>,
     #[command(flatten)]
     pub settings: WalkSettings,
     /// Reference track, CSV `t,north,east[,down]`, to compute position errors against.

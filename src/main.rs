@@ -144,23 +144,81 @@ fn bad(path: &Path, e: impl std::fmt::Display) -> Failure {
     Failure::Bad(BadInput(format!("{}: {e}", path.display())))
 }
 
+/// The files of a multi-file export given as `paths`: a directory's regular files (named
+/// within it), or the files named. At most [`pednav::ingest::MAX_ENTRIES`] of them.
+fn parts_of(paths: &[std::path::PathBuf]) -> Result<Vec<pednav::ingest::Part>, Failure> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut inside = Vec::new();
+            for entry in std::fs::read_dir(p).map_err(|e| bad(p, e))? {
+                let path = entry.map_err(|e| bad(p, e))?.path();
+                if path.is_file() {
+                    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+                    inside.push((name.unwrap_or_default(), path));
+                }
+                if inside.len() > pednav::ingest::MAX_ENTRIES {
+                    let m = format!(
+                        "more than {} files: not one export",
+                        pednav::ingest::MAX_ENTRIES
+                    );
+                    return Err(bad(p, m));
+                }
+            }
+            inside.sort();
+            files.extend(inside);
+        } else {
+            files.push((p.display().to_string(), p.clone()));
+        }
+    }
+    files
+        .into_iter()
+        .map(|(name, path)| {
+            let f = File::open(&path).map_err(|e| bad(&path, e))?;
+            let input: Box<dyn io::BufRead + Send> = Box::new(BufReader::new(f));
+            Ok(pednav::ingest::Part { name, input })
+        })
+        .collect()
+}
+
 fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
     let settings = args.settings.to_settings(args.fit_heading);
     settings
         .nav
         .validate()
         .map_err(|e| Failure::Bad(BadInput(e.to_string())))?;
-    let file = File::open(&args.file).map_err(|e| bad(&args.file, e))?;
-    let total = file.metadata().map(|m| m.len()).unwrap_or(0);
-    let read = Arc::new(AtomicU64::new(0));
-    let input = BufReader::with_capacity(
-        1 << 16,
-        Counting {
-            inner: file,
-            count: read.clone(),
-        },
+    // One file (a zip among them) is read as it streams; several, or a directory, are the
+    // files of one multi-file export.
+    let label = std::path::PathBuf::from(
+        args.files
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" + "),
     );
-    let reader = SampleReader::new(input, &settings.ingest).map_err(|e| bad(&args.file, e))?;
+    let read = Arc::new(AtomicU64::new(0));
+    let (reader, total) = match &args.files[..] {
+        [one] if !one.is_dir() => {
+            let file = File::open(one).map_err(|e| bad(one, e))?;
+            let total = file.metadata().map(|m| m.len()).unwrap_or(0);
+            let input: Box<dyn io::BufRead + Send> = Box::new(BufReader::with_capacity(
+                1 << 16,
+                Counting {
+                    inner: file,
+                    count: read.clone(),
+                },
+            ));
+            let r = SampleReader::new(input, &settings.ingest).map_err(|e| bad(one, e))?;
+            (r, total)
+        }
+        paths => {
+            let parts = parts_of(paths)?;
+            let r =
+                SampleReader::from_parts(parts, &settings.ingest).map_err(|e| bad(&label, e))?;
+            (r, 0)
+        }
+    };
+    let file = &label;
 
     let reference = match &args.reference {
         Some(path) => {
@@ -195,12 +253,12 @@ fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
     drop(progress);
     let summary = match result {
         Ok(s) => s,
-        Err(ProcessError::Ingest(e)) => return Err(bad(&args.file, e)),
+        Err(ProcessError::Ingest(e)) => return Err(bad(file, e)),
         Err(e @ (ProcessError::Nav(_) | ProcessError::NavAt { .. })) => {
-            return Err(bad(&args.file, e));
+            return Err(bad(file, e));
         }
         Err(ProcessError::Settings(e)) => {
-            let path = args.reference.as_deref().unwrap_or(&args.file);
+            let path = args.reference.as_deref().unwrap_or(file);
             return Err(bad(path, e));
         }
     };
@@ -210,7 +268,7 @@ fn run_process(args: &ProcessArgs) -> Result<(), Failure> {
     if let Some(f) = full {
         f.close().map_err(|e| Failure::Other(e.into()))?;
     }
-    print_summary(&args.file, &summary, args.json).map_err(|e| Failure::Other(e.into()))?;
+    print_summary(file, &summary, args.json).map_err(|e| Failure::Other(e.into()))?;
     Ok(())
 }
 

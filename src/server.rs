@@ -100,7 +100,8 @@ pub async fn serve_store(
         Err(e) => tracing::warn!("deleting partial uploads: {e}"),
     }
     let telemetry = Arc::new(Telemetry::new());
-    let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone());
+    let queue = Queue::new(store.clone(), config.retry, config.lease, telemetry.clone())
+        .with_upload_limit(config.body_limit);
     let writer = crate::live::writer::Writer::start(&store, telemetry.clone())
         .await
         .map_err(|source| ServeError::Store {

@@ -103,7 +103,11 @@ pub async fn create(
             reference: None,
         },
     };
-    upload::check_files(&upload)?;
+    let limit = state.body_limit;
+    let upload =
+        tokio::task::spawn_blocking(move || upload::check_files(&upload, limit).map(|()| upload))
+            .await
+            .map_err(ApiError::internal)??;
     let idempotency = idempotency_key.map(|key| Idempotency {
         key,
         request_hash: upload.request_hash(),

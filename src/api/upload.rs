@@ -25,7 +25,13 @@ const EXTRA: [&str; 4] = ["longitude_deg", "fit_heading", "name", "device"];
 const MAX_IDEMPOTENCY_KEY: usize = 255;
 
 /// The body forms of a raw upload; `multipart/form-data` is the other form.
-const RAW_TYPES: [&str; 4] = ["application/octet-stream", "text/csv", "text/plain", ""];
+const RAW_TYPES: [&str; 5] = [
+    "application/octet-stream",
+    "application/zip",
+    "text/csv",
+    "text/plain",
+    "",
+];
 const MULTIPART: &str = "multipart/form-data";
 
 /// Where a setting came from, for error messages.
@@ -356,7 +362,8 @@ pub fn is_multipart(headers: &HeaderMap) -> ApiResult<bool> {
         StatusCode::UNSUPPORTED_MEDIA_TYPE,
         format!(
             "Content-Type {given:?} is not accepted: send the walk file itself as the body \
-             (application/octet-stream, text/csv or text/plain) with the settings as query \
+             (application/octet-stream, application/zip, text/csv or text/plain) with the \
+             settings as query \
              parameters, or multipart/form-data with parts metadata, imu and reference"
         ),
     ))
@@ -764,13 +771,28 @@ fn head(body: &Staged) -> &[u8] {
 
 /// Refuse now what the job would refuse at its first line: a walk of no known layout, or a
 /// reference track that cannot be read. A bad line further into the walk fails the job,
-/// naming the line; the reference is small and read whole.
-pub fn check_files(upload: &Upload) -> ApiResult<()> {
+/// naming the line; the reference is small and read whole. A zip (a multi-file export) is
+/// checked whole when it is all in the head: its files found and their first rows read,
+/// decoding at most `limit` bytes (a zip bomb is 413, as a gzip one is); a larger zip's
+/// directory is at its end, beyond the head, and the job checks it. CPU-bound for a zip:
+/// call it off the async threads.
+pub fn check_files(upload: &Upload, limit: usize) -> ApiResult<()> {
     let mut opts: IngestOptions = upload.settings.job.walk.to_settings(false).ingest;
     opts.caller = Caller::Http;
-    if let Err(e) = SampleReader::new(head(&upload.body), &opts) {
+    let head = head(&upload.body);
+    let zip_beyond_head = head.starts_with(b"PK\x03\x04") && upload.body.size > head.len() as u64;
+    let checked = if zip_beyond_head {
+        Ok(())
+    } else {
+        SampleReader::with_limit(head, &opts, limit as u64).map(drop)
+    };
+    if let Err(e) = checked {
+        let status = match e.kind {
+            crate::ingest::IngestErrorKind::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            _ => StatusCode::UNPROCESSABLE_ENTITY,
+        };
         return Err(ApiError::new(
-            StatusCode::UNPROCESSABLE_ENTITY,
+            status,
             format!("the walk file cannot be read: {e}"),
         ));
     }

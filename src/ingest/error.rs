@@ -18,6 +18,9 @@ pub enum Location {
     Byte(u64),
     /// A live walk's sample, counted from 1 over all its batches.
     Sample(u64),
+    /// A line of one file of a multi-file export (its index among the files; the reader
+    /// names it in its errors and warnings, see [`IngestError::entry`]).
+    Entry { entry: u16, line: u64 },
 }
 
 impl fmt::Display for Location {
@@ -27,6 +30,7 @@ impl fmt::Display for Location {
             Location::Line(n) => write!(f, "line {n}"),
             Location::Byte(n) => write!(f, "byte {n}"),
             Location::Sample(n) => write!(f, "sample {n}"),
+            Location::Entry { entry, line } => write!(f, "line {line} of file {}", entry + 1),
         }
     }
 }
@@ -37,10 +41,15 @@ impl fmt::Display for Location {
 pub struct Warning {
     pub location: Location,
     pub message: String,
+    /// The file of a multi-file export it is about (a zip entry, or a path).
+    pub entry: Option<String>,
 }
 
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(entry) = &self.entry {
+            write!(f, "{entry}: ")?;
+        }
         write!(f, "{}: {}", self.location, self.message)
     }
 }
@@ -53,10 +62,16 @@ impl fmt::Display for Warning {
 pub struct IngestError {
     pub location: Location,
     pub kind: IngestErrorKind,
+    /// The file of a multi-file export it is in (a zip entry, or a path): `location` is then
+    /// a line of that file.
+    pub entry: Option<String>,
 }
 
 impl fmt::Display for IngestError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(entry) = &self.entry {
+            write!(f, "{entry}: ")?;
+        }
         match self.location {
             Location::Start => write!(f, "{}", self.kind),
             loc => write!(f, "{loc}: {}", self.kind),
@@ -66,7 +81,26 @@ impl fmt::Display for IngestError {
 
 impl IngestError {
     pub fn new(location: Location, kind: IngestErrorKind) -> Self {
-        Self { location, kind }
+        Self {
+            location,
+            kind,
+            entry: None,
+        }
+    }
+
+    /// The same error, named as in the file `names[entry]` if its location is a line of one.
+    pub(crate) fn in_entry(mut self, names: &[String]) -> Self {
+        if let Location::Entry { entry, line } = self.location
+            && let Some(name) = names.get(usize::from(entry))
+        {
+            self.entry = Some(name.clone());
+            self.location = if line == 0 {
+                Location::Start
+            } else {
+                Location::Line(line)
+            };
+        }
+        self
     }
 
     /// The same error, naming the options that fix it the way `caller` gives them. The
@@ -107,6 +141,7 @@ pub const ACCEPTED_LAYOUTS: &str = "canonical CSV with header `t,ax,ay,az,gx,gy,
      Xsens MT Manager text export with its `//` preamble and `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_Z` (10 kHz ticks, m/s², rad/s); \
      Shimmer Consensys CSV export with `\"sep=;\"`, `…_Timestamp_Unix_CAL;…_Accel_LN_X_CAL;…;…_Gyro_Z_CAL;` and a units row; \
      OpenShoe/MicroStrain text log with a `Header:` line; \
+     a multi-file export (Sensor Logger, phyphox, MetaWear: one CSV per sensor) as its zip, its directory or its files; \
      MicroStrain 3DM-GX3-25 binary stream of 0xC2/0xCB records";
 
 /// What was wrong. Messages name the column and quote the offending text where there is one.
@@ -228,6 +263,19 @@ pub enum IngestErrorKind {
     GyroLooksLikeDeg { evidence: String, caller: Caller },
     #[error("no reference points after the header")]
     NoPoints,
+    /// A zip whose entries decode to more than the reader may hold.
+    #[error(
+        "decoded, the zip's files pass the limit of {limit} bytes{}; a zip that expands so \
+         far is refused as a zip bomb would be",
+        match caller {
+            Caller::Cli => String::new(),
+            _ => " (serve --max-upload-mib): the decoded size is what counts".to_string(),
+        }
+    )]
+    TooLarge { limit: u64, caller: Caller },
+    /// A zip that cannot be read, or holds too many files.
+    #[error("{0}")]
+    BadArchive(String),
 }
 
 /// Two times, printed with as many decimals as it takes to tell them apart (OpenShoe's epoch

@@ -47,9 +47,13 @@
 //! | `movella`     | `sep=,`/`DeviceTag:` preamble, `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X,…` | µs (u32, unwrapped), m/s², °/s |
 //! | `xsens`       | `//` preamble and/or `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X,…` (tab, comma, semicolon or spaces) | 10 kHz ticks (u32, unwrapped) or counter ÷ stated rate, m/s², rad/s (°/s if the preamble says) |
 //! | `shimmer`     | `"sep=;"`, `…_Timestamp_Unix_CAL;…_Accel_LN_X_CAL;…_Gyro_X_CAL;`, units row | from the units row (ms, m/(s²), °/s) |
+//! | `sensorlogger` | a zip, directory or files with `TotalAcceleration.csv` and `Gyroscope.csv` (`time,seconds_elapsed,z,y,x`) | ns, m/s², rad/s |
+//! | `phyphox`     | a zip, directory or files with `"Time (s)","Acceleration x (m/s^2)",…` and `"Gyroscope x (rad/s)",…` | s, m/s², rad/s |
+//! | `metawear`    | a zip, directory or files with `epoch (ms),…,x-axis (g),…` and `…,x-axis (deg/s),…` | ms, g, °/s |
 //! | `columns`     | declared by [`IngestOptions::columns`] (the `csv` crate)     | declared           |
 //!
-//! `auto` peeks at the first bytes: a valid binary record means `microstrain`, anything else is
+//! `auto` peeks at the first bytes: a valid binary record means `microstrain`, a zip a
+//! multi-file export ([`SampleReader::from_parts`] takes one as its files), anything else is
 //! read as text and told apart by its header. [`IngestOptions::accel_unit`] and
 //! [`IngestOptions::gyro_unit`] override a format's own units (g = 9.80665 m/s²).
 //!
@@ -70,14 +74,17 @@
 //! 4 KiB chunks, and at most 51 samples are held back for the start-up checks (they are not
 //! handed on if an error comes before the checks are done). No input makes the reader panic.
 
+mod archive;
 mod columns;
 mod csv;
 mod error;
 mod mapping;
+mod merge;
 mod microstrain;
 mod movella;
 mod openshoe;
 mod options;
+mod parts;
 mod peek;
 mod px4;
 mod pyshoe;
@@ -97,9 +104,11 @@ use serde::Serialize;
 
 use peek::Peeked;
 
+pub use archive::{DEFAULT_MAX_DECODED, MAX_ENTRIES};
 pub use csv::{CANONICAL_COLUMNS, write_canonical_csv_header, write_canonical_csv_row};
 pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePair, Warning};
 pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
+pub use merge::Part;
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
@@ -117,6 +126,9 @@ pub const G: f64 = 9.80665;
 /// Bytes looked at under `--format microstrain` for a text header (SensorConnect's headers
 /// run to a few kilobytes with several nodes).
 const SNIFF_BYTES: usize = 16 * 1024;
+
+/// Bytes looked at under `--format auto` before a decoder starts.
+const HEAD_BYTES: usize = 4096;
 
 /// Samples [`SampleReader::units_verdict`] reads on at most: a minute at 1 kHz, in a few
 /// milliseconds.
@@ -160,7 +172,11 @@ impl Report {
     pub fn warn(&mut self, location: Location, message: String) {
         self.stats.warnings_total += 1;
         if self.warnings.len() < MAX_STORED_WARNINGS {
-            self.warnings.push(Warning { location, message });
+            self.warnings.push(Warning {
+                location,
+                message,
+                entry: None,
+            });
         }
     }
 }
@@ -181,6 +197,8 @@ enum Decoder<R> {
     Text(Box<text::TextDecoder<R>>),
     Binary(microstrain::BinaryDecoder<R>),
     Columns(Box<columns::ColumnsDecoder<R>>),
+    /// A multi-file export's accelerometer and gyro files, merged.
+    Multi(Box<merge::MergeDecoder>),
 }
 
 /// IMU samples from any supported input, in SI units, checked. See the [module docs](self).
@@ -196,22 +214,94 @@ pub struct SampleReader<R> {
     /// Where the last sample handed out was read.
     last: Location,
     caller: Caller,
+    /// The files of a multi-file export, by [`Location::Entry`]'s index (empty otherwise).
+    entries: Vec<String>,
 }
 
 impl<R: BufRead> SampleReader<R> {
     /// Recognise (or check) the format and read the header. Fails on empty input, an unknown
-    /// or mismatched header, or a read error.
+    /// or mismatched header, or a read error. A zip (a multi-file export) may decode to
+    /// [`DEFAULT_MAX_DECODED`] bytes.
     pub fn new(input: R, opts: &IngestOptions) -> Result<Self, IngestError> {
-        Self::open(input, opts).map_err(|e| e.for_caller(opts.caller))
+        Self::with_limit(input, opts, DEFAULT_MAX_DECODED)
     }
 
-    fn open(input: R, opts: &IngestOptions) -> Result<Self, IngestError> {
+    /// [`SampleReader::new`], with a zip allowed to decode to `max_decoded` bytes at most
+    /// (the server's upload limit), and to be that large itself.
+    pub fn with_limit(
+        input: R,
+        opts: &IngestOptions,
+        max_decoded: u64,
+    ) -> Result<Self, IngestError> {
+        Self::open(input, opts, max_decoded).map_err(|e| e.for_caller(opts.caller))
+    }
+
+    /// The walk of a multi-file export given as its files (a directory's, or several named
+    /// on the command line): the accelerometer's and the gyro's are found by their headers
+    /// (and, for Sensor Logger, their names), the others ignored.
+    pub fn from_parts(parts: Vec<Part>, opts: &IngestOptions) -> Result<Self, IngestError> {
+        Self::open_multi(parts, opts).map_err(|e| e.for_caller(opts.caller))
+    }
+
+    fn open_multi(parts: Vec<Part>, opts: &IngestOptions) -> Result<Self, IngestError> {
+        opts.check()
+            .map_err(|m| IngestError::new(Location::Start, IngestErrorKind::BadOption(m)))?;
+        if opts.columns.is_some() || opts.skip_rows > 0 {
+            let m = format!(
+                "{} and {} are for one delimited file, not a multi-file export",
+                opts.caller.name("columns"),
+                opts.caller.name("skip_rows")
+            );
+            return Err(IngestError::new(
+                Location::Start,
+                IngestErrorKind::BadOption(m),
+            ));
+        }
+        let mut report = Report::default();
+        let (decoder, entries, app) = archive::open_parts(parts, &mut report)?;
+        if !matches!(opts.format, Format::Auto) && opts.format != app {
+            let m = format!(
+                "this is {}; use {} or leave {}",
+                app.with_article(),
+                opts.caller.set("format", app.name()),
+                opts.caller.set("format", "auto")
+            );
+            return Err(IngestError::new(
+                Location::Start,
+                IngestErrorKind::BadOption(m),
+            ));
+        }
+        let (time, accel, gyro) = parts::PartLayout::units(app);
+        let units = (
+            opts.accel_unit.unwrap_or(accel),
+            opts.gyro_unit.unwrap_or(gyro),
+        );
+        let time_si = opts.time_unit.unwrap_or(time).to_si();
+        Ok(Self {
+            decoder: Decoder::Multi(Box::new(decoder)),
+            format: app,
+            units,
+            time_si,
+            // Each app documents its units (see `parts`).
+            validator: validate::Validator::new(units, time_si).units_stated(true),
+            caller: opts.caller,
+            report,
+            done: false,
+            last: Location::Start,
+            entries,
+        })
+    }
+
+    fn open(input: R, opts: &IngestOptions, max_decoded: u64) -> Result<Self, IngestError> {
         opts.check()
             .map_err(|m| IngestError::new(Location::Start, IngestErrorKind::BadOption(m)))?;
         // Enough bytes for the longest binary record decide whether the input starts with one;
         // under `--format microstrain`, enough to recognise a text header and say so.
         let peek = match opts.format {
             Format::MicroStrain => SNIFF_BYTES,
+            // A header and a dozen rows, to tell a DOT export without its preamble from MT
+            // Manager's by its time steps.
+            Format::Auto => microstrain::LONGEST.max(HEAD_BYTES),
             _ => microstrain::LONGEST,
         };
         let peeked = Peeked::new(input, peek)
@@ -242,6 +332,43 @@ impl<R: BufRead> SampleReader<R> {
         if peeked.head.is_empty() {
             return Err(IngestError::new(Location::Start, IngestErrorKind::Empty));
         }
+        let multi = matches!(
+            opts.format,
+            Format::Auto | Format::SensorLogger | Format::Phyphox | Format::MetaWear
+        );
+        if archive::is_zip(&peeked.head) && (!multi || opts.columns.is_some()) {
+            let m = format!(
+                "this is a zip, which pednav reads as a multi-file export (Sensor Logger, \
+                 phyphox, MetaWear): leave {}{}",
+                opts.caller.set("format", "auto"),
+                if opts.columns.is_some() {
+                    format!(" and give no {}", opts.caller.name("columns"))
+                } else {
+                    String::new()
+                }
+            );
+            return Err(IngestError::new(
+                Location::Start,
+                IngestErrorKind::BadOption(m),
+            ));
+        }
+        if multi && archive::is_zip(&peeked.head) {
+            // The zip's directory is at its end: it is read whole (as large as it may
+            // decode to, at most), then its two files decoded.
+            let mut bytes = Vec::new();
+            let mut whole = std::io::Read::take(peeked, max_decoded.saturating_add(1));
+            std::io::Read::read_to_end(&mut whole, &mut bytes)
+                .map_err(|e| IngestError::new(Location::Start, IngestErrorKind::Io(e)))?;
+            if bytes.len() as u64 > max_decoded {
+                let kind = IngestErrorKind::TooLarge {
+                    limit: max_decoded,
+                    caller: opts.caller,
+                };
+                return Err(IngestError::new(Location::Start, kind));
+            }
+            let parts = archive::zip_parts(&bytes, max_decoded, opts.caller)?;
+            return Self::open_multi(parts, opts);
+        }
         // The time column's own unit, as the layout states it (seconds unless it says).
         let mut native_time = TimeUnit::S;
         let (decoder, format, native) = if binary {
@@ -264,7 +391,13 @@ impl<R: BufRead> SampleReader<R> {
             let native = (AccelUnit::Mps2, GyroUnit::Rad);
             (Decoder::Columns(Box::new(d)), Format::Columns, native)
         } else {
-            let d = text::TextDecoder::open(peeked, opts.format, opts.skip_rows).map_err(|e| {
+            let requested = match opts.format {
+                Format::Auto if opts.skip_rows == 0 && movella::preambleless_dot(&peeked.head) => {
+                    Format::Movella
+                }
+                f => f,
+            };
+            let d = text::TextDecoder::open(peeked, requested, opts.skip_rows).map_err(|e| {
                 // Text that is not UTF-8 under `Auto` is most likely binary with a bad start.
                 match e.kind {
                     IngestErrorKind::NotText if opts.format == Format::Auto => IngestError::new(
@@ -290,14 +423,18 @@ impl<R: BufRead> SampleReader<R> {
             format,
             units,
             time_si: opts.time_unit.unwrap_or(native_time).to_si(),
+            // Canonical CSV and a declared layout state no units; every other layout documents
+            // them (the at-rest guess is for the former).
             validator: validate::Validator::new(
                 units,
                 opts.time_unit.unwrap_or(native_time).to_si(),
-            ),
+            )
+            .units_stated(!matches!(format, Format::Csv | Format::Columns)),
             caller: opts.caller,
             report: Report::default(),
             done: false,
             last: Location::Start,
+            entries: Vec::new(),
         })
     }
 
@@ -324,7 +461,16 @@ impl<R: BufRead> SampleReader<R> {
 
     /// The warnings stored since the last call (at most [`MAX_STORED_WARNINGS`]).
     pub fn take_warnings(&mut self) -> Vec<Warning> {
-        std::mem::take(&mut self.report.warnings)
+        let mut warnings = std::mem::take(&mut self.report.warnings);
+        for w in &mut warnings {
+            if let Location::Entry { entry, line } = w.location
+                && let Some(name) = self.entries.get(usize::from(entry))
+            {
+                w.entry = Some(name.clone());
+                w.location = Location::Line(line);
+            }
+        }
+        warnings
     }
 
     /// Whether the walk's units look wrong, judged from the samples still to come: called
@@ -368,7 +514,7 @@ impl<R: BufRead> SampleReader<R> {
     fn fail(&mut self, e: IngestError) -> Option<Result<ImuSample, IngestError>> {
         self.done = true;
         self.validator.clear();
-        Some(Err(e.for_caller(self.caller)))
+        Some(Err(e.in_entry(&self.entries).for_caller(self.caller)))
     }
 }
 
@@ -389,6 +535,7 @@ impl<R: BufRead> Iterator for SampleReader<R> {
                 Decoder::Text(d) => d.next_raw(&mut self.report),
                 Decoder::Binary(d) => d.next_raw(&mut self.report),
                 Decoder::Columns(d) => d.next_raw(&mut self.report),
+                Decoder::Multi(d) => d.next_raw(&mut self.report),
             };
             match next {
                 None => {

@@ -28,6 +28,60 @@ pub const SAMPLE_TIME_FINE_WRAP_US: f64 = 4_294_967_296.0;
 /// Preamble lines read at most before the header (the app writes about ten).
 const MAX_PREAMBLE_LINES: usize = 100;
 
+/// Lines of a preamble-less export's head looked at to tell a DOT from MT Manager.
+const STEP_ROWS: usize = 12;
+
+/// Whether `head`, the first bytes of an input, is a Movella DOT export whose preamble was
+/// cut off: a `PacketCounter,SampleTimeFine,…,Acc_X,…,Gyr_X` header first, as MT Manager
+/// writes it too, but `SampleTimeFine` stepping in µs, not in 10 kHz ticks. The step tells
+/// them apart where the rate bounds do (the same step is a hundred times the rate in µs as
+/// in ticks): a DOT at 60 Hz steps by 16,667, which as ticks would be 0.6 Hz, and an MTi at
+/// 100 Hz by 100, which as µs would be 10 kHz. Only steps of 200–500 read as a plausible
+/// rate both ways (20–50 Hz in ticks, 2–5 kHz in µs): they are left to MT Manager, whose
+/// MTw Awinda streams at such rates, and `--format movella` reads them as a DOT.
+pub(crate) fn preambleless_dot(head: &[u8]) -> bool {
+    use super::validate::{MAX_RATE_HZ, MIN_RATE_HZ};
+    let text = String::from_utf8_lossy(head);
+    let mut lines = text.lines().filter(|l| !l.trim().is_empty());
+    let Some(header) = lines.next() else {
+        return false;
+    };
+    let header = header.strip_prefix('\u{feff}').unwrap_or(header);
+    if !super::xsens::is_header(header) {
+        return false;
+    }
+    let split = Split::of_header(header);
+    let names = split.names(header);
+    let Some(fine) = names
+        .iter()
+        .position(|n| n.trim().eq_ignore_ascii_case("SampleTimeFine"))
+    else {
+        return false;
+    };
+    let times: Vec<f64> = lines
+        .take(STEP_ROWS)
+        .filter_map(|l| {
+            super::text::Fields::new(split, l)
+                .nth(fine)?
+                .parse::<f64>()
+                .ok()
+        })
+        .filter(|t| t.is_finite())
+        .collect();
+    let mut steps: Vec<f64> = times
+        .windows(2)
+        .map(|p| (p[1] - p[0]).rem_euclid(SAMPLE_TIME_FINE_WRAP_US))
+        .filter(|d| *d > 0.0)
+        .collect();
+    if steps.is_empty() {
+        return false;
+    }
+    steps.sort_by(f64::total_cmp);
+    let step = steps[steps.len() / 2];
+    let plausible = |hz: f64| (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&hz);
+    plausible(1e6 / step) && !plausible(super::xsens::SAMPLE_TIME_FINE_HZ / step)
+}
+
 /// The first line of a Movella DOT export after its optional `sep=,`: `DeviceTag:,…`.
 pub(crate) fn is_preamble(line: &str) -> bool {
     line.trim().trim_matches('"').starts_with("DeviceTag:")
@@ -123,6 +177,48 @@ mod tests {
         }
         assert_eq!(s[0].accel.z, 9.81);
         assert!((s[0].gyro.z - std::f64::consts::PI).abs() < 1e-12);
+    }
+
+    /// Without its preamble a DOT export has MT Manager's header; its µs steps tell it apart
+    /// (60 Hz: 16,667 µs, which as 10 kHz ticks would be 0.6 Hz), an MTi's 100 Hz ticks
+    /// stay MT Manager's (as µs, 10 kHz), and a step plausible both ways (250: 40 Hz in ticks,
+    /// 4 kHz in µs) is left to MT Manager.
+    #[test]
+    fn a_dot_export_without_its_preamble_is_told_by_its_time_steps() {
+        let header = "PacketCounter,SampleTimeFine,Euler_X,Euler_Y,Euler_Z,Acc_X,Acc_Y,Acc_Z,Gyr_X,Gyr_Y,Gyr_Z,\n";
+        let file = |step: u32| {
+            let mut input = header.to_string();
+            for i in 0..60u32 {
+                let t = 1_000_000 + i * step;
+                input.push_str(&format!("{i},{t},1,2,3,0.05,-0.10,9.81,0.5,-1.0,18.0,\n"));
+            }
+            input
+        };
+        let read = |input: String| {
+            let mut r = SampleReader::new(input.as_bytes(), &IngestOptions::default()).unwrap();
+            let s: Vec<nav::ImuSample> = r.by_ref().collect::<Result<_, _>>().unwrap();
+            (r.format(), s[1].t - s[0].t, s[0].gyro.z)
+        };
+        let (format, dt, gz) = read(file(16_667));
+        assert_eq!(format, Format::Movella);
+        assert!((dt - 0.016_667).abs() < 1e-9, "{dt}");
+        assert!(
+            (gz - 18f64.to_radians()).abs() < 1e-12,
+            "°/s, as a DOT writes"
+        );
+        let (format, dt, _) = read(file(100));
+        assert_eq!(format, Format::Xsens);
+        assert!((dt - 0.01).abs() < 1e-9, "{dt}");
+        assert_eq!(read(file(250)).0, Format::Xsens);
+        // Told to, the reader takes the ambiguous step as a DOT's µs.
+        let opts = IngestOptions {
+            format: Format::Movella,
+            gyro_unit: Some(super::super::GyroUnit::Deg),
+            ..Default::default()
+        };
+        let ambiguous = file(250);
+        let r = SampleReader::new(ambiguous.as_bytes(), &opts).unwrap();
+        assert_eq!(r.format(), Format::Movella);
     }
 
     #[test]

@@ -27,12 +27,19 @@ pub enum Format {
     Movella,
     Xsens,
     Shimmer,
+    /// Sensor Logger's multi-file export (Android/iOS).
+    #[serde(rename = "sensorlogger")]
+    SensorLogger,
+    Phyphox,
+    /// MbientLab MetaWear CSVs as MetaBase writes them.
+    #[serde(rename = "metawear")]
+    MetaWear,
     /// The layout declared with [`IngestOptions::columns`].
     Columns,
 }
 
 impl Format {
-    pub const ALL: [Format; 12] = [
+    pub const ALL: [Format; 15] = [
         Format::Auto,
         Format::Csv,
         Format::Xio,
@@ -44,6 +51,9 @@ impl Format {
         Format::Movella,
         Format::Xsens,
         Format::Shimmer,
+        Format::SensorLogger,
+        Format::Phyphox,
+        Format::MetaWear,
         Format::Columns,
     ];
 
@@ -61,6 +71,9 @@ impl Format {
             Format::Movella => "movella",
             Format::Xsens => "xsens",
             Format::Shimmer => "shimmer",
+            Format::SensorLogger => "sensorlogger",
+            Format::Phyphox => "phyphox",
+            Format::MetaWear => "metawear",
             Format::Columns => "columns",
         }
     }
@@ -79,6 +92,9 @@ impl Format {
             Format::Movella => "Movella DOT CSV export",
             Format::Xsens => "Xsens MT Manager text export",
             Format::Shimmer => "Shimmer Consensys CSV export",
+            Format::SensorLogger => "Sensor Logger export",
+            Format::Phyphox => "phyphox export",
+            Format::MetaWear => "MbientLab MetaWear (MetaBase) export",
             Format::Columns => "delimited text file with declared columns",
         }
     }
@@ -86,7 +102,10 @@ impl Format {
     /// [`Format::describe`] with its indefinite article, for "this is …" messages.
     pub fn with_article(self) -> String {
         let d = self.describe();
-        let vowel = matches!(self, Format::Auto | Format::Xio | Format::OpenShoe);
+        let vowel = matches!(
+            self,
+            Format::Auto | Format::Xio | Format::OpenShoe | Format::MetaWear
+        );
         format!("{} {d}", if vowel { "an" } else { "a" })
     }
 }
@@ -327,7 +346,7 @@ mod tests {
         }
         assert_eq!(
             "xls".parse::<Format>().unwrap_err().to_string(),
-            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns)"
+            "unknown format \"xls\" (expected one of: auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, sensorlogger, phyphox, metawear, columns)"
         );
         assert_eq!("G".parse::<AccelUnit>(), Ok(AccelUnit::G));
     }

@@ -380,6 +380,14 @@ impl<R: BufRead> TextDecoder<R> {
             let (line_no, names, layout) = super::movella::after_preamble(&mut lines, at, None)?;
             (at, header) = (Location::Line(line_no), names);
             layout
+        } else if requested == Format::Movella && super::xsens::is_header(&header) {
+            // A DOT export without its preamble (told from MT Manager's by the caller).
+            let names: Vec<&str> = header.split(',').map(str::trim).collect();
+            super::movella::recognise(&names).ok_or_else(|| {
+                let m = "a Movella DOT header needs PacketCounter, SampleTimeFine, Acc_X…Acc_Z \
+                         and Gyr_X…Gyr_Z, comma-separated";
+                IngestError::new(at, IngestErrorKind::BadHeader(m.to_string()))
+            })?
         } else if super::xsens::is_preamble(&header) || super::xsens::is_header(&header) {
             let (line_no, names, layout) =
                 super::xsens::after_preamble(&mut lines, (line_no, header.clone()))?;
@@ -561,6 +569,10 @@ pub(crate) fn recognise(header: &str) -> Result<TextLayout, IngestErrorKind> {
         .or_else(|| super::px4::recognise(&names))
     {
         return Ok(layout);
+    }
+    // One file of a multi-file export, given alone: say what the export needs.
+    if let Some(kind) = super::parts::alone(header) {
+        return Err(kind);
     }
     let looks_like_data = names.iter().all(|f| f.parse::<f64>().is_ok());
     let hint = if looks_like_data {

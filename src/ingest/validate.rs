@@ -48,7 +48,10 @@ pub const MAX_FOOT_RATE_RAD_S: f64 = 20.0;
 /// while the same numbers in °/s would be under it, is a gyro in °/s read as rad/s: a
 /// low-noise one, whose jitter passes [`MAX_GYRO_JITTER_AT_REST_RAD_S`], would otherwise
 /// only ever be told as "no initial standstill" (and a live walk has no samples ahead to
-/// judge by).
+/// judge by). A guess, so it is made only where the layout states no unit (canonical CSV, a
+/// declared `--columns` layout, a live walk): every vendor export pednav reads documents its
+/// gyro's unit (each reader's module docs cite where), or states it in the file (Shimmer's
+/// units row, an Xsens preamble naming °/s), and that unit is read, not guessed over.
 pub const MAX_GYRO_AT_REST_RAD_S: f64 = 0.2;
 
 /// The shared checks, and the queue of samples that passed them.
@@ -64,6 +67,8 @@ pub(crate) struct Validator {
     primed: bool,
     nominal_period: Option<f64>,
     warned_duplicate: bool,
+    /// The layout states its units (see [`MAX_GYRO_AT_REST_RAD_S`]).
+    units_stated: bool,
 }
 
 impl Validator {
@@ -77,7 +82,15 @@ impl Validator {
             primed: false,
             nominal_period: None,
             warned_duplicate: false,
+            units_stated: false,
         }
+    }
+
+    /// The layout read states (or documents) its units: the at-rest guess of
+    /// [`MAX_GYRO_AT_REST_RAD_S`] is not made.
+    pub fn units_stated(mut self, stated: bool) -> Self {
+        self.units_stated = stated;
+        self
     }
 
     /// A sample that has passed every check, with where it was read, if one is waiting.
@@ -315,7 +328,10 @@ impl Validator {
                 .iter()
                 .map(|(_, s)| s.gyro.norm())
                 .fold(f64::INFINITY, f64::min);
-            if least > MAX_GYRO_AT_REST_RAD_S && least.to_radians() < MAX_GYRO_AT_REST_RAD_S {
+            if !self.units_stated
+                && least > MAX_GYRO_AT_REST_RAD_S
+                && least.to_radians() < MAX_GYRO_AT_REST_RAD_S
+            {
                 let evidence = format!(
                     "at rest the rate never drops below {least:.2} rad/s, more than a still \
                      gyro reads ({MAX_GYRO_AT_REST_RAD_S} rad/s)"

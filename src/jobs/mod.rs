@@ -35,6 +35,8 @@ pub struct Queue {
     policy: RetryPolicy,
     lease: Duration,
     telemetry: Arc<Telemetry>,
+    /// Bytes a zip upload may decode to (the upload limit).
+    max_decoded: u64,
 }
 
 impl Queue {
@@ -52,7 +54,14 @@ impl Queue {
             policy,
             lease,
             telemetry,
+            max_decoded: crate::ingest::DEFAULT_MAX_DECODED,
         }
+    }
+
+    /// A zip upload's files may decode to `bytes` at most, as an upload may be that large.
+    pub fn with_upload_limit(mut self, bytes: usize) -> Self {
+        self.max_decoded = bytes as u64;
+        self
     }
 
     /// A job was queued: wake a worker now rather than at its next poll.
@@ -117,7 +126,9 @@ impl Queue {
                     .await;
             }
         };
-        let task = background(move || run::run(&body, reference.as_deref(), &settings));
+        let max_decoded = self.max_decoded;
+        let task =
+            background(move || run::run(&body, reference.as_deref(), &settings, max_decoded));
         tokio::pin!(task);
         let mut beat = tokio::time::interval(self.lease / 3);
         beat.tick().await;

@@ -162,8 +162,14 @@ pub struct JobSettings {
 
 /// Process `upload` with `settings` (the session's stored settings JSON), against the
 /// `reference` track if one was uploaded: what `pednav process --json [--reference R]
-/// [--fit-heading]` does with the same files.
-pub fn run(upload: &[u8], reference: Option<&[u8]>, settings: &str) -> Result<Output, RunError> {
+/// [--fit-heading]` does with the same files. A zip upload may decode to `max_decoded`
+/// bytes (the server's upload limit).
+pub fn run(
+    upload: &[u8],
+    reference: Option<&[u8]>,
+    settings: &str,
+    max_decoded: u64,
+) -> Result<Output, RunError> {
     let job: JobSettings = serde_json::from_str(settings)
         .map_err(|e| RunError::Internal(format!("stored settings unreadable: {e}")))?;
     let mut settings = job.walk.to_settings(job.fit_heading);
@@ -176,7 +182,8 @@ pub fn run(upload: &[u8], reference: Option<&[u8]>, settings: &str) -> Result<Ou
             read_reference(r).map_err(|e| RunError::Bad(format!("the reference track: {e}")))?,
         ),
     };
-    let reader = SampleReader::new(upload, &settings.ingest).map_err(|e| bad(e.into()))?;
+    let reader = SampleReader::with_limit(upload, &settings.ingest, max_decoded)
+        .map_err(|e| bad(e.into()))?;
     let mut sink = Collect::default();
     let summary = process::run(reader, &settings, reference.as_deref(), &mut sink).map_err(bad)?;
     let json = |e: serde_json::Error| RunError::Internal(e.to_string());

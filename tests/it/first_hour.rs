@@ -197,7 +197,7 @@ fn help_lists_the_values_and_the_defaults() {
     for (name, values) in [
         (
             "format",
-            "auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, columns",
+            "auto, csv, xio, pyshoe, openshoe, microstrain, sensorconnect, px4, movella, xsens, shimmer, sensorlogger, phyphox, metawear, columns",
         ),
         ("accel-unit", "mps2, g"),
         ("gyro-unit", "rad, deg"),

@@ -11,6 +11,7 @@ mod first_hour;
 mod harden;
 mod ingest_columns;
 mod ingest_layouts;
+mod ingest_multi;
 mod ingest_props;
 mod ingest_real;
 mod ingest_sensorconnect;
