@@ -47,6 +47,29 @@ fn archive_error(m: String) -> IngestError {
     IngestError::new(Location::Start, IngestErrorKind::BadArchive(m))
 }
 
+/// Why an entry cannot be read, if it cannot: pednav decodes stored and deflated entries
+/// only (what every export app and `zip` tool writes by default), and no encrypted one.
+fn undecodable(method: zip::CompressionMethod, encrypted: bool) -> Option<String> {
+    if encrypted {
+        return Some("is encrypted: zip the export again without a password".to_string());
+    }
+    match method {
+        zip::CompressionMethod::Stored | zip::CompressionMethod::Deflated => None,
+        other => Some(format!(
+            "is compressed with {other} (method {}); pednav reads stored or deflated \
+             entries only: zip the export again with the default compression",
+            method_number(other)
+        )),
+    }
+}
+
+/// The method's number in the zip format (APPNOTE 4.4.5), as zip tools list it.
+fn method_number(m: zip::CompressionMethod) -> u16 {
+    // The crate's only public way to the number; it is not going away in this major version.
+    #[allow(deprecated)]
+    m.to_u16()
+}
+
 /// Counts decoded bytes against the limit.
 struct Budget {
     left: u64,
@@ -104,15 +127,28 @@ pub(crate) fn zip_parts(
     };
     let (mut names, mut found, mut indices) = (Vec::new(), Vec::new(), Vec::new());
     for i in 0..zip.len() {
-        let entry = zip
-            .by_index(i)
+        // The entry's record alone first (no decoder made): its name, and whether pednav
+        // can decode it at all.
+        let raw = zip
+            .by_index_raw(i)
             .map_err(|e| archive_error(format!("zip entry {}: {e}", i + 1)))?;
-        let name = shown(&String::from_utf8_lossy(entry.name_raw()));
+        let name = shown(&String::from_utf8_lossy(raw.name_raw()));
         let csv = name.to_ascii_lowercase().ends_with(".csv");
-        if entry.is_dir() || !csv {
+        if raw.is_dir() || !csv {
             names.push(name);
             continue;
         }
+        if let Some(why) = undecodable(raw.compression(), raw.encrypted()) {
+            let mut err = archive_error(why);
+            err.entry = Some(name);
+            return Err(err);
+        }
+        drop(raw);
+        let entry = zip.by_index(i).map_err(|e| {
+            let mut err = archive_error(format!("cannot be opened: {e}"));
+            err.entry = Some(name.clone());
+            err
+        })?;
         let head = budget.read(entry, HEAD_BYTES, &name)?;
         let line = head.split(|&b| b == b'\n').next().unwrap_or(&[]);
         let line = String::from_utf8_lossy(line);

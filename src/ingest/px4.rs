@@ -61,4 +61,54 @@ mod tests {
         assert_eq!(s[0].accel.z, -9.79);
         assert_eq!(s[0].gyro.y, -0.0021);
     }
+
+    /// PX4 documents rad/s: a still gyro reading 0.3 rad/s (a bias no gyro has in rad/s,
+    /// typical in °/s) is read as the file states, not guessed over; the same numbers in
+    /// canonical CSV, which states no unit, are refused naming the option.
+    #[test]
+    fn a_stated_gyro_unit_is_not_guessed_over() {
+        let rows = |i: u64| {
+            (
+                i,
+                [0.12, -0.31, -9.79],
+                [0.2 + 0.0001 * (i % 3) as f64, -0.2, 0.1],
+            )
+        };
+        let mut px4 = HEADER.to_string();
+        let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
+        for i in 0..80u64 {
+            let (i, a, g) = rows(i);
+            let t = 12_500_000 + 4_000 * i;
+            px4.push_str(&format!(
+                "{t},{},{},{},4000,0,{},{},{},4000,0,0,1,1\n",
+                g[0], g[1], g[2], a[0], a[1], a[2]
+            ));
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{}\n",
+                t as f64 * 1e-6,
+                a[0],
+                a[1],
+                a[2],
+                g[0],
+                g[1],
+                g[2]
+            ));
+        }
+        let opts = IngestOptions::default();
+        let s: Vec<_> = SampleReader::new(px4.as_bytes(), &opts)
+            .unwrap()
+            .collect::<Result<_, _>>()
+            .unwrap();
+        assert_eq!(s.len(), 80);
+        assert_eq!(s[0].gyro.x, 0.2);
+        let e = SampleReader::new(csv.as_bytes(), &opts)
+            .unwrap()
+            .collect::<Result<Vec<_>, _>>()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("never drops below 0.30 rad/s") && e.contains("--gyro-unit deg"),
+            "{e}"
+        );
+    }
 }

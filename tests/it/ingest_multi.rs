@@ -594,3 +594,183 @@ fn parts_are_found_by_their_headers_in_any_order() {
     assert_eq!(r.format(), Format::MetaWear);
     assert_close(&got, &s, UNIT_ROUND_TRIP, "MetaWear parts");
 }
+
+/// `bytes` with the compression method of every entry set to `method` and, if `encrypt`,
+/// the encryption bit set: in each local header (method at offset 8, flags at 6) and in the
+/// central directory (method at 10, flags at 8), as a zip tool would write them.
+fn patch_entries(bytes: &[u8], method: u16, encrypt: bool) -> Vec<u8> {
+    let mut out = bytes.to_vec();
+    let mut i = 0;
+    while i + 4 <= out.len() {
+        let at = match &out[i..i + 4] {
+            b"PK\x03\x04" => Some((i + 6, i + 8)),
+            b"PK\x01\x02" => Some((i + 8, i + 10)),
+            _ => None,
+        };
+        if let Some((flags, m)) = at {
+            if encrypt {
+                out[flags] |= 1;
+            }
+            out[m..m + 2].copy_from_slice(&method.to_le_bytes());
+        }
+        i += 1;
+    }
+    out
+}
+
+fn zip_stored(files: &[(&str, &str)]) -> Vec<u8> {
+    let mut w = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let opts =
+        zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, text) in files {
+        w.start_file(*name, opts).expect("zip entry");
+        w.write_all(text.as_bytes()).expect("zip write");
+    }
+    w.finish().expect("zip finish").into_inner()
+}
+
+/// Stored and deflated entries are read; any other method (bzip2 here, as some archivers
+/// offer) or an encrypted entry is refused naming the file and what to do.
+#[test]
+fn only_stored_or_deflated_entries_are_read_and_none_encrypted() {
+    let s = walk(100, 10);
+    let files = [
+        ("rec/TotalAcceleration.csv", sensor_logger(&s, accel)),
+        ("rec/Gyroscope.csv", sensor_logger(&s, gyro)),
+    ];
+    let files: Vec<(&str, &str)> = files.iter().map(|(n, t)| (*n, t.as_str())).collect();
+    let stored = zip_stored(&files);
+    let (format, got, _) = read_zip(&stored).unwrap();
+    assert_eq!(format, Format::SensorLogger);
+    assert_close(&got, &s, 0.0, "stored entries");
+    // Stored entries patched to bzip2 (method 12): the names are read, the data is not.
+    let e = read_zip(&patch_entries(&stored, 12, false)).unwrap_err();
+    assert_eq!(
+        e,
+        "rec/TotalAcceleration.csv: is compressed with Bzip2 (method 12); pednav reads stored \
+         or deflated entries only: zip the export again with the default compression"
+    );
+    let e = read_zip(&patch_entries(&stored, 0, true)).unwrap_err();
+    assert_eq!(
+        e,
+        "rec/TotalAcceleration.csv: is encrypted: zip the export again without a password"
+    );
+}
+
+/// A valid export zip, for the property below to damage.
+fn small_export() -> Vec<u8> {
+    let s = walk(70, 10);
+    zip_of(&[
+        ("TotalAcceleration.csv", &sensor_logger(&s, accel)),
+        ("Gyroscope.csv", &sensor_logger(&s, gyro)),
+    ])
+}
+
+/// Decoded bytes the property's readers may produce: enough for `small_export`, small
+/// enough that a case stays fast.
+const PROP_LIMIT: u64 = 256 << 10;
+
+/// Read `bytes` to its end or first error: whatever the bytes, an answer and no panic.
+fn read_any(bytes: &[u8]) -> Result<usize, String> {
+    let r = SampleReader::with_limit(bytes, &IngestOptions::default(), PROP_LIMIT)
+        .map_err(|e| e.to_string())?;
+    let mut n = 0;
+    for s in r {
+        s.map_err(|e| e.to_string())?;
+        n += 1;
+    }
+    Ok(n)
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config {
+        cases: 256,
+        ..Default::default()
+    })]
+
+    /// Arbitrary bytes after a zip's signature, and a real export zip with bytes
+    /// overwritten, cut short or both: the reader answers (samples or an error that says
+    /// something), it never panics or hangs.
+    #[test]
+    fn any_bytes_read_as_a_zip_give_an_answer_not_a_panic(
+        tail in proptest::collection::vec(proptest::num::u8::ANY, 0..2048),
+        damage in proptest::collection::vec((0usize..4096, proptest::num::u8::ANY), 0..8),
+        cut in 0usize..4096,
+    ) {
+        let mut junk = b"PK\x03\x04".to_vec();
+        junk.extend_from_slice(&tail);
+        if let Err(e) = read_any(&junk) {
+            proptest::prop_assert!(!e.is_empty());
+        }
+        let mut zip = small_export();
+        for (at, byte) in &damage {
+            let i = at % zip.len();
+            zip[i] = *byte;
+        }
+        if !damage.is_empty() {
+            let _ = read_any(&zip);
+        }
+        zip.truncate(cut.min(zip.len()).max(4));
+        if let Err(e) = read_any(&zip) {
+            proptest::prop_assert!(!e.is_empty());
+        }
+    }
+}
+
+/// Over HTTP a zip that holds no walk is 422 at once, naming the files it holds or the
+/// file inside it that is wrong, in the caller's terms.
+#[tokio::test]
+async fn a_zip_upload_without_a_walk_is_422_naming_the_file() {
+    let s = walk(80, 10);
+    let server = Server::start().await;
+    let key = server.key("nowalk");
+    let cases: Vec<(Vec<u8>, String)> = vec![
+        (
+            zip_of(&[("notes.txt", "hello"), ("Metadata.csv", "version\n3\n")]),
+            "no accelerometer or gyroscope file of a Sensor Logger, phyphox or MetaWear export \
+             among 2 files (notes.txt, Metadata.csv)"
+                .to_string(),
+        ),
+        (
+            zip_of(&[("rec/TotalAcceleration.csv", &sensor_logger(&s, accel))]),
+            "a Sensor Logger export without its gyroscope file (files: \
+             rec/TotalAcceleration.csv)"
+                .to_string(),
+        ),
+        (
+            zip_of(&[
+                ("TotalAcceleration.csv", &sensor_logger(&s, accel)),
+                ("Gyroscope.csv", "time,seconds_elapsed,z,y,x\n1,0,0,0,0\n"),
+            ]),
+            "Gyroscope.csv: 1 rows: too few to merge with the other sensor's file".to_string(),
+        ),
+        (
+            zip_of(&[
+                ("TotalAcceleration.csv", &sensor_logger(&s, accel)),
+                ("Gyroscope.csv", &sensor_logger(&s, gyro)),
+            ]),
+            "this is a Sensor Logger export; use format=sensorlogger or leave format=auto"
+                .to_string(),
+        ),
+    ];
+    for (i, (zip, want)) in cases.into_iter().enumerate() {
+        let query = if i == 3 { "?format=phyphox" } else { "" };
+        let resp = server
+            .client
+            .post(server.url(&format!("/v1/sessions{query}")))
+            .bearer_auth(&key)
+            .header("content-type", "application/zip")
+            .body(zip)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(resp.status(), StatusCode::UNPROCESSABLE_ENTITY, "case {i}");
+        let body: serde_json::Value = resp.json().await.unwrap();
+        let detail = body["detail"].as_str().unwrap_or_default();
+        assert!(
+            detail.starts_with(&format!("the walk file cannot be read: {want}")),
+            "case {i}: {detail}"
+        );
+    }
+    server.stop().await;
+}
