@@ -1,7 +1,7 @@
 //! Reading speed per layout, for a process timer to measure (`scripts/read-speed.sh`):
 //!
 //! - `read_speed write DIR` writes one hour of a 200 Hz walk (720,000 samples) in every text
-//!   layout pednav reads, as `DIR/LAYOUT.txt`;
+//!   layout pednav reads, as `DIR/LAYOUT.txt`, and as a Sensor Logger export's zip;
 //! - `read_speed read FILE [columns]` reads FILE through the checks and prints the sample
 //!   count (`columns`: the declared layout `write` used).
 //!
@@ -154,10 +154,39 @@ fn write(dir: &std::path::Path) -> std::io::Result<()> {
     Ok(())
 }
 
+/// The same hour as a Sensor Logger export's zip (`sensorlogger.txt`: a zip is told by its
+/// first bytes): `TotalAcceleration.csv` and `Gyroscope.csv`, `time` in ns, `z,y,x`,
+/// deflated, read through the merge of the two streams.
+fn sensor_logger(dir: &std::path::Path) -> Result<(), Box<dyn std::error::Error>> {
+    let f = BufWriter::new(std::fs::File::create(dir.join("sensorlogger.txt"))?);
+    let mut zip = zip::ZipWriter::new(f);
+    let opts = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
+    for (name, gyro) in [("TotalAcceleration.csv", false), ("Gyroscope.csv", true)] {
+        zip.start_file(name, opts)?;
+        let mut text = String::from("time,seconds_elapsed,z,y,x\n");
+        for i in 0..SAMPLES {
+            let (t_us, a, w) = sample(i);
+            let v = if gyro { w } else { a };
+            let elapsed = (t_us - 1_000_000) as f64 * 1e-6;
+            text.push_str(&format!(
+                "{}000,{elapsed},{},{},{}\n",
+                t_us, v[2], v[1], v[0]
+            ));
+        }
+        zip.write_all(text.as_bytes())?;
+    }
+    zip.finish()?.flush()?;
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-        ["write", dir] => write(std::path::Path::new(dir))?,
+        ["write", dir] => {
+            write(std::path::Path::new(dir))?;
+            sensor_logger(std::path::Path::new(dir))?;
+        }
         ["read", file, ref rest @ ..] => {
             let mut opts = IngestOptions::default();
             if rest == ["columns"] {

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Reading speed per layout: one hour of a 200 Hz walk (720,000 samples) in each text layout,
+# Reading speed per layout: one hour of a 200 Hz walk (720,000 samples) in each text layout
+# and as a Sensor Logger export's zip (two deflated files merged),
 # read through the checks without the filter (examples/read_speed.rs). Prints samples/s from
 # the best of three runs of each; asserts nothing (timings on a shared machine belong in a
 # report, not a test). End to end with the filter: scripts/perf.sh.
@@ -10,7 +11,7 @@ bin=target/release/examples/read_speed
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 "$bin" write "$dir"
-for layout in csv xio pyshoe sensorconnect px4 movella xsens shimmer columns; do
+for layout in csv xio pyshoe sensorconnect px4 movella xsens shimmer columns sensorlogger; do
   extra=""
   [ "$layout" = columns ] && extra=columns
   best=""

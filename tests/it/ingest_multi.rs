@@ -774,3 +774,104 @@ async fn a_zip_upload_without_a_walk_is_422_naming_the_file() {
     }
     server.stop().await;
 }
+
+/// An epoch time near 1.7e9 s is held by an f64 to 2^-22 s (2.4e-7 s); read back from ns
+/// text (held to 256 ns) or ms text, then scaled, it may land one such step off plus the ns
+/// text's half quantum: 2.4e-7 + 1.3e-7 s, rounded up.
+const EPOCH_TIME_S: f64 = 4e-7;
+
+/// A walk on a whole-millisecond grid at 50-200 Hz (every app's time base holds it), still
+/// for the checks' window, then swinging, with noise on every axis.
+fn any_walk() -> impl proptest::strategy::Strategy<Value = Vec<ImuSample>> {
+    use proptest::prelude::*;
+    (
+        5u64..=20,
+        proptest::collection::vec(
+            (
+                prop::array::uniform3(-1.0f64..1.0),
+                prop::array::uniform3(-1.0f64..1.0),
+            ),
+            70..140,
+        ),
+    )
+        .prop_map(|(period_ms, noise)| {
+            let base = walk(noise.len(), period_ms);
+            base.into_iter()
+                .zip(noise)
+                .enumerate()
+                .map(|(i, (mut s, (a, w)))| {
+                    let k = if i < 60 { 0.001 } else { 0.5 };
+                    for j in 0..3 {
+                        s.accel[j] += k * a[j];
+                        s.gyro[j] += k * w[j];
+                    }
+                    s
+                })
+                .collect()
+        })
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config {
+        cases: 24,
+        ..Default::default()
+    })]
+
+    /// The same samples written as each app's export (Sensor Logger's ns and `z,y,x`,
+    /// phyphox's ten digits in each separator, MetaWear's g and °/s on the ms epoch) read
+    /// back as the same samples, within what each layout keeps.
+    #[test]
+    fn every_multi_file_export_gives_the_same_samples_back(s in any_walk()) {
+        // Each export, the time it gives a sample (from the epoch, or from 0 s on the
+        // ms grid for phyphox), how close that time is kept, and the values' precision.
+        let from_zero = |t: f64| ((t - s[0].t) * 1e3).round() * 1e-3;
+        let epoch = |t: f64| t;
+        type TimeOf<'a> = &'a dyn Fn(f64) -> f64;
+        let mut cases: Vec<(String, Vec<u8>, TimeOf, f64, f64)> = vec![(
+            "sensorlogger".into(),
+            zip_of(&[
+                ("TotalAcceleration.csv", &sensor_logger(&s, accel)),
+                ("Gyroscope.csv", &sensor_logger(&s, gyro)),
+            ]),
+            &epoch,
+            EPOCH_TIME_S,
+            0.0,
+        )];
+        for sep in [',', '\t', ';'] {
+            cases.push((
+                format!("phyphox {sep:?}"),
+                zip_of(&[
+                    ("Accelerometer.csv", &phyphox(&s, false, sep)),
+                    ("Gyroscope.csv", &phyphox(&s, true, sep)),
+                ]),
+                &from_zero,
+                // Ten significant digits of a time under 3 s.
+                3.0 * PHYPHOX_DIGITS,
+                PHYPHOX_DIGITS,
+            ));
+        }
+        cases.push((
+            "metawear".into(),
+            zip_of(&[
+                ("Accelerometer.csv", &metawear(&s, false)),
+                ("Gyroscope.csv", &metawear(&s, true)),
+            ]),
+            &epoch,
+            EPOCH_TIME_S,
+            UNIT_ROUND_TRIP,
+        ));
+        for (name, bytes, time_of, t_tol, rel) in cases {
+            let (_, got, _) = read_zip(&bytes).map_err(|e| {
+                proptest::test_runner::TestCaseError::fail(format!("{name}: {e}"))
+            })?;
+            assert_close(&got, &s, rel, &name);
+            for (g, w) in got.iter().zip(&s) {
+                let want = time_of(w.t);
+                proptest::prop_assert!(
+                    (g.t - want).abs() <= t_tol,
+                    "{}: t {} vs {}", name, g.t, want
+                );
+            }
+        }
+    }
+}
