@@ -102,6 +102,8 @@ paths:
         too: a zip that fits in the first MiB is checked whole at once (413 for one that
         decodes past the limit, 422 for one that holds no walk, naming the file inside
         it); a larger one is checked by its job, whose session then fails saying why.
+        Its entries must be stored or deflated, not encrypted (422 naming the file and
+        the method otherwise).
       parameters:
         - name: Content-Encoding
           in: header
