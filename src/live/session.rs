@@ -12,7 +12,7 @@
 use super::protocol::{MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
 use crate::ingest::BatchChecks;
-use crate::jobs::run::JobSettings;
+use crate::settings::Settings;
 use crate::store::{SessionRow, Store, StoreError, decode_batch as decode, encode_batch as encode};
 use nav::imu::ImuSample;
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink};
@@ -105,9 +105,16 @@ pub struct Note {
 /// the watchers, and whether the filter gave up.
 #[derive(Debug)]
 pub struct Track {
-    positions: std::sync::Mutex<Vec<Position>>,
+    positions: std::sync::Mutex<Sent>,
     tx: broadcast::Sender<Note>,
     failed: watch::Sender<Option<String>>,
+}
+
+/// What the track has sent: every position, and the walk's last message once it is sent.
+#[derive(Debug, Default)]
+struct Sent {
+    positions: Vec<Position>,
+    last: Option<Note>,
 }
 
 impl Track {
@@ -119,20 +126,31 @@ impl Track {
         }
     }
 
-    fn lock(&self) -> std::sync::MutexGuard<'_, Vec<Position>> {
+    fn lock(&self) -> std::sync::MutexGuard<'_, Sent> {
         self.positions.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    /// The positions after time `after` (all with `f64::NEG_INFINITY`), and a subscription
-    /// to the ones to come, under one lock: none falls between them or comes twice.
-    pub fn subscribe(&self, after: f64) -> (Vec<Position>, broadcast::Receiver<Note>) {
-        let positions = self.lock();
-        let from = positions.partition_point(|p| p.t <= after);
-        (positions[from..].to_vec(), self.tx.subscribe())
+    /// The positions after time `after` (all with `f64::NEG_INFINITY`), a subscription to the
+    /// ones to come, and the walk's last message if it has been sent (`ended`, `cancelled`),
+    /// under one lock: none falls between them or comes twice, and a watcher whose socket
+    /// opened as the walk ended still hears how it ended (the receiver alone would only see
+    /// the channel close).
+    pub fn subscribe(
+        &self,
+        after: f64,
+    ) -> (Vec<Position>, broadcast::Receiver<Note>, Option<Note>) {
+        let sent = self.lock();
+        let from = sent.positions.partition_point(|p| p.t <= after);
+        (
+            sent.positions[from..].to_vec(),
+            self.tx.subscribe(),
+            sent.last.clone(),
+        )
     }
 
     fn publish(&self, new: &[Position]) {
-        let mut positions = self.lock();
+        let mut sent = self.lock();
+        let positions = &mut sent.positions;
         positions.extend_from_slice(new);
         for p in new {
             let _ = self.tx.send(Note {
@@ -144,15 +162,22 @@ impl Track {
 
     /// Tell every subscriber the walk has ended.
     pub fn ended(&self, id: &str) {
-        let _ = self.tx.send(Note {
+        self.last(Note {
             text: ServerMsg::Ended { session_id: id }.text().into(),
             last: Some(ENDED),
         });
     }
 
+    /// Send the walk's last message and keep it for subscribers still to come.
+    fn last(&self, note: Note) {
+        let mut sent = self.lock();
+        sent.last = Some(note.clone());
+        let _ = self.tx.send(note);
+    }
+
     /// Tell every subscriber the walk was cancelled (or its session deleted), and why.
     pub fn cancelled(&self, id: &str, reason: &str) {
-        let _ = self.tx.send(Note {
+        self.last(Note {
             text: ServerMsg::Cancelled {
                 session_id: id,
                 reason,
@@ -189,22 +214,23 @@ struct Engine {
 
 impl Engine {
     fn new(row: &SessionRow) -> Result<Self, String> {
-        let job: JobSettings = serde_json::from_str(&row.settings)
-            .map_err(|e| format!("stored settings unreadable: {e}"))?;
-        let mut settings = job.walk.to_settings(false);
+        let settings = Settings::from_stored(&row.settings)?;
         // Live positions are the forward filter's; the stored session is smoothed afterwards
         // if its settings say so.
-        settings.nav.smoothing = false;
+        let nav = nav::config::Config {
+            smoothing: false,
+            ..settings.nav_config()
+        };
         let frame = LocalFrame::new(Geodetic {
             lat_deg: row.latitude_deg,
             lon_deg: row.longitude_deg,
             height_m: row.height_m,
         });
         Ok(Self {
-            pipeline: Pipeline::new(settings.nav).map_err(|e| e.to_string())?,
-            accel_si: job.walk.accel_unit.map_or(1.0, |u| u.to_si()),
-            gyro_si: job.walk.gyro_unit.map_or(1.0, |u| u.to_si()),
-            time_si: job.walk.time_unit.map_or(1.0, |u| u.to_si()),
+            pipeline: Pipeline::new(nav).map_err(|e| e.to_string())?,
+            accel_si: settings.ingest.accel_unit.map_or(1.0, |u| u.to_si()),
+            gyro_si: settings.ingest.gyro_unit.map_or(1.0, |u| u.to_si()),
+            time_si: settings.ingest.time_unit.map_or(1.0, |u| u.to_si()),
             emitter: Emitter {
                 frame: Some(frame),
                 ..Emitter::default()
@@ -488,9 +514,9 @@ fn same_batch(resent: &[Vec<f64>], stored: &[[f64; ROW]], before: Before) -> boo
 
 /// The checks for a walk with `row`'s settings.
 fn checks(row: &SessionRow) -> Result<BatchChecks, String> {
-    let job: JobSettings = serde_json::from_str(&row.settings)
-        .map_err(|e| format!("stored settings unreadable: {e}"))?;
-    Ok(BatchChecks::new(&job.walk.to_settings(false).ingest))
+    Ok(BatchChecks::new(
+        &Settings::from_stored(&row.settings)?.ingest,
+    ))
 }
 
 /// Rows that an aligned walk's runner filters on its own task (~0.4 ms at most); a longer
@@ -619,5 +645,30 @@ impl Sink for Emitter {
 
     fn footfall(&mut self, _f: &Footfall) {
         self.footfall_pending = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A watcher whose subscription comes after the walk ended still hears `ended` (seen in
+    /// the full suite: a watcher's task ran after the walk's `end`, saw the channel close and
+    /// closed with no `ended`); one subscribed before hears it on the channel, once.
+    #[test]
+    fn a_subscriber_after_the_end_hears_how_the_walk_ended() {
+        let track = Track::new();
+        let (_, mut early, none) = track.subscribe(f64::NEG_INFINITY);
+        assert!(none.is_none(), "nothing has ended yet");
+        track.ended("s1");
+        let heard = early
+            .try_recv()
+            .expect("the early subscriber hears the end");
+        assert_eq!(heard.last, Some(ENDED));
+        let (_, mut late, last) = track.subscribe(f64::NEG_INFINITY);
+        let last = last.expect("the late subscriber is told the walk's end");
+        assert_eq!(last.last, Some(ENDED));
+        assert_eq!(last.text, heard.text);
+        assert!(late.try_recv().is_err(), "and it is not sent twice");
     }
 }

@@ -28,4 +28,5 @@ mod service_queue;
 mod service_restart;
 mod service_sessions;
 mod service_uploads;
+mod settings_stored;
 mod web;
