@@ -186,8 +186,9 @@ pub enum KeysAction {
 
 #[derive(Debug, Args)]
 pub struct ProcessArgs {
-    /// The walk, in any layout below; a multi-file export (Sensor Logger, phyphox, MetaWear)
-    /// as its zip, its directory, or its accelerometer and gyroscope files.
+    /// The walk, in any layout `--format` names (recognised by content under `auto`); a
+    /// multi-file export (Sensor Logger, phyphox, MetaWear) as its zip, its directory, or its
+    /// accelerometer and gyroscope files.
     #[arg(value_name = "FILE", required = true, num_args = 1..)]
     pub files: Vec<PathBuf>,
     #[command(flatten)]
