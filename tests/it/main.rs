@@ -29,4 +29,5 @@ mod service_restart;
 mod service_sessions;
 mod service_uploads;
 mod settings_stored;
+mod store;
 mod web;

@@ -5,7 +5,7 @@
 use crate::common;
 
 use common::{SHORT_WALK, Server, accepted, cli_json, short_walk};
-use pednav::store::{Created, NewSession, Store};
+use pednav::store::{Created, NewSession, Store, UploadBody};
 use serde_json::{Value, json};
 
 /// A session's two settings columns as main at 4a650cf wrote them for
@@ -23,19 +23,21 @@ async fn a_session_stored_by_main_runs_and_reprocesses() {
         .expect("open");
     let (owner, key) = store.create_key("alice").await.expect("key");
     let created = store
-        .create_session(NewSession {
-            owner_key_id: owner.id,
-            name: Some("loop".into()),
-            device: None,
-            settings: SETTINGS.into(),
-            params: PARAMS.into(),
-            latitude_deg: 51.5,
-            longitude_deg: -0.12,
-            height_m: 0.0,
-            body: short_walk().into(),
-            reference: None,
-            idempotency: None,
-        })
+        .create_session(
+            NewSession {
+                owner_key_id: owner.id,
+                name: Some("loop".into()),
+                device: None,
+                settings: SETTINGS.into(),
+                params: PARAMS.into(),
+                latitude_deg: 51.5,
+                longitude_deg: -0.12,
+                height_m: 0.0,
+                reference: None,
+                idempotency: None,
+            },
+            UploadBody::Bytes(short_walk()),
+        )
         .await
         .expect("session");
     let Created::New(row) = created else {
