@@ -47,6 +47,16 @@ async fn queued(tx: &mut sqlx::Transaction<'_, Postgres>) -> Result<()> {
     Ok(())
 }
 
+/// A new job for session `id`, ready at `now`, and the other nodes told of it at commit.
+async fn enqueue(tx: &mut sqlx::Transaction<'_, Postgres>, id: &str, now: i64) -> Result<()> {
+    sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES ($1, 'queued', $2)")
+        .bind(id)
+        .bind(now)
+        .execute(&mut **tx)
+        .await?;
+    queued(tx).await
+}
+
 /// A PostgreSQL database: connection pools with the schema applied.
 #[derive(Debug, Clone)]
 pub struct PgStore {
@@ -270,14 +280,7 @@ impl Backend for PgStore {
             .bind(blob)
             .execute(&mut *tx)
             .await?;
-            sqlx::query(
-                "INSERT INTO jobs (session_id, state, run_after) VALUES ($1, 'queued', $2)",
-            )
-            .bind(id.clone())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-            queued(&mut tx).await?;
+            enqueue(&mut tx, &id, now).await?;
             tx.commit().await?;
             Ok(Created::New(self.session_by_id(&id).await?))
         })
@@ -793,18 +796,11 @@ impl Backend for PgStore {
         Box::pin(async move {
             let now = now_ms();
             let mut tx = self.pool.begin().await?;
-            sqlx::query(
-                "INSERT INTO jobs (session_id, state, run_after) VALUES ($1, 'queued', $2)",
-            )
-            .bind(id.to_string())
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
+            enqueue(&mut tx, id, now).await?;
             sqlx::query("UPDATE sessions SET status = 'queued', started_at = NULL WHERE id = $1")
                 .bind(id.to_string())
                 .execute(&mut *tx)
                 .await?;
-            queued(&mut tx).await?;
             tx.commit().await?;
             Ok(())
         })
