@@ -358,16 +358,23 @@ paths:
   /v1/sessions/{id}/raw:
     get:
       operationId: getRaw
-      summary: The upload, byte for byte.
+      summary: The upload, byte for byte; a live walk's samples as CSV.
       description: |
         Streamed a chunk (1 MiB) at a time with its `Content-Length`, each chunk read from
         the database on its own, so many large reads at once neither hold the file in memory
         nor keep small requests waiting. (A gzip upload is given back decoded, as stored.)
+
+        A live walk has no file: its stored samples are rendered, on this request, as the
+        canonical CSV (header `t,ax,ay,az,gx,gy,gz`, then one line a sample that was
+        acknowledged, exact repeats left out) in the units its `start` declared, each number
+        the shortest decimal that reads back as the same `f64`. It is sent in chunks of about
+        64 KiB without a `Content-Length`. Processed with those units, it gives the session's
+        results.
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
         "200":
-          description: The walk file as it was uploaded.
+          description: The walk file as it was uploaded, or a live walk's samples as CSV.
           content:
             application/octet-stream:
               schema: { type: string, format: binary }

@@ -7,8 +7,8 @@ use super::error::{ApiError, ApiResult};
 use super::upload::{self, Upload};
 use crate::settings::Source;
 use crate::store::{
-    Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
-    StoreError, UploadBody, parse_rfc3339,
+    Batches, Created, Idempotency, LIVE_CSV_HEADER, NewSession, Raw, Reprocess, SessionFilter,
+    SessionRecord, SessionStatus, StoreError, UploadBody, parse_rfc3339, write_live_csv,
 };
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
@@ -220,7 +220,8 @@ pub async fn get(
     Ok(Json(row.try_into()?))
 }
 
-/// `GET /v1/sessions/{id}/raw`: the upload, byte for byte. An upload in chunks streams a
+/// `GET /v1/sessions/{id}/raw`: the upload, byte for byte; a live walk's samples rendered as
+/// CSV (below), which is what they were taken as. An upload in chunks streams a
 /// chunk at a time, each read on a connection taken for that statement alone: the response
 /// holds a chunk or two in memory, and a small request waits for one chunk's read at most.
 pub async fn raw(
@@ -236,6 +237,9 @@ pub async fn raw(
     let octets = [(header::CONTENT_TYPE, "application/octet-stream")];
     Ok(match raw {
         Raw::Whole(body) => (octets, body).into_response(),
+        Raw::Live(batches) => {
+            (octets, axum::body::Body::from_stream(live_csv(batches))).into_response()
+        }
         Raw::Chunks { blob, size } => {
             let store = state.store.clone();
             let chunks = futures_util::stream::unfold(Some(0i64), move |n| {
@@ -262,6 +266,33 @@ pub async fn raw(
                 .into_response()
         }
     })
+}
+
+/// Bytes of CSV text a live walk's `/raw` sends at a time, about.
+const LIVE_CSV_CHUNK: usize = 64 * 1024;
+
+/// A live walk's samples as its canonical CSV, rendered as the response goes out: the header,
+/// then its batches' rows about [`LIVE_CSV_CHUNK`] bytes at a time. An hour's walk is some
+/// 50 MB of text, never whole in memory, and each chunk is a few tens of microseconds of
+/// formatting on the runtime's thread; each batch's samples are freed once written.
+fn live_csv(
+    batches: Batches,
+) -> impl futures_util::Stream<Item = Result<axum::body::Bytes, std::convert::Infallible>> {
+    let mut batches = batches.into_iter();
+    let mut header = true;
+    futures_util::stream::iter(std::iter::from_fn(move || {
+        let mut out = Vec::with_capacity(LIVE_CSV_CHUNK + LIVE_CSV_CHUNK / 4);
+        if std::mem::take(&mut header) {
+            out.extend_from_slice(LIVE_CSV_HEADER.as_bytes());
+        }
+        while out.len() < LIVE_CSV_CHUNK {
+            let Some((_, blob)) = batches.next() else {
+                break;
+            };
+            write_live_csv(&blob, &mut out);
+        }
+        (!out.is_empty()).then(|| Ok(axum::body::Bytes::from(out)))
+    }))
 }
 
 /// `DELETE /v1/sessions/{id}`: the session and everything stored for it; `204`.

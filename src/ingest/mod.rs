@@ -113,7 +113,7 @@ pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
 pub(crate) use options::Named;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
-pub use stream::{BatchChecks, BatchRefused, Checked};
+pub use stream::{BatchChecks, BatchRefused, Checked, Row};
 pub use text::MAX_LINE_BYTES;
 pub use validate::{
     GAP_PERIODS, MAX_ACCEL_G, MAX_FOOT_RATE_RAD_S, MAX_GYRO_AT_REST_RAD_S,
@@ -182,6 +182,39 @@ impl Report {
     }
 }
 
+/// From a walk's units to SI: the one place where a sample's numbers become seconds, m/s² and
+/// rad/s, for a file's samples and a live walk's alike.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SiScale {
+    time: f64,
+    accel: f64,
+    gyro: f64,
+}
+
+impl SiScale {
+    /// Samples read in `units`, timed in a unit of `time_si` seconds.
+    pub fn new(units: (AccelUnit, GyroUnit), time_si: f64) -> Self {
+        Self {
+            time: time_si,
+            accel: units.0.to_si(),
+            gyro: units.1.to_si(),
+        }
+    }
+
+    pub fn sample(&self, t: f64, accel: [f64; 3], gyro: [f64; 3]) -> ImuSample {
+        ImuSample::new(
+            t * self.time,
+            accel.map(|a| a * self.accel),
+            gyro.map(|w| w * self.gyro),
+        )
+    }
+
+    /// A live row ([`Row`]: t, ax, ay, az, gx, gy, gz).
+    pub fn row(&self, r: &Row) -> ImuSample {
+        self.sample(r[0], [r[1], r[2], r[3]], [r[4], r[5], r[6]])
+    }
+}
+
 /// Field indices of the `wanted` column names (whitespace and letter case aside), in order.
 pub(crate) fn find_columns(names: &[&str], wanted: &[&str; 7]) -> Option<[usize; 7]> {
     let mut indices = [0; 7];
@@ -200,6 +233,8 @@ enum Decoder<R> {
     Columns(Box<columns::ColumnsDecoder<R>>),
     /// A multi-file export's accelerometer and gyro files, merged.
     Multi(Box<merge::MergeDecoder>),
+    /// A live walk's stored rows.
+    Rows(stream::RowsDecoder),
 }
 
 /// IMU samples from any supported input, in SI units, checked. See the [module docs](self).
@@ -217,6 +252,42 @@ pub struct SampleReader<R> {
     caller: Caller,
     /// The files of a multi-file export, by [`Location::Entry`]'s index (empty otherwise).
     entries: Vec<String>,
+}
+
+impl SampleReader<std::io::Empty> {
+    /// A live walk's rows ([`Row`], in the units `opts` declares), read as its canonical CSV
+    /// would be — the same units, checks, counts, warnings and errors, each sample located
+    /// at the line it has in that CSV — without the text: no number is written or parsed.
+    pub fn from_rows(
+        rows: impl Iterator<Item = Row> + Send + 'static,
+        opts: &IngestOptions,
+    ) -> Result<Self, IngestError> {
+        opts.check()
+            .map_err(|m| IngestError::new(Location::Start, IngestErrorKind::BadOption(m)))
+            .map_err(|e| e.for_caller(opts.caller))?;
+        let units = (
+            opts.accel_unit.unwrap_or(AccelUnit::Mps2),
+            opts.gyro_unit.unwrap_or(GyroUnit::Rad),
+        );
+        let time_si = opts.time_unit.unwrap_or(TimeUnit::S).to_si();
+        Ok(Self {
+            decoder: Decoder::Rows(stream::RowsDecoder {
+                rows: Box::new(rows),
+                // The CSV's header.
+                line: 1,
+            }),
+            format: Format::Csv,
+            units,
+            time_si,
+            // As canonical CSV: no units stated.
+            validator: validate::Validator::new(units, time_si),
+            caller: opts.caller,
+            report: Report::default(),
+            done: false,
+            last: Location::Start,
+            entries: Vec::new(),
+        })
+    }
 }
 
 impl<R: BufRead> SampleReader<R> {
@@ -537,6 +608,7 @@ impl<R: BufRead> Iterator for SampleReader<R> {
                 Decoder::Binary(d) => d.next_raw(&mut self.report),
                 Decoder::Columns(d) => d.next_raw(&mut self.report),
                 Decoder::Multi(d) => d.next_raw(&mut self.report),
+                Decoder::Rows(d) => d.next_raw(),
             };
             match next {
                 None => {
@@ -547,9 +619,8 @@ impl<R: BufRead> Iterator for SampleReader<R> {
                 }
                 Some(Err(e)) => return self.fail(e),
                 Some(Ok(raw)) => {
-                    let (ka, kg) = (self.units.0.to_si(), self.units.1.to_si());
-                    let t = raw.t * self.time_si;
-                    let s = ImuSample::new(t, raw.accel.map(|a| a * ka), raw.gyro.map(|w| w * kg));
+                    let s =
+                        SiScale::new(self.units, self.time_si).sample(raw.t, raw.accel, raw.gyro);
                     if let Err(e) = self.validator.push(raw.location, s, &mut self.report) {
                         return self.fail(e);
                     }

@@ -8,15 +8,22 @@ use nav::ImuSample;
 
 use super::error::{IngestError, IngestErrorKind, Location};
 use super::validate::Validator;
-use super::{AccelUnit, Caller, GyroUnit, IngestOptions, Report, TimeUnit};
+use super::{AccelUnit, Caller, GyroUnit, IngestOptions, Raw, Report, SiScale, TimeUnit};
 
 /// Values in a live sample row: t, ax, ay, az, gx, gy, gz.
 pub const ROW: usize = 7;
 
-/// A batch as taken: its rows as sent (the declared units), less the exact repeats.
+/// One live sample as its device sent it and as it is stored: t, ax, ay, az, gx, gy, gz in
+/// the units its walk's `start` declared (a row of the canonical CSV, in binary).
+pub type Row = [f64; ROW];
+
+/// A batch as taken: its rows as sent (the declared units), less the exact repeats, and the
+/// same samples in SI for the filter.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checked {
-    pub rows: Vec<[f64; ROW]>,
+    pub rows: Vec<Row>,
+    /// `rows` in SI, one for one.
+    pub samples: Vec<ImuSample>,
     /// Rows identical to the one before them, dropped as an upload drops them.
     pub dropped: usize,
 }
@@ -37,9 +44,7 @@ pub struct BatchRefused {
 pub struct BatchChecks {
     validator: Validator,
     report: Report,
-    accel_si: f64,
-    gyro_si: f64,
-    time_si: f64,
+    scale: SiScale,
     /// Samples taken so far (repeats included), to name a sample in messages.
     seen: u64,
 }
@@ -55,19 +60,27 @@ impl BatchChecks {
         Self {
             validator: Validator::new(units, time_si),
             report: Report::default(),
-            accel_si: units.0.to_si(),
-            gyro_si: units.1.to_si(),
-            time_si,
+            scale: SiScale::new(units, time_si),
             seen: 0,
         }
     }
 
-    /// Check one batch; on an error nothing of it is taken. The error names the walk's
-    /// sample (counted from 1 over every batch) and the start setting that fixes it, as a
-    /// live `start` spells it.
-    pub fn batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, BatchRefused> {
+    /// `row` in SI, as the checks and an upload's reader convert it.
+    pub fn to_si(&self, row: &Row) -> ImuSample {
+        self.scale.row(row)
+    }
+
+    /// Check one batch; on an error nothing of it is taken. `misshapen`: the batch went on
+    /// after `rows` with a row of that many values (not seven), which is refused where it
+    /// stands. The error names the walk's sample (counted from 1 over every batch) and the
+    /// start setting that fixes it, as a live `start` spells it.
+    pub fn batch(
+        &mut self,
+        rows: &[Row],
+        misshapen: Option<usize>,
+    ) -> Result<Checked, BatchRefused> {
         let before = self.clone();
-        let result = self.try_batch(rows);
+        let result = self.try_batch(rows, misshapen);
         // Warnings have nowhere to go on a live walk: only the counts are kept, so memory
         // stays flat.
         self.report.warnings.clear();
@@ -77,7 +90,11 @@ impl BatchChecks {
         result
     }
 
-    fn try_batch(&mut self, rows: &[Vec<f64>]) -> Result<Checked, BatchRefused> {
+    fn try_batch(
+        &mut self,
+        rows: &[Row],
+        misshapen: Option<usize>,
+    ) -> Result<Checked, BatchRefused> {
         let said = |e: IngestError| {
             let e = e.for_caller(Caller::Live);
             let units = matches!(
@@ -94,16 +111,11 @@ impl BatchChecks {
             units: false,
         };
         let mut out = Vec::with_capacity(rows.len());
+        let mut samples = Vec::with_capacity(rows.len());
         let mut dropped = 0;
-        for r in rows {
+        for &r in rows {
             self.seen += 1;
             let at = Location::Sample(self.seen);
-            let Ok(r) = <[f64; ROW]>::try_from(r.as_slice()) else {
-                return Err(bad(format!(
-                    "{at}: {} values; each is [t, ax, ay, az, gx, gy, gz]",
-                    r.len()
-                )));
-            };
             if let Some(j) = r.iter().position(|v| !v.is_finite()) {
                 let column = super::CANONICAL_COLUMNS[j].to_string();
                 let kind = IngestErrorKind::NotFinite {
@@ -112,28 +124,56 @@ impl BatchChecks {
                 };
                 return Err(said(IngestError::new(at, kind)));
             }
-            let (ka, kg) = (self.accel_si, self.gyro_si);
-            let s = ImuSample::new(
-                r[0] * self.time_si,
-                [r[1] * ka, r[2] * ka, r[3] * ka],
-                [r[4] * kg, r[5] * kg, r[6] * kg],
-            );
+            let s = self.scale.row(&r);
             let repeats = self.report.stats.duplicates_dropped;
             self.validator.push(at, s, &mut self.report).map_err(said)?;
             if self.report.stats.duplicates_dropped > repeats {
                 dropped += 1;
             } else {
                 out.push(r);
+                samples.push(s);
             }
-            // The samples themselves are the caller's: only the verdict is wanted here.
+            // The validator holds samples back for its start-up checks; the caller has them
+            // already (`samples`): only the verdict is wanted here.
             while self.validator.pop().is_some() {}
+        }
+        if let Some(n) = misshapen {
+            self.seen += 1;
+            let at = Location::Sample(self.seen);
+            return Err(bad(format!(
+                "{at}: {n} values; each is [t, ax, ay, az, gx, gy, gz]"
+            )));
         }
         // Before the window is full, judge the rate on what there is: a 10 Hz walk is
         // refused at its first batches, not at its end.
         if !self.validator.primed() {
             self.validator.check_rate().map_err(said)?;
         }
-        Ok(Checked { rows: out, dropped })
+        Ok(Checked {
+            rows: out,
+            samples,
+            dropped,
+        })
+    }
+}
+
+/// A live walk's stored rows read as the lines of its canonical CSV would be: a row's
+/// location is the line it has in that CSV (the header is line 1), as `/raw` gives it.
+pub(crate) struct RowsDecoder {
+    pub rows: Box<dyn Iterator<Item = Row> + Send>,
+    pub line: u64,
+}
+
+impl RowsDecoder {
+    pub fn next_raw(&mut self) -> Option<Result<Raw, IngestError>> {
+        let r = self.rows.next()?;
+        self.line += 1;
+        Some(Ok(Raw {
+            location: Location::Line(self.line),
+            t: r[0],
+            accel: [r[1], r[2], r[3]],
+            gyro: [r[4], r[5], r[6]],
+        }))
     }
 }
 
@@ -141,30 +181,49 @@ impl BatchChecks {
 mod tests {
     use super::*;
 
-    fn still(i: usize, period: f64) -> Vec<f64> {
-        vec![i as f64 * period, 0.0, 0.1, 9.8, 0.001, 0.0, -0.001]
+    fn still(i: usize, period: f64) -> Row {
+        [i as f64 * period, 0.0, 0.1, 9.8, 0.001, 0.0, -0.001]
     }
 
     #[test]
     fn exact_repeats_are_dropped_and_counted_not_refused() {
         let mut c = BatchChecks::new(&IngestOptions::default());
-        let mut rows: Vec<Vec<f64>> = (0..20).map(|i| still(i, 0.01)).collect();
-        rows.insert(5, rows[4].clone());
-        let got = c.batch(&rows).unwrap();
+        let mut rows: Vec<Row> = (0..20).map(|i| still(i, 0.01)).collect();
+        rows.insert(5, rows[4]);
+        let got = c.batch(&rows, None).unwrap();
         assert_eq!(got.dropped, 1);
         assert_eq!(got.rows.len(), 20);
         // A repeat of the last row of the batch before is dropped too.
-        let next = vec![still(19, 0.01), still(20, 0.01)];
-        let got = c.batch(&next).unwrap();
+        let next = [still(19, 0.01), still(20, 0.01)];
+        let got = c.batch(&next, None).unwrap();
         assert_eq!((got.dropped, got.rows.len()), (1, 1));
+    }
+
+    /// A row without seven values is refused at its place in the walk: after the checks of
+    /// the rows before it (a bad one of those is told first), before the rate is judged.
+    #[test]
+    fn a_misshapen_row_is_named_as_the_sample_it_would_be() {
+        let mut c = BatchChecks::new(&IngestOptions::default());
+        let rows: Vec<Row> = (0..5).map(|i| still(i, 0.01)).collect();
+        assert!(c.batch(&rows, None).is_ok());
+        let e = c.batch(&rows[..0], Some(6)).unwrap_err();
+        assert_eq!(
+            e.message,
+            "sample 6: 6 values; each is [t, ax, ay, az, gx, gy, gz]"
+        );
+        assert!(!e.units);
+        let mut bad: Vec<Row> = (5..10).map(|i| still(i, 0.01)).collect();
+        bad[1][2] = f64::INFINITY;
+        let e = c.batch(&bad, Some(8)).unwrap_err().message;
+        assert_eq!(e, "sample 7: ay: inf is not a finite number");
     }
 
     #[test]
     fn a_huge_finite_sample_is_refused_and_nothing_of_its_batch_is_taken() {
         let mut c = BatchChecks::new(&IngestOptions::default());
-        let mut rows: Vec<Vec<f64>> = (0..5).map(|i| still(i, 0.01)).collect();
+        let mut rows: Vec<Row> = (0..5).map(|i| still(i, 0.01)).collect();
         rows[3][1] = 1e308;
-        let e = c.batch(&rows).unwrap_err();
+        let e = c.batch(&rows, None).unwrap_err();
         assert!(!e.units);
         let e = e.message;
         assert!(
@@ -173,15 +232,15 @@ mod tests {
         );
         // The state is as before the refused batch: the same rows, fixed, are taken.
         rows[3][1] = 0.0;
-        assert_eq!(c.batch(&rows).unwrap().rows.len(), 5);
+        assert_eq!(c.batch(&rows, None).unwrap().rows.len(), 5);
     }
 
     #[test]
     fn a_10_hz_walk_is_refused_at_its_first_batch_of_eleven() {
         let mut c = BatchChecks::new(&IngestOptions::default());
-        let rows: Vec<Vec<f64>> = (0..20).map(|i| still(i, 0.1)).collect();
-        assert!(c.batch(&rows[..5]).is_ok());
-        let e = c.batch(&rows[5..]).unwrap_err().message;
+        let rows: Vec<Row> = (0..20).map(|i| still(i, 0.1)).collect();
+        assert!(c.batch(&rows[..5], None).is_ok());
+        let e = c.batch(&rows[5..], None).unwrap_err().message;
         assert!(e.starts_with("sample 1: sample rate 10.0 Hz"), "{e}");
         // A 100 Hz walk timed in ms, declared as such, passes.
         let opts = IngestOptions {
@@ -189,8 +248,8 @@ mod tests {
             ..Default::default()
         };
         let mut c = BatchChecks::new(&opts);
-        let ms: Vec<Vec<f64>> = (0..20).map(|i| still(i, 10.0)).collect();
-        assert!(c.batch(&ms).is_ok(), "100 Hz in ms");
+        let ms: Vec<Row> = (0..20).map(|i| still(i, 10.0)).collect();
+        assert!(c.batch(&ms, None).is_ok(), "100 Hz in ms");
     }
 
     #[test]
@@ -200,10 +259,10 @@ mod tests {
             ..Default::default()
         };
         let mut c = BatchChecks::new(&opts);
-        let rows: Vec<Vec<f64>> = (0..60)
-            .map(|i| vec![i as f64 * 0.01, 0.0, 0.01, 1.0, 0.0, 0.0, 0.0])
+        let rows: Vec<Row> = (0..60)
+            .map(|i| [i as f64 * 0.01, 0.0, 0.01, 1.0, 0.0, 0.0, 0.0])
             .collect();
-        let e = c.batch(&rows).unwrap_err();
+        let e = c.batch(&rows, None).unwrap_err();
         assert!(e.units, "wrong units end the walk");
         assert!(
             e.message
@@ -211,7 +270,7 @@ mod tests {
             "{e}"
         );
         let e = c
-            .batch(&[vec![0.0, f64::NAN, 0.0, 9.8, 0.0, 0.0, 0.0]])
+            .batch(&[[0.0, f64::NAN, 0.0, 9.8, 0.0, 0.0, 0.0]], None)
             .unwrap_err();
         assert_eq!(e.message, "sample 1: ax: NaN is not a finite number");
         assert!(!e.units);
@@ -223,13 +282,13 @@ mod tests {
     #[test]
     fn a_low_noise_gyro_in_degrees_is_told_at_rest() {
         let mut c = BatchChecks::new(&IngestOptions::default());
-        let rows: Vec<Vec<f64>> = (0..60)
+        let rows: Vec<Row> = (0..60)
             .map(|i| {
                 let n = 0.02 * ((i * 7919) % 13) as f64 / 13.0;
-                vec![i as f64 * 0.01, 0.0, 0.1, 9.8, 0.4 + n, -0.3, 0.25 - n]
+                [i as f64 * 0.01, 0.0, 0.1, 9.8, 0.4 + n, -0.3, 0.25 - n]
             })
             .collect();
-        let e = c.batch(&rows).unwrap_err();
+        let e = c.batch(&rows, None).unwrap_err();
         assert!(e.units);
         assert!(
             e.message.contains("never drops below 0.5")
@@ -241,19 +300,19 @@ mod tests {
             gyro_unit: Some(GyroUnit::Deg),
             ..Default::default()
         };
-        assert!(BatchChecks::new(&opts).batch(&rows).is_ok());
+        assert!(BatchChecks::new(&opts).batch(&rows, None).is_ok());
         // In rad/s a still gyro that reads under the bound passes.
-        let small: Vec<Vec<f64>> = rows
+        let small: Vec<Row> = rows
             .iter()
             .map(|r| {
-                let mut r = r.clone();
+                let mut r = *r;
                 r[4..].iter_mut().for_each(|w| *w *= 0.2);
                 r
             })
             .collect();
         assert!(
             BatchChecks::new(&IngestOptions::default())
-                .batch(&small)
+                .batch(&small, None)
                 .is_ok()
         );
     }

@@ -19,7 +19,7 @@
 
 pub mod run;
 
-use crate::store::{ClaimedJob, RetryPolicy, Store};
+use crate::store::{ClaimedJob, RetryPolicy, Store, Upload};
 use crate::telemetry::Telemetry;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -153,7 +153,7 @@ impl Queue {
             let settings = self.store.session_settings(&job.session_id).await?;
             Ok::<_, crate::store::StoreError>((upload, settings))
         };
-        let ((body, reference), settings) = match inputs.await {
+        let (upload, settings) = match inputs.await {
             Ok(v) => v,
             Err(e) => {
                 return self
@@ -162,8 +162,13 @@ impl Queue {
             }
         };
         let max_decoded = self.max_decoded;
-        let task =
-            background(move || run::run(&body, reference.as_deref(), &settings, max_decoded));
+        let task = background(move || match upload {
+            Upload::File { body, reference } => {
+                run::run(&body, reference.as_deref(), &settings, max_decoded)
+            }
+            // A live walk's batches go to the filter as samples: no CSV between.
+            Upload::Live(batches) => run::run_live(batches, &settings),
+        });
         tokio::pin!(task);
         let mut beat = tokio::time::interval(self.lease / 3);
         beat.tick().await;

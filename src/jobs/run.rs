@@ -1,10 +1,12 @@
 //! One job: the stored upload through [`crate::process::run`], into what the store keeps.
 //! Blocking and CPU-bound: the worker calls it on tokio's blocking pool.
 
-use crate::ingest::{Caller, SampleReader, read_reference};
+use crate::ingest::{Caller, ReferencePoint, SampleReader, read_reference};
 use crate::process::{self, ProcessError};
 use crate::settings::Settings;
+use crate::store::Batches;
 use nav::pipeline::{Estimate, Footfall, Sink};
+use std::io::BufRead;
 
 /// Bytes per stored trajectory point: t, north, east, down as little-endian f64.
 pub const POINT_BYTES: usize = 32;
@@ -159,10 +161,7 @@ pub fn run(
     settings: &str,
     max_decoded: u64,
 ) -> Result<Output, RunError> {
-    let mut settings = Settings::from_stored(settings).map_err(RunError::Internal)?;
-    // The session's error is read over HTTP: its fixes are named as query parameters.
-    settings.ingest.caller = Caller::Http;
-    let bad = |e: ProcessError| RunError::Bad(e.to_string());
+    let settings = stored(settings)?;
     let reference = match reference {
         None => None,
         Some(r) => Some(
@@ -171,8 +170,40 @@ pub fn run(
     };
     let reader = SampleReader::with_limit(upload, &settings.ingest, max_decoded)
         .map_err(|e| bad(e.into()))?;
+    output(reader, &settings, reference.as_deref())
+}
+
+/// Process a live walk's stored `batches` with `settings` (its stored settings JSON): the
+/// rows go straight to the reader, which takes them as it takes the walk's CSV (`/raw`), so
+/// the result is what `pednav process --json` gives for that CSV, with no text written or
+/// parsed.
+pub fn run_live(batches: Batches, settings: &str) -> Result<Output, RunError> {
+    let settings = stored(settings)?;
+    let reader = SampleReader::from_rows(crate::store::batch_rows(batches), &settings.ingest)
+        .map_err(|e| bad(e.into()))?;
+    output(reader, &settings, None)
+}
+
+/// The session's stored settings, its errors to be read over HTTP.
+fn stored(settings: &str) -> Result<Settings, RunError> {
+    let mut settings = Settings::from_stored(settings).map_err(RunError::Internal)?;
+    // The session's error is read over HTTP: its fixes are named as query parameters.
+    settings.ingest.caller = Caller::Http;
+    Ok(settings)
+}
+
+fn bad(e: ProcessError) -> RunError {
+    RunError::Bad(e.to_string())
+}
+
+/// The walk `reader` gives through the filter, into what the store keeps.
+fn output<R: BufRead + Send>(
+    reader: SampleReader<R>,
+    settings: &Settings,
+    reference: Option<&[ReferencePoint]>,
+) -> Result<Output, RunError> {
     let mut sink = Collect::default();
-    let summary = process::run(reader, &settings, reference.as_deref(), &mut sink).map_err(bad)?;
+    let summary = process::run(reader, settings, reference, &mut sink).map_err(bad)?;
     let json = |e: serde_json::Error| RunError::Internal(e.to_string());
     Ok(Output {
         metrics: serde_json::to_string(&summary).map_err(json)?,

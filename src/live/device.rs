@@ -3,7 +3,8 @@
 
 use super::closing::{self, NORMAL, truncate};
 use super::protocol::{
-    ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch, close,
+    Batch, ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch,
+    close,
 };
 use super::session::{CANCELLED, ENDED, Live, Note, Refused, Taken};
 use crate::api::AppState;
@@ -311,7 +312,7 @@ impl Device {
     async fn binary(&mut self, frame: &[u8]) -> Next {
         let read = Instant::now();
         let next = match binary_batch(frame) {
-            Ok((seq, rows)) => self.samples(seq, rows, read).await,
+            Ok((seq, batch)) => self.samples(seq, batch, read).await,
             Err(e) => Err(e),
         };
         match next {
@@ -373,12 +374,7 @@ impl Device {
         Ok(Next::Go)
     }
 
-    async fn samples(
-        &mut self,
-        seq: i64,
-        rows: Vec<Vec<f64>>,
-        read: Instant,
-    ) -> Result<Next, String> {
+    async fn samples(&mut self, seq: i64, batch: Batch, read: Instant) -> Result<Next, String> {
         let Some(w) = &self.walk else {
             return Err("samples before start: send start (or resume) first".into());
         };
@@ -390,7 +386,7 @@ impl Device {
                 "another connection resumed this walk".into(),
             ));
         }
-        let taken = l.take(seq, &rows, &self.state.hub.writer).await;
+        let taken = l.take(seq, &batch, &self.state.hub.writer).await;
         drop(l);
         match taken {
             // The ack says only that the batch is stored: its positions follow as the

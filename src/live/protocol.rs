@@ -1,7 +1,10 @@
 //! The `pednav.v1` messages and close codes.
 
+use crate::ingest::Row;
+use serde::de::{Deserializer, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
+use std::fmt;
 
 /// The WebSocket subprotocol both endpoints speak.
 pub const SUBPROTOCOL: &str = "pednav.v1";
@@ -46,7 +49,7 @@ pub enum ClientMsg {
         settings: Map<String, Value>,
     },
     /// One batch: `[t, ax, ay, az, gx, gy, gz]` rows in the units `start` declared.
-    Samples { seq: i64, samples: Vec<Vec<f64>> },
+    Samples { seq: i64, samples: Batch },
     /// The walk is over. Before any sample it cancels the walk, as `cancel` does (there is
     /// nothing to process). (Braces, not a unit variant: serde's `deny_unknown_fields` does
     /// not reach a tagged unit variant, and `{"type":"end","x":1}` would pass.)
@@ -63,6 +66,81 @@ pub enum ClientMsg {
     },
 }
 
+/// A batch as a device sent it, decoded once (from JSON or a binary frame) into the rows the
+/// checks take, the store keeps and the job reads back.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Batch {
+    /// Its rows, up to the first without seven values.
+    pub rows: Vec<Row>,
+    /// How many values that row had, if there is one: the batch is refused there, naming it
+    /// (the rows after it are counted, not kept).
+    pub misshapen: Option<usize>,
+    /// Rows in the batch, every one counted.
+    pub len: usize,
+}
+
+impl<'de> Deserialize<'de> for Batch {
+    /// Straight from the message's arrays into rows: no row is a vector of its own. A value
+    /// that is not a number is the same error as before (the parser's, with its position).
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Rows;
+        impl<'de> Visitor<'de> for Rows {
+            type Value = Batch;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a sequence")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Batch, A::Error> {
+                let mut batch = Batch::default();
+                while let Some(Values { row, n }) = seq.next_element()? {
+                    batch.len += 1;
+                    if batch.misshapen.is_some() {
+                        continue;
+                    }
+                    if n == row.len() {
+                        batch.rows.push(row);
+                    } else {
+                        batch.misshapen = Some(n);
+                    }
+                }
+                Ok(batch)
+            }
+        }
+        d.deserialize_seq(Rows)
+    }
+}
+
+/// One row of a JSON batch: its first seven values, and how many it had.
+struct Values {
+    row: Row,
+    n: usize,
+}
+
+impl<'de> Deserialize<'de> for Values {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Numbers;
+        impl<'de> Visitor<'de> for Numbers {
+            type Value = Values;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("a sequence")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Values, A::Error> {
+                let mut v = Values {
+                    row: [0.0; 7],
+                    n: 0,
+                };
+                while let Some(x) = seq.next_element::<f64>()? {
+                    if let Some(slot) = v.row.get_mut(v.n) {
+                        *slot = x;
+                    }
+                    v.n += 1;
+                }
+                Ok(v)
+            }
+        }
+        d.deserialize_seq(Numbers)
+    }
+}
+
 /// Bytes of a binary batch's header (its seq) and of each of its samples.
 pub const BINARY_SEQ: usize = 8;
 pub const BINARY_SAMPLE: usize = 7 * 8;
@@ -70,7 +148,7 @@ pub const BINARY_SAMPLE: usize = 7 * 8;
 /// A batch as a binary frame: `seq` as a little-endian i64, then each sample as seven
 /// little-endian f64 (t, ax, ay, az, gx, gy, gz). A third of the JSON's size, and no text to
 /// parse into numbers.
-pub fn binary_batch(frame: &[u8]) -> Result<(i64, Vec<Vec<f64>>), String> {
+pub fn binary_batch(frame: &[u8]) -> Result<(i64, Batch), String> {
     let len = frame.len();
     if len <= BINARY_SEQ || !(len - BINARY_SEQ).is_multiple_of(BINARY_SAMPLE) {
         return Err(format!(
@@ -82,11 +160,13 @@ pub fn binary_batch(frame: &[u8]) -> Result<(i64, Vec<Vec<f64>>), String> {
     let mut seq = [0u8; 8];
     seq.copy_from_slice(head);
     // The samples are laid out as a stored batch is.
-    let rows = crate::store::decode_batch(body)
-        .iter()
-        .map(|r| r.to_vec())
-        .collect();
-    Ok((i64::from_le_bytes(seq), rows))
+    let rows = crate::store::decode_batch(body);
+    let batch = Batch {
+        len: rows.len(),
+        rows,
+        misshapen: None,
+    };
+    Ok((i64::from_le_bytes(seq), batch))
 }
 
 /// One position: at every footfall, and ten times a second of walk time while moving.
@@ -142,3 +222,48 @@ impl ServerMsg<'_> {
 
 /// The query parameter that carries a watch ticket.
 pub const TICKET_PARAM: &str = "ticket";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The message as it was read before a batch decoded straight into rows.
+    #[derive(Debug, Deserialize)]
+    #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+    #[allow(dead_code)]
+    enum Vectors {
+        Samples { seq: i64, samples: Vec<Vec<f64>> },
+    }
+
+    fn batch(text: &str) -> Batch {
+        match serde_json::from_str(text) {
+            Ok(ClientMsg::Samples { samples, .. }) => samples,
+            other => panic!("{text}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_batch_decodes_into_rows_and_is_refused_in_the_same_words_as_vectors_were() {
+        let b = batch(r#"{"type":"samples","seq":1,"samples":[[0,1,2,3,4,5,6],[7,8,9]]}"#);
+        assert_eq!(b.rows, [[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]]);
+        assert_eq!((b.misshapen, b.len), (Some(3), 2));
+        // A long row is misshapen too; the rows after the first are counted, not kept.
+        let b = batch(r#"{"type":"samples","seq":1,"samples":[[0,1,2,3,4,5,6,7],[1],[]]}"#);
+        assert_eq!((b.rows.len(), b.misshapen, b.len), (0, Some(8), 3));
+        let b = batch(r#"{"type":"samples","seq":1,"samples":[]}"#);
+        assert_eq!((b.rows.len(), b.misshapen, b.len), (0, None, 0));
+        for text in [
+            r#"{"type":"samples","seq":1,"samples":5}"#,
+            r#"{"type":"samples","seq":1,"samples":[5]}"#,
+            r#"{"type":"samples","seq":1,"samples":[["a",0,0,0,0,0,0]]}"#,
+            r#"{"type":"samples","seq":1,"samples":[[0,0,0,0,0,0,null]]}"#,
+            r#"{"type":"samples","seq":1,"samples":{"a":[1]}}"#,
+            r#"{"type":"samples","seq":1,"samples":[[1,2],[true]]}"#,
+            r#"{"type":"samples","seq":1,"samples":[[1,2]"#,
+        ] {
+            let before = serde_json::from_str::<Vectors>(text).expect_err(text);
+            let now = serde_json::from_str::<ClientMsg>(text).expect_err(text);
+            assert_eq!(now.to_string(), before.to_string(), "{text}");
+        }
+    }
+}

@@ -9,9 +9,9 @@
 //! alignment replays the whole standstill through the filter, and two hundred walks may reach
 //! it together; after that a batch takes tens of microseconds and runs on the task itself.
 
-use super::protocol::{MAX_BATCH, Position, ServerMsg};
+use super::protocol::{Batch, MAX_BATCH, Position, ServerMsg};
 use crate::geo::{Geodetic, LocalFrame};
-use crate::ingest::BatchChecks;
+use crate::ingest::{BatchChecks, Checked, Row};
 use crate::settings::Settings;
 use crate::store::{
     SessionRecord, Store, StoreError, decode_batch as decode, encode_batch as encode,
@@ -30,8 +30,6 @@ const WATCH_BUFFER: usize = 1024;
 /// Positions per second of walk time while the foot moves, at least.
 const MOVING_RATE_HZ: f64 = 10.0;
 
-/// Values per sample row: t, ax, ay, az, gx, gy, gz.
-const ROW: usize = 7;
 /// Batches stored but not yet run that a walk holds at most (3.2 s of walk at 200 Hz in
 /// batches of 20; at most 64,000 samples).
 const FEED: usize = 32;
@@ -87,7 +85,9 @@ pub enum Taken {
 
 /// What the runner is fed.
 enum Feed {
-    Rows(Vec<[f64; ROW]>),
+    /// A batch as the checks took it: its rows (to name a sample by its time as sent) and
+    /// their samples in SI (what the filter runs).
+    Batch(Checked),
     /// Answered once every batch before it has run.
     Flush(oneshot::Sender<()>),
     /// The checks found the walk's declared units wrong: fail the session with this reason.
@@ -207,10 +207,6 @@ impl Track {
 /// filter) never holds up another device's ack.
 struct Engine {
     pipeline: Pipeline,
-    /// Factors from the declared units to m/s² and rad/s, as ingest applies them.
-    accel_si: f64,
-    gyro_si: f64,
-    time_si: f64,
     emitter: Emitter,
 }
 
@@ -230,9 +226,6 @@ impl Engine {
         });
         Ok(Self {
             pipeline: Pipeline::new(nav).map_err(|e| e.to_string())?,
-            accel_si: settings.ingest.accel_unit.map_or(1.0, |u| u.to_si()),
-            gyro_si: settings.ingest.gyro_unit.map_or(1.0, |u| u.to_si()),
-            time_si: settings.ingest.time_unit.map_or(1.0, |u| u.to_si()),
             emitter: Emitter {
                 frame: Some(frame),
                 ..Emitter::default()
@@ -240,24 +233,12 @@ impl Engine {
         })
     }
 
-    /// Run checked rows through the pipeline; the positions they give.
-    fn run(&mut self, rows: &[[f64; ROW]]) -> Result<Vec<Position>, String> {
-        for r in rows {
-            let s = ImuSample::new(
-                r[0] * self.time_si,
-                [
-                    r[1] * self.accel_si,
-                    r[2] * self.accel_si,
-                    r[3] * self.accel_si,
-                ],
-                [
-                    r[4] * self.gyro_si,
-                    r[5] * self.gyro_si,
-                    r[6] * self.gyro_si,
-                ],
-            );
+    /// Run checked samples (in SI, as the checks made them from `rows`) through the pipeline;
+    /// the positions they give. An error names the sample by its time as sent.
+    fn run(&mut self, rows: &[Row], samples: &[ImuSample]) -> Result<Vec<Position>, String> {
+        for (r, s) in rows.iter().zip(samples) {
             self.pipeline
-                .push(s, &mut self.emitter)
+                .push(*s, &mut self.emitter)
                 .map_err(|e| format!("at t = {}: {e}", nav::error::Num(r[0])))?;
         }
         Ok(std::mem::take(&mut self.emitter.out))
@@ -335,9 +316,10 @@ impl Live {
             for (seq, blob) in batches {
                 let rows = decode(&blob);
                 // They passed when they came: this only brings the checks up to date.
-                let _ = checks.batch(&rows.iter().map(|r| r.to_vec()).collect::<Vec<_>>());
+                let _ = checks.batch(&rows, None);
+                let samples: Vec<ImuSample> = rows.iter().map(|r| checks.to_si(r)).collect();
                 let ps = engine
-                    .run(&rows)
+                    .run(&rows, &samples)
                     .map_err(|e| format!("stored batch {seq}: {e}"))?;
                 positions.extend(ps);
                 // A batch of nothing but repeats leaves the last time where it was.
@@ -363,7 +345,7 @@ impl Live {
     pub async fn take(
         &mut self,
         seq: i64,
-        rows: &[Vec<f64>],
+        batch: &Batch,
         writer: &super::writer::Writer,
     ) -> Result<Taken, Refused> {
         if let Some(reason) = self.track.failed() {
@@ -376,7 +358,7 @@ impl Live {
             ));
         }
         if seq <= self.last_seq && seq >= 1 {
-            return self.repeat(seq, rows).await;
+            return self.repeat(seq, batch).await;
         }
         if seq != self.last_seq + 1 {
             return Err(Refused::Bad(format!(
@@ -385,7 +367,7 @@ impl Live {
             )));
         }
         let before = self.checks.clone();
-        let checked = match self.check(rows) {
+        let checked = match self.check(batch) {
             Ok(c) => c,
             // Wrong units refuse every batch after this one too: the walk has failed, and its
             // device and watchers hear why (a batch refused again and again stalled it).
@@ -396,17 +378,17 @@ impl Live {
             }
             Err(e) => return Err(Refused::Bad(e.message)),
         };
-        let (rows, dropped) = (checked.rows, checked.dropped);
-        if let Err(e) = writer.append(&self.id, seq, encode(&rows)).await {
+        let dropped = checked.dropped;
+        if let Err(e) = writer.append(&self.id, seq, encode(&checked.rows)).await {
             // Not taken: the checks forget it, so that its resend is judged as new.
             self.checks = before;
             return Err(Refused::Store(e));
         }
         self.last_seq = seq;
-        self.last_t = rows.last().map(|r| r[0]).or(self.last_t);
+        self.last_t = checked.rows.last().map(|r| r[0]).or(self.last_t);
         // A full feed (the filter is FEED batches behind) waits here: memory stays bounded
         // and the device is slowed, not dropped.
-        if self.feed.send(Feed::Rows(rows)).await.is_err() {
+        if self.feed.send(Feed::Batch(checked)).await.is_err() {
             return Err(Refused::Fatal("the walk's filter has stopped".into()));
         }
         Ok(Taken::New { dropped })
@@ -415,7 +397,7 @@ impl Live {
     /// Batch `seq` again: acknowledged again if it is the batch stored under that seq (a
     /// resend after a dropped connection), refused if it carries other samples, which would
     /// otherwise be acknowledged and never stored.
-    async fn repeat(&self, seq: i64, rows: &[Vec<f64>]) -> Result<Taken, Refused> {
+    async fn repeat(&self, seq: i64, batch: &Batch) -> Result<Taken, Refused> {
         let (stored, before) = self
             .store
             .batch_and_before(&self.id, seq)
@@ -433,7 +415,7 @@ impl Live {
                 .map_or(Before::Unknown, |r| Before::Row(*r)),
             None => Before::Unknown,
         };
-        if same_batch(rows, &decode(&stored), before) {
+        if same_batch(batch, &decode(&stored), before) {
             Ok(Taken::Repeat)
         } else {
             Err(Refused::Bad(format!(
@@ -461,24 +443,21 @@ impl Live {
 
     /// The batch through ingest's checks (the ones an upload passes): what fails here never
     /// reaches the filter, and is not acknowledged.
-    fn check(
-        &mut self,
-        rows: &[Vec<f64>],
-    ) -> Result<crate::ingest::Checked, crate::ingest::BatchRefused> {
+    fn check(&mut self, batch: &Batch) -> Result<Checked, crate::ingest::BatchRefused> {
         let bad = |message: String| crate::ingest::BatchRefused {
             message,
             units: false,
         };
-        if rows.is_empty() {
+        if batch.len == 0 {
             return Err(bad("the batch has no samples".into()));
         }
-        if rows.len() > MAX_BATCH {
+        if batch.len > MAX_BATCH {
             return Err(bad(format!(
                 "the batch has {} samples; at most {MAX_BATCH} are taken at once",
-                rows.len()
+                batch.len
             )));
         }
-        self.checks.batch(rows)
+        self.checks.batch(&batch.rows, batch.misshapen)
     }
 }
 
@@ -488,24 +467,27 @@ impl Live {
 enum Before {
     /// The batch is the walk's first.
     Nothing,
-    Row([f64; ROW]),
+    Row(Row),
     /// The batch before was all repeats (stored empty): either way is taken.
     Unknown,
 }
 
 /// Is `resent` the batch that was stored as `stored`? Stored is what the checks took: the
 /// rows less those identical to the row before them (`before` for the first).
-fn same_batch(resent: &[Vec<f64>], stored: &[[f64; ROW]], before: Before) -> bool {
-    let mut kept: Vec<&[f64]> = Vec::with_capacity(resent.len());
-    for r in resent {
-        if kept.last() != Some(&r.as_slice()) {
+fn same_batch(resent: &Batch, stored: &[Row], before: Before) -> bool {
+    // A row without seven values was never stored.
+    if resent.misshapen.is_some() {
+        return false;
+    }
+    let mut kept: Vec<&Row> = Vec::with_capacity(resent.rows.len());
+    for r in &resent.rows {
+        if kept.last() != Some(&r) {
             kept.push(r);
         }
     }
-    let equal = |rows: &[&[f64]]| {
-        rows.len() == stored.len() && rows.iter().zip(stored).all(|(a, b)| *a == b.as_slice())
-    };
-    let first_dropped = |b: &[f64; ROW]| kept.first().is_some_and(|f| *f == b.as_slice());
+    let equal =
+        |rows: &[&Row]| rows.len() == stored.len() && rows.iter().zip(stored).all(|(a, b)| *a == b);
+    let first_dropped = |b: &Row| kept.first().is_some_and(|f| *f == b);
     match before {
         Before::Nothing => equal(&kept),
         Before::Row(b) if first_dropped(&b) => equal(&kept[1..]),
@@ -537,24 +519,25 @@ async fn run(
 ) {
     let mut gone = false;
     while let Some(item) = feed.recv().await {
-        let rows = match item {
+        let batch = match item {
             Feed::Flush(done) => {
                 let _ = done.send(());
                 continue;
             }
-            Feed::Rows(_) | Feed::Fail(_) if gone => continue,
+            Feed::Batch(_) | Feed::Fail(_) if gone => continue,
             Feed::Fail(reason) => {
                 gone = true;
                 fail(&ctx, &track, &id, reason).await;
                 continue;
             }
-            Feed::Rows(rows) => rows,
+            Feed::Batch(batch) => batch,
         };
-        let outcome = if engine.pipeline.alignment().is_some() && rows.len() <= INLINE_ROWS {
+        let outcome = if engine.pipeline.alignment().is_some() && batch.rows.len() <= INLINE_ROWS {
             // Aligned, a batch costs the filter ~2 µs a sample (40 µs for 20): less than
             // handing it to the blocking pool and back, whose thread wake-ups were a large part
             // of the server's CPU at 200 devices.
-            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| engine.run(&rows))) {
+            let run = || engine.run(&batch.rows, &batch.samples);
+            match std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)) {
                 Ok(r) => Ok((engine, r)),
                 Err(_) => Err("panicked".to_string()),
             }
@@ -565,7 +548,7 @@ async fn run(
                 return;
             };
             tokio::task::spawn_blocking(move || {
-                let r = engine.run(&rows);
+                let r = engine.run(&batch.rows, &batch.samples);
                 (engine, r)
             })
             .await

@@ -7,6 +7,7 @@
 use super::{
     ApiKey, ClaimedJob, Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess,
     Result, RetryPolicy, Room, SessionFilter, SessionRecord, SessionStatus, StoreError, Unwritable,
+    Upload,
 };
 use std::future::Future;
 use std::pin::Pin;
@@ -57,13 +58,13 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     -> Fut<'a, Vec<SessionRecord>>;
     /// The settings JSON of session `id` (for the worker: no owner check).
     fn session_settings<'a>(&'a self, id: &'a str) -> Fut<'a, String>;
-    /// The raw upload of session `id` and its reference track (for the worker: no owner
-    /// check); a live walk's is its batches as CSV.
-    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, (Vec<u8>, Option<Vec<u8>>)>;
+    /// What session `id`'s job reads (for the worker: no owner check): the raw upload and
+    /// its reference track, or a live walk's batches (`NotFound` for a walk without any).
+    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, Upload>;
     /// Was a reference track uploaded with session `id`?
     fn has_reference<'a>(&'a self, id: &'a str) -> Fut<'a, bool>;
-    /// The raw upload of `owner`'s session `id`, byte for byte: where its chunks are, or
-    /// (stored before chunks, or a live walk's) the body itself.
+    /// The raw upload of `owner`'s session `id`, byte for byte: where its chunks are, the
+    /// body itself (stored before chunks), or a live walk's batches.
     fn owned_upload<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, Raw>;
     /// Delete `owner`'s session `id` and everything stored for it. A session being processed
     /// is refused with `Conflict`; the check and the delete are one statement.

@@ -1,10 +1,10 @@
 //! Live sessions' records: created by a device's `start`, fed batch by batch, ended with a
 //! job like any other session. A batch is acknowledged only once its insert has committed.
-//! The batches stay: they are the session's upload (`upload` and `/raw` read them as a CSV),
-//! so ending a walk writes no sample again. (Walks ended before this kept a copy in
-//! `uploads`, which is read first.)
+//! The batches stay: they are the session's upload, read by its job as rows and by `/raw` as a
+//! CSV rendered when asked, so ending a walk writes no sample again. (Walks ended before this
+//! kept a copy in `uploads`, which is read first.)
 
-use super::{Result, StoreError};
+use crate::ingest::Row;
 
 /// What a live session starts with (as an upload's [`super::NewSession`], without a body).
 #[derive(Debug, Clone)]
@@ -19,53 +19,90 @@ pub struct NewLive {
     pub height_m: f64,
 }
 
-/// A live session's upload: its stored batches as a canonical CSV in the units `start`
-/// declared (numbers written as the shortest text that reads back the same); `None` for
-/// a session without batches (an upload's, or a walk that got none).
-pub(super) async fn csv(batches: Vec<(i64, Vec<u8>)>) -> Result<Option<Vec<u8>>> {
+/// A live session's stored batches in order: `(seq, samples)`, the samples as [`encode`]
+/// writes them. They are its upload: the job reads them as rows ([`rows`]), and `/raw`
+/// renders them as CSV ([`write_csv`]) when asked.
+pub type Batches = Vec<(i64, Vec<u8>)>;
+
+/// A walk's batches, or `NotFound` if it has none (an upload's session, or a walk that got
+/// no batch): there is nothing to read.
+pub(super) fn nonempty(batches: Batches) -> super::Result<Batches> {
     if batches.is_empty() {
-        return Ok(None);
+        return Err(super::StoreError::NotFound);
     }
-    // An hour's walk is 720,000 rows to format: not on the runtime's threads.
-    let csv = tokio::task::spawn_blocking(move || {
-        use std::fmt::Write;
-        let mut csv = String::from("t,ax,ay,az,gx,gy,gz\n");
-        for (_, blob) in batches {
-            for r in decode(&blob) {
-                let _ = writeln!(
-                    csv,
-                    "{},{},{},{},{},{},{}",
-                    r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-                );
-            }
-        }
-        csv.into_bytes()
-    })
-    .await
-    .map_err(|e| StoreError::Other(e.to_string().into()))?;
-    Ok(Some(csv))
+    Ok(batches)
+}
+
+/// The header of a live walk's CSV (`/raw`): the canonical CSV's.
+pub const CSV_HEADER: &str = "t,ax,ay,az,gx,gy,gz\n";
+
+/// Append `blob`'s rows to `out` as lines of the canonical CSV, in the units `start`
+/// declared, each number as the shortest text that reads back the same (what `/raw` of a
+/// live walk has always given, after [`CSV_HEADER`]).
+pub fn write_csv(blob: &[u8], out: &mut Vec<u8>) {
+    use std::io::Write;
+    for r in rows_of(blob) {
+        // Writing to a Vec cannot fail.
+        let _ = writeln!(
+            out,
+            "{},{},{},{},{},{},{}",
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+        );
+    }
+}
+
+/// A whole walk's CSV, header first: [`write_csv`] over every batch.
+pub fn csv(batches: &[(i64, Vec<u8>)]) -> Vec<u8> {
+    let mut out = CSV_HEADER.as_bytes().to_vec();
+    for (_, blob) in batches {
+        write_csv(blob, &mut out);
+    }
+    out
 }
 
 /// Values per stored sample: t, ax, ay, az, gx, gy, gz.
 const ROW: usize = 7;
+/// Bytes per stored sample.
+const ROW_BYTES: usize = 8 * ROW;
 
-/// Rows as little-endian f64 septuples, as `live_batches.samples` holds them.
-pub fn encode(rows: &[[f64; ROW]]) -> Vec<u8> {
-    rows.iter()
-        .flat_map(|r| r.iter().flat_map(|v| v.to_le_bytes()))
-        .collect()
+/// Rows as little-endian f64 septuples, as `live_batches.samples` holds them: the
+/// [`Row`]'s own binary form, in the units its walk declared (every walk stored so far has
+/// this layout).
+pub fn encode(rows: &[Row]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(rows.len() * ROW_BYTES);
+    for r in rows {
+        for v in r {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    out
 }
 
-pub fn decode(blob: &[u8]) -> Vec<[f64; ROW]> {
-    blob.chunks_exact(8 * ROW)
-        .map(|c| {
-            let mut row = [0.0; ROW];
-            for (v, b) in row.iter_mut().zip(c.chunks_exact(8)) {
-                let mut a = [0u8; 8];
-                a.copy_from_slice(b);
-                *v = f64::from_le_bytes(a);
-            }
-            row
-        })
-        .collect()
+/// The row at the start of `c` (at least [`ROW_BYTES`] long).
+fn row(c: &[u8]) -> Row {
+    let mut row = [0.0; ROW];
+    for (v, b) in row.iter_mut().zip(c.chunks_exact(8)) {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(b);
+        *v = f64::from_le_bytes(a);
+    }
+    row
+}
+
+/// The rows of `blob` as they are read (a trailing partial row, which [`encode`] never
+/// writes, is left out).
+pub fn rows_of(blob: &[u8]) -> impl Iterator<Item = Row> + '_ {
+    blob.chunks_exact(ROW_BYTES).map(row)
+}
+
+pub fn decode(blob: &[u8]) -> Vec<Row> {
+    rows_of(blob).collect()
+}
+
+/// Every row of `batches`, in order, owning them: what a job feeds its reader.
+pub fn rows(batches: Batches) -> impl Iterator<Item = Row> + Send + 'static {
+    batches.into_iter().flat_map(|(_, blob)| {
+        let n = blob.len() / ROW_BYTES;
+        (0..n).map(move |i| row(&blob[i * ROW_BYTES..]))
+    })
 }

@@ -18,11 +18,14 @@ pub use backend::{Backend, BatchSink, Fut};
 pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, JobState, RetryPolicy};
 pub use keys::{ApiKey, KEY_PREFIX};
-pub use live::{NewLive, decode as decode_batch, encode as encode_batch};
+pub use live::{
+    Batches, CSV_HEADER as LIVE_CSV_HEADER, NewLive, csv as live_csv, decode as decode_batch,
+    encode as encode_batch, rows as batch_rows, write_csv as write_live_csv,
+};
 pub use room::{MIN_ROOM, Room};
 pub use sessions::{
     Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
-    UploadBody,
+    Upload, UploadBody,
 };
 
 use std::ffi::OsStr;

@@ -9,7 +9,7 @@ use super::sessions::{COLUMNS, STATUS, SessionRow, id_prefix, new_id, records};
 use super::{
     ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, NewLive,
     NewSession, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord,
-    SessionStatus, StoreError, Unwritable, blobs, jobs, keys, live, now_ms, rfc3339,
+    SessionStatus, StoreError, Unwritable, Upload, blobs, jobs, keys, live, now_ms, rfc3339,
 };
 use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions};
 use sqlx::{ConnectOptions, Connection, Postgres, QueryBuilder};
@@ -426,7 +426,7 @@ impl Backend for PgStore {
         })
     }
 
-    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, (Vec<u8>, Option<Vec<u8>>)> {
+    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, Upload> {
         Box::pin(async move {
             // body, reference, body_blob, the blob's size.
             type Row = (Vec<u8>, Option<Vec<u8>>, Option<i64>, Option<i64>);
@@ -440,16 +440,12 @@ impl Backend for PgStore {
             match row {
                 Some((_, reference, Some(blob), size)) => {
                     let size = u64::try_from(size.unwrap_or(0)).unwrap_or(0);
-                    Ok((blobs::whole(self, blob, size).await?, reference))
+                    let body = blobs::whole(self, blob, size).await?;
+                    Ok(Upload::File { body, reference })
                 }
-                Some((body, reference, None, _)) => Ok((body, reference)),
+                Some((body, reference, None, _)) => Ok(Upload::File { body, reference }),
                 // A live walk's upload is its batches.
-                None => Ok((
-                    live::csv(self.batches(id).await?)
-                        .await?
-                        .ok_or(StoreError::NotFound)?,
-                    None,
-                )),
+                None => Ok(Upload::Live(live::nonempty(self.batches(id).await?)?)),
             }
         })
     }
@@ -497,11 +493,7 @@ impl Backend for PgStore {
             }
             // A live walk's upload is its batches (the owner checked first).
             self.session(owner, id).await?;
-            Ok(Raw::Whole(
-                live::csv(self.batches(id).await?)
-                    .await?
-                    .ok_or(StoreError::NotFound)?,
-            ))
+            Ok(Raw::Live(live::nonempty(self.batches(id).await?)?))
         })
     }
 

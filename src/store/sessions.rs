@@ -65,10 +65,35 @@ impl From<Vec<u8>> for UploadBody {
 /// A stored upload's body, as `/raw` reads it.
 #[derive(Debug)]
 pub enum Raw {
-    /// Stored whole (before migration 0005, or a live walk's batches as CSV).
+    /// Stored whole (before migration 0005).
     Whole(Vec<u8>),
     /// In chunks: read them with [`super::Backend::blob_chunk`].
     Chunks { blob: i64, size: u64 },
+    /// A live walk's batches, as samples: `/raw` renders them as CSV
+    /// ([`super::live::write_csv`]).
+    Live(super::live::Batches),
+}
+
+/// What a session's job reads: an upload's file, or a live walk's batches.
+#[derive(Debug)]
+pub enum Upload {
+    /// The file as uploaded, and its reference track if one came with it.
+    File {
+        body: Vec<u8>,
+        reference: Option<Vec<u8>>,
+    },
+    /// A live walk's stored batches, in order (never empty).
+    Live(super::live::Batches),
+}
+
+impl Upload {
+    /// The uploaded file and its reference track; `None` for a live walk's batches.
+    pub fn file(self) -> Option<(Vec<u8>, Option<Vec<u8>>)> {
+        match self {
+            Upload::File { body, reference } => Some((body, reference)),
+            Upload::Live(_) => None,
+        }
+    }
 }
 
 /// What an upload brings, its body aside ([`UploadBody`]).

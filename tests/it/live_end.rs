@@ -186,3 +186,69 @@ async fn sockets_close_with_a_handshake() {
     sending.abort();
     server.stop().await;
 }
+
+/// A live walk's job reads its stored batches straight into the reader, as rows: it gives
+/// exactly what the walk's CSV (its `/raw`, which every live walk's job parsed before) gives
+/// through the text reader: the same metrics (warnings, and the CSV lines they name,
+/// included), trajectory, footfalls and biases, to the bit. In units a device may declare
+/// (g, °/s, ms), so that the one conversion to SI is the same on both paths, and with a gap,
+/// so that a warning is told.
+#[test]
+fn a_live_walk_s_batches_process_exactly_as_its_csv() {
+    use pednav::ingest::{AccelUnit, Format, G, GyroUnit, IngestOptions, SampleReader, TimeUnit};
+    use pednav::jobs::run;
+    use pednav::store::{Batches, encode_batch, live_csv};
+
+    let file = crate::common::short_walk();
+    let reader = SampleReader::new(&file[..], &IngestOptions::default()).expect("the x-io walk");
+    let samples: Vec<_> = reader.map(|s| s.expect("a sample")).collect();
+    // 0.1 s and more of the walk left out, after the start's standstill.
+    let gap = samples.len() / 2..samples.len() / 2 + 60;
+    let rows: Vec<[f64; 7]> = samples
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !gap.contains(i))
+        .map(|(_, s)| {
+            let (a, w) = (s.accel / G, s.gyro.map(f64::to_degrees));
+            [s.t * 1e3, a.x, a.y, a.z, w.x, w.y, w.z]
+        })
+        .collect();
+    let batches: Batches = rows
+        .chunks(20)
+        .zip(1..)
+        .map(|(c, seq)| (seq, encode_batch(c)))
+        .collect();
+    let settings = pednav::settings::Settings {
+        ingest: IngestOptions {
+            format: Format::Csv,
+            accel_unit: Some(AccelUnit::G),
+            gyro_unit: Some(GyroUnit::Deg),
+            time_unit: Some(TimeUnit::Ms),
+            ..Default::default()
+        },
+        latitude_deg: 51.5,
+        ..Default::default()
+    };
+    let settings = serde_json::to_string(&settings).expect("settings");
+
+    let csv = live_csv(&batches);
+    let text = run::run(&csv, None, &settings, u64::MAX).expect("the CSV");
+    let direct = run::run_live(batches, &settings).expect("the batches");
+    assert_eq!(direct.metrics, text.metrics);
+    assert!(direct.points == text.points, "the trajectories differ");
+    assert_eq!(direct.footfalls, text.footfalls);
+    assert_eq!(direct.biases, text.biases);
+    // A walk, read in the declared units, and the gap told at its line of the CSV.
+    let m: Value = serde_json::from_str(&direct.metrics).expect("metrics");
+    assert_eq!(m["samples"], rows.len(), "{m}");
+    assert!(m["steps"].as_u64().expect("steps") > 10, "{m}");
+    assert_eq!(
+        (&m["ingest"]["accel_unit"], &m["ingest"]["gyro_unit"]),
+        (&json!("g"), &json!("deg")),
+        "{m}"
+    );
+    assert_eq!(m["ingest"]["gaps"], 1, "{m}");
+    let line = gap.start + 2;
+    let warning = m["ingest"]["warnings"][0].as_str().expect("a warning");
+    assert!(warning.starts_with(&format!("line {line}: ")), "{warning}");
+}

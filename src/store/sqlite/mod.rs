@@ -12,7 +12,7 @@ mod sessions;
 use super::{
     ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, NewLive,
     NewSession, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord,
-    StoreError, Unwritable, path_problem,
+    StoreError, Unwritable, Upload, path_problem,
 };
 use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -262,7 +262,7 @@ impl Backend for SqliteStore {
     fn session_settings<'a>(&'a self, id: &'a str) -> Fut<'a, String> {
         Box::pin(SqliteStore::session_settings(self, id))
     }
-    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, (Vec<u8>, Option<Vec<u8>>)> {
+    fn upload<'a>(&'a self, id: &'a str) -> Fut<'a, Upload> {
         Box::pin(SqliteStore::upload(self, id))
     }
     fn has_reference<'a>(&'a self, id: &'a str) -> Fut<'a, bool> {

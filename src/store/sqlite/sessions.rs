@@ -4,7 +4,7 @@ use super::SqliteStore;
 use crate::store::sessions::{COLUMNS, STATUS, SessionRow, id_prefix, new_id, records};
 use crate::store::{
     Created, Idempotency, JobState, NewSession, Raw, Reprocess, Result, SessionFilter,
-    SessionRecord, SessionStatus, StoreError, blobs, jobs, live, now_ms, rfc3339,
+    SessionRecord, SessionStatus, StoreError, Upload, blobs, jobs, live, now_ms, rfc3339,
 };
 
 impl SqliteStore {
@@ -227,7 +227,7 @@ impl SqliteStore {
 
     /// The raw upload of session `id` and its reference track (for the worker: no owner
     /// check).
-    pub async fn upload(&self, id: &str) -> Result<(Vec<u8>, Option<Vec<u8>>)> {
+    pub async fn upload(&self, id: &str) -> Result<Upload> {
         // body, reference, body_blob, the blob's size.
         type Row = (Vec<u8>, Option<Vec<u8>>, Option<i64>, Option<i64>);
         let row: Option<Row> = sqlx::query_as(
@@ -240,16 +240,12 @@ impl SqliteStore {
         match row {
             Some((_, reference, Some(blob), size)) => {
                 let size = u64::try_from(size.unwrap_or(0)).unwrap_or(0);
-                Ok((blobs::whole(self, blob, size).await?, reference))
+                let body = blobs::whole(self, blob, size).await?;
+                Ok(Upload::File { body, reference })
             }
-            Some((body, reference, None, _)) => Ok((body, reference)),
+            Some((body, reference, None, _)) => Ok(Upload::File { body, reference }),
             // A live walk's upload is its batches.
-            None => Ok((
-                live::csv(self.batches(id).await?)
-                    .await?
-                    .ok_or(StoreError::NotFound)?,
-                None,
-            )),
+            None => Ok(Upload::Live(live::nonempty(self.batches(id).await?)?)),
         }
     }
 
@@ -295,11 +291,7 @@ impl SqliteStore {
         }
         // A live walk's upload is its batches (the owner checked first).
         self.session(owner, id).await?;
-        Ok(Raw::Whole(
-            live::csv(self.batches(id).await?)
-                .await?
-                .ok_or(StoreError::NotFound)?,
-        ))
+        Ok(Raw::Live(live::nonempty(self.batches(id).await?)?))
     }
 
     /// Delete `owner`'s session `id` and everything stored for it (upload, results, job and

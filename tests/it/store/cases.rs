@@ -3,7 +3,7 @@
 
 use pednav::store::{
     Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess, RetryPolicy,
-    SessionFilter, SessionStatus, Store, StoreError, UploadBody,
+    SessionFilter, SessionStatus, Store, StoreError, Upload, UploadBody,
 };
 use std::collections::HashSet;
 use std::time::{Duration, Instant};
@@ -109,7 +109,12 @@ pub async fn sessions_and_uploads(store: Store) {
         store.session(other, &row.id).await,
         Err(StoreError::NotFound)
     ));
-    let (got, reference) = store.upload(&row.id).await.expect("upload");
+    let (got, reference) = store
+        .upload(&row.id)
+        .await
+        .expect("upload")
+        .file()
+        .expect("a file");
     assert_eq!(got, body, "the upload, byte for byte");
     assert_eq!(reference.as_deref(), Some(&b"t,north,east\n0,0,0\n"[..]));
     assert!(store.has_reference(&row.id).await.expect("reference"));
@@ -476,7 +481,16 @@ pub async fn delete_and_reprocess(store: Store) {
     // Its blob went with it: a sweep finds nothing to do for it, and the running one's
     // upload stays.
     store.sweep_blobs().await.expect("sweep");
-    assert_eq!(store.upload(&a.id).await.expect("upload").0, a_body);
+    assert_eq!(
+        store
+            .upload(&a.id)
+            .await
+            .expect("upload")
+            .file()
+            .expect("a file")
+            .0,
+        a_body
+    );
     assert!(store.claim_job(LEASE).await.expect("claim").is_none());
 }
 
@@ -532,18 +546,22 @@ pub async fn live_walks(store: Store) {
         SessionStatus::Queued
     );
     assert!(store.live_under_way().await.expect("under way").is_empty());
-    // Its upload is its batches, as CSV.
-    let (csv, _) = store.upload(&row.id).await.expect("upload");
-    let text = String::from_utf8(csv).expect("text");
+    // Its upload is its batches, as stored; `/raw` renders them as CSV.
+    let Upload::Live(stored) = store.upload(&row.id).await.expect("upload") else {
+        panic!("a live walk's upload is its batches");
+    };
+    let sent: Vec<(i64, Vec<u8>)> = batches.iter().map(|(_, n, b)| (*n, b.clone())).collect();
+    assert_eq!(stored, sent);
+    let text = String::from_utf8(pednav::store::live_csv(&stored)).expect("text");
     assert_eq!(text.lines().count(), 7, "{text}");
     assert!(
         text.starts_with("t,ax,ay,az,gx,gy,gz\n0,0,0,9.81,0.1,0.2,0.3\n"),
         "{text}"
     );
-    let Raw::Whole(raw) = store.owned_upload(me, &row.id).await.expect("raw") else {
-        panic!("a live walk's upload is whole");
+    let Raw::Live(raw) = store.owned_upload(me, &row.id).await.expect("raw") else {
+        panic!("a live walk's raw upload is its batches");
     };
-    assert_eq!(raw, text.as_bytes());
+    assert_eq!(raw, stored);
     let job = claim(&store, LEASE).await;
     assert_eq!(job.session_id, row.id);
     // A second walk fails while it streams: its batches stay.
@@ -664,7 +682,16 @@ pub async fn blobs_in_chunks(store: Store) {
         other => panic!("{other:?}"),
     };
     store.sweep_blobs().await.expect("sweep");
-    assert_eq!(store.upload(&row.id).await.expect("upload").0, body);
+    assert_eq!(
+        store
+            .upload(&row.id)
+            .await
+            .expect("upload")
+            .file()
+            .expect("a file")
+            .0,
+        body
+    );
 }
 
 pub async fn readiness(store: Store) {

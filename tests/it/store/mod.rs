@@ -235,7 +235,16 @@ async fn sqlite_made_before_opens_and_migrates() {
         .rposition(|b| *b == b'\n')
         .expect("a line")
         + 1;
-    assert_eq!(store.upload(&s.id).await.expect("upload").0, &walk[..end]);
+    assert_eq!(
+        store
+            .upload(&s.id)
+            .await
+            .expect("upload")
+            .file()
+            .expect("a file")
+            .0,
+        &walk[..end]
+    );
     assert!(store.results(keys[0].id, &s.id).await.is_ok());
     store
         .writable(std::time::Duration::from_secs(5))
