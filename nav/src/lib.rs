@@ -32,6 +32,7 @@ pub mod config;
 pub mod earth;
 pub mod ekf;
 pub mod error;
+pub mod estimate;
 pub mod imu;
 pub mod mechanization;
 pub mod metrics;

@@ -35,8 +35,8 @@
 
 use crate::attitude::exp;
 use crate::ekf::{Cov, Ekf, ProcessNoise, State, Update, idx};
+use crate::estimate::Estimate;
 use crate::mechanization::StepTerms;
-use crate::pipeline::Estimate;
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 use std::ops::AddAssign;
 
