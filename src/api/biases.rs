@@ -5,7 +5,8 @@
 use super::AppState;
 use super::auth::Owner;
 use super::error::{ApiError, ApiResult};
-use super::trajectory::{accepts_gzip, done_session, gzip};
+use super::track::done_session;
+use super::trajectory::{accepts_gzip, gzip};
 use crate::store::StoreError;
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};

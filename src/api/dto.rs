@@ -56,7 +56,7 @@ impl TryFrom<SessionRecord> for Session {
                 latitude_deg: r.latitude_deg,
                 longitude_deg: r.longitude_deg,
                 height_m: r.height_m,
-                given: super::export::has_start_point(&r.params),
+                given: super::track::has_start_point(&r.params),
             },
             created_at: r.created_at,
             started_at: r.started_at,

@@ -13,7 +13,9 @@
 use super::AppState;
 use super::auth::Owner;
 use super::error::{ApiError, ApiResult};
-use super::trajectory::{CHUNK_POINTS, Thin, Track, done_session, load_track, parse_every};
+use super::track::{
+    CHUNK_POINTS, Thin, Track, done_session, has_start_point, load_track, parse_every,
+};
 use super::{Route, get};
 use crate::geo::LocalFrame;
 use crate::store::{parse_rfc3339, rfc3339};
@@ -112,13 +114,6 @@ async fn csv(
     query: Result<Query<Thin>, QueryRejection>,
 ) -> ApiResult<Response> {
     respond(&state, owner, &id, parse_every(query)?, Format::Csv).await
-}
-
-/// Did the upload give a start point? Latitude alone may be there for the Earth's rate, so
-/// both it and longitude must have been given.
-pub fn has_start_point(params: &str) -> bool {
-    serde_json::from_str::<serde_json::Map<String, serde_json::Value>>(params)
-        .is_ok_and(|p| p.contains_key("latitude_deg") && p.contains_key("longitude_deg"))
 }
 
 /// The whole answer for `format`, streamed.

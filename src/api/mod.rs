@@ -9,6 +9,7 @@ pub mod dto;
 pub mod error;
 pub mod export;
 pub mod sessions;
+pub mod track;
 pub mod trajectory;
 pub mod upload;
 
