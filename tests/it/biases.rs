@@ -86,14 +86,7 @@ async fn results_from_before_the_series_answer_409_until_reprocessed() {
     let (id, _) = accepted(server.upload(&key, "", short_walk()).await).await;
     server.wait(&key, &id).await;
     // As a database migrated from before the column holds it.
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", server.db.display()))
-        .await
-        .unwrap();
-    sqlx::query("UPDATE results SET biases = NULL")
-        .execute(&pool)
-        .await
-        .unwrap();
-    pool.close().await;
+    crate::store::file::forget_biases(&server.db).await;
     let path = format!("/v1/sessions/{id}/biases");
     let p = problem(
         server.get(&path, Some(&key)).await.unwrap(),

@@ -21,17 +21,7 @@ async fn healthz_answers_503_once_the_database_is_corrupt() {
     // First every page home from the WAL (the migrations left page 1 there): else the next
     // checkpoint writes page 1 back over the damage below, rightly healing it, and there is
     // nothing for the probe to see.
-    {
-        use sqlx::Connection;
-        let mut c = sqlx::SqliteConnection::connect(&format!("sqlite://{}", server.db.display()))
-            .await
-            .unwrap();
-        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-            .execute(&mut c)
-            .await
-            .unwrap();
-        c.close().await.unwrap();
-    }
+    crate::store::file::checkpoint(&server.db).await;
     // Overwrite the file's first page, as a disk fault or a stray writer would.
     let mut f = std::fs::OpenOptions::new()
         .write(true)

@@ -6,13 +6,13 @@
 
 use super::{WAIT, recv, send, ws};
 use crate::common::{Server, problem, short_walk};
+use crate::store::file;
 use flate2::Compression;
 use flate2::write::GzEncoder;
 use futures_util::SinkExt;
 use pednav::store::CHUNK;
 use reqwest::StatusCode;
 use serde_json::json;
-use sqlx::Connection;
 use std::io::Write;
 use tokio_tungstenite::tungstenite::Message;
 
@@ -30,19 +30,6 @@ fn big_body(extra: usize) -> Vec<u8> {
         x as u8
     }));
     body
-}
-
-async fn db(server: &Server) -> sqlx::SqliteConnection {
-    sqlx::SqliteConnection::connect(&format!("sqlite://{}", server.db.display()))
-        .await
-        .expect("open the test database")
-}
-
-async fn count(server: &Server, sql: &str) -> i64 {
-    sqlx::query_scalar(sqlx::AssertSqlSafe(sql))
-        .fetch_one(&mut db(server).await)
-        .await
-        .expect(sql)
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
@@ -92,14 +79,11 @@ async fn an_upload_is_stored_in_chunks_and_raw_gives_it_back_byte_for_byte() {
     assert_eq!(length, Some(body.len().to_string()));
     assert!(got == body, "/raw differs from the upload");
     // Stored in chunks of at most CHUNK bytes, none left in the row itself.
-    let chunks = count(&server, "SELECT COUNT(*) FROM blob_chunks").await;
+    let chunks = file::blob_chunks(&server.db).await;
     assert_eq!(chunks as usize, body.len().div_ceil(CHUNK));
-    let widest = count(&server, "SELECT MAX(length(data)) FROM blob_chunks").await;
+    let widest = file::widest_chunk(&server.db).await;
     assert_eq!(widest as usize, CHUNK);
-    assert_eq!(
-        count(&server, "SELECT SUM(length(body)) FROM uploads").await,
-        0
-    );
+    assert_eq!(file::bodies_in_rows(&server.db).await, 0);
     // Deleting the session takes its chunks with it (once its job has finished with it).
     server.wait(&key, &id).await;
     let resp = server
@@ -107,8 +91,8 @@ async fn an_upload_is_stored_in_chunks_and_raw_gives_it_back_byte_for_byte() {
         .await
         .unwrap();
     assert_eq!(resp.status(), StatusCode::NO_CONTENT);
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM blob_chunks").await, 0);
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM blobs").await, 0);
+    assert_eq!(file::blob_chunks(&server.db).await, 0);
+    assert_eq!(file::blobs(&server.db).await, 0);
     server.stop().await;
 }
 
@@ -120,13 +104,7 @@ async fn an_upload_stored_whole_before_chunks_still_reads() {
     server.wait(&key, &id).await;
     // As a database from before migration 0005 holds it: the body in the row, no blob.
     let old = big_body(1000);
-    let mut conn = db(&server).await;
-    sqlx::query("UPDATE uploads SET body = ?, body_blob = NULL WHERE session_id = ?")
-        .bind(old.clone())
-        .bind(id.clone())
-        .execute(&mut conn)
-        .await
-        .expect("an upload stored whole");
+    file::store_upload_whole(&server.db, &id, &old).await;
     let (_, got) = raw(&server, &key, &id).await;
     assert!(got == old, "/raw of a body stored whole differs");
     server.stop().await;
@@ -163,15 +141,15 @@ async fn a_body_cut_off_leaves_no_chunks() {
     assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
     // The partial upload is deleted on the runtime just after the answer.
     let deadline = std::time::Instant::now() + WAIT;
-    while count(&server, "SELECT COUNT(*) FROM blobs").await != 0 {
+    while file::blobs(&server.db).await != 0 {
         assert!(
             std::time::Instant::now() < deadline,
             "the partial upload stayed"
         );
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM blob_chunks").await, 0);
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 0);
+    assert_eq!(file::blob_chunks(&server.db).await, 0);
+    assert_eq!(file::sessions(&server.db).await, 0);
     server.stop().await;
 }
 
@@ -228,7 +206,7 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
     .await;
     assert!(p["detail"].as_str().unwrap().contains("\"br\""), "{p}");
     // Only the first upload is stored.
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 1);
+    assert_eq!(file::sessions(&server.db).await, 1);
     server.stop().await;
 }
 
@@ -249,11 +227,11 @@ async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
         p["detail"].as_str().unwrap().contains("storage is full"),
         "{p}"
     );
-    assert_eq!(count(&server, "SELECT COUNT(*) FROM sessions").await, 0);
+    assert_eq!(file::sessions(&server.db).await, 0);
     // The chunks written before the disk filled are deleted, and that room takes a small
     // upload again.
     let deadline = std::time::Instant::now() + WAIT;
-    while count(&server, "SELECT COUNT(*) FROM blobs").await != 0 {
+    while file::blobs(&server.db).await != 0 {
         assert!(
             std::time::Instant::now() < deadline,
             "the partial upload stayed"

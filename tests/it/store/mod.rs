@@ -8,6 +8,7 @@
 //! is set (`.ci/run` sets both): then a missing or unreachable server fails them.
 
 mod cases;
+pub mod file;
 mod nodes;
 mod service;
 
