@@ -12,7 +12,7 @@ pub mod api;
 pub mod cli;
 pub mod evaluate;
 pub mod geo;
-pub mod ingest;
+pub use ingest;
 pub mod jobs;
 pub mod label;
 pub mod limits;

@@ -5,11 +5,11 @@
 
 use anyhow::Context;
 use clap::Parser;
+use ingest::{SampleReader, read_reference};
 use nav::pipeline::{Estimate, Sink};
 use pednav::cli::{
     Cli, Command, EvaluateArgs, KeysAction, KeysArgs, ProcessArgs, ServeArgs, SimulateArgs,
 };
-use pednav::ingest::{SampleReader, read_reference};
 use pednav::output::{FullOutput, TrajectoryCsv};
 use pednav::process::{self, ProcessError, Summary};
 use pednav::settings::{Settings, Source};
@@ -147,8 +147,8 @@ fn bad(path: &Path, e: impl std::fmt::Display) -> Failure {
 }
 
 /// The files of a multi-file export given as `paths`: a directory's regular files (named
-/// within it), or the files named. At most [`pednav::ingest::MAX_ENTRIES`] of them.
-fn parts_of(paths: &[std::path::PathBuf]) -> Result<Vec<pednav::ingest::Part>, Failure> {
+/// within it), or the files named. At most [`ingest::MAX_ENTRIES`] of them.
+fn parts_of(paths: &[std::path::PathBuf]) -> Result<Vec<ingest::Part>, Failure> {
     let mut files = Vec::new();
     for p in paths {
         if p.is_dir() {
@@ -159,11 +159,8 @@ fn parts_of(paths: &[std::path::PathBuf]) -> Result<Vec<pednav::ingest::Part>, F
                     let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
                     inside.push((name.unwrap_or_default(), path));
                 }
-                if inside.len() > pednav::ingest::MAX_ENTRIES {
-                    let m = format!(
-                        "more than {} files: not one export",
-                        pednav::ingest::MAX_ENTRIES
-                    );
+                if inside.len() > ingest::MAX_ENTRIES {
+                    let m = format!("more than {} files: not one export", ingest::MAX_ENTRIES);
                     return Err(bad(p, m));
                 }
             }
@@ -178,7 +175,7 @@ fn parts_of(paths: &[std::path::PathBuf]) -> Result<Vec<pednav::ingest::Part>, F
         .map(|(name, path)| {
             let f = File::open(&path).map_err(|e| bad(&path, e))?;
             let input: Box<dyn io::BufRead + Send> = Box::new(BufReader::new(f));
-            Ok(pednav::ingest::Part { name, input })
+            Ok(ingest::Part { name, input })
         })
         .collect()
 }

@@ -2,8 +2,8 @@
 //! paper's metrics out. `pednav process` runs it on a file; the service will run the same
 //! function on an upload, so their metrics cannot differ.
 
-use crate::ingest::{IngestError, Location, ReferencePoint, SampleReader, Warning};
 use crate::settings::Settings;
+use ingest::{IngestError, Location, ReferencePoint, SampleReader, Warning};
 use nav::imu::ImuSample;
 use nav::metrics::{RefPoint, ReferenceComparison, WalkAccumulator};
 use nav::pipeline::{Estimate, Footfall, Pipeline, Sink, Stance};
@@ -353,7 +353,7 @@ pub fn run<R: BufRead + Send>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ingest::IngestOptions;
+    use ingest::IngestOptions;
 
     /// Counts the estimates it is sent.
     #[derive(Default)]

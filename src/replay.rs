@@ -3,11 +3,11 @@
 //! line, after a header) and a summary on stderr.
 
 use crate::cli::ReplayArgs;
-use crate::ingest::SampleReader;
 use crate::live::protocol::{READ_BUFFER, SUBPROTOCOL};
 use crate::settings::{LAYOUT, Settings, Source};
 use anyhow::{Context, Result, bail};
 use futures_util::{SinkExt, StreamExt};
+use ingest::SampleReader;
 use serde_json::{Value, json};
 use std::io::{BufReader, Write};
 use std::time::{Duration, Instant};

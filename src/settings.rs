@@ -6,8 +6,8 @@
 //! ([`Source`]). The display units (degrees) end here: [`Settings::nav_config`] gives the
 //! core's SI settings.
 
-use crate::ingest::{Caller, IngestOptions, Named};
 use clap::{Args, ValueEnum};
+use ingest::{Caller, IngestOptions, Named};
 use nav::config::{Config, GyroBiasInit};
 use nav::rotation::Rotation;
 use nav::zupt::DetectorKind;

@@ -4,13 +4,13 @@
 //! in one [`Upload`], checked the same way.
 
 use super::error::{ApiError, ApiResult};
-use crate::ingest::{Caller, SampleReader, read_reference};
 use crate::settings::{self, Labels, SettingError, Settings, Source};
 use crate::store::{Staged, Store, hex};
 use axum::body::{Body, Bytes};
 use axum::extract::Multipart;
 use axum::extract::multipart::MultipartError;
 use axum::http::{HeaderMap, StatusCode, header};
+use ingest::{Caller, SampleReader, read_reference};
 use serde_json::{Map, Value};
 use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
@@ -609,7 +609,7 @@ pub fn check_files(upload: &Upload, limit: usize) -> ApiResult<()> {
     };
     if let Err(e) = checked {
         let status = match e.kind {
-            crate::ingest::IngestErrorKind::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
+            ingest::IngestErrorKind::TooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             _ => StatusCode::UNPROCESSABLE_ENTITY,
         };
         return Err(ApiError::new(

@@ -8,10 +8,10 @@ pub mod gcp;
 pub mod report;
 pub mod truth;
 
-use crate::ingest::{ReferencePoint, SampleReader};
 use crate::process::{self, Summary};
 use crate::settings::Settings;
 use gcp::{ControlPointScore, TrackFrame};
+use ingest::{ReferencePoint, SampleReader};
 use nav::nalgebra::{Rotation2, Vector2};
 use nav::pipeline::{Estimate, Footfall, Sink};
 use serde::Serialize;

@@ -2,7 +2,7 @@
 //! or the `gt_x_m, gt_y_m` columns a PyShoe/VICON walk carries in its own file) and ground
 //! control points (`stride,x_m,y_m`). Every error names the file and the line.
 
-use crate::ingest::{MAX_LINE_BYTES, ReferencePoint, read_reference};
+use ingest::{MAX_LINE_BYTES, ReferencePoint, read_reference};
 use std::fs::File;
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};

@@ -60,7 +60,7 @@ impl Queue {
             policy,
             lease,
             telemetry,
-            max_decoded: crate::ingest::DEFAULT_MAX_DECODED,
+            max_decoded: ingest::DEFAULT_MAX_DECODED,
         }
     }
 

@@ -1,6 +1,6 @@
 //! Multi-file exports: Sensor Logger, phyphox and MetaWear, each written here from its
 //! documented layout (no public recording of these apps with a licence that allows a copy was
-//! found; the layouts and their sources are in `src/ingest/parts.rs` and
+//! found; the layouts and their sources are in `ingest/src/parts.rs` and
 //! `tests/data/README.md`), read from a zip, a directory or the files themselves, merged on
 //! one time base, bounded against zip bombs, and uploaded over HTTP.
 

@@ -5,7 +5,7 @@
 //!
 //! ```no_run
 //! use std::{fs::File, io::BufReader};
-//! use pednav::ingest::{IngestOptions, SampleReader};
+//! use ingest::{IngestOptions, SampleReader};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let file = BufReader::new(File::open("walk.csv")?);
@@ -74,6 +74,8 @@
 //! 4 KiB chunks, and at most 51 samples are held back for the start-up checks (they are not
 //! handed on if an error comes before the checks are done). No input makes the reader panic.
 
+#![forbid(unsafe_code)]
+
 mod archive;
 mod columns;
 mod csv;
@@ -110,7 +112,7 @@ pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePa
 pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
 pub use merge::Part;
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
-pub(crate) use options::Named;
+pub use options::Named;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
 pub use reference::{ReferencePoint, read_reference};
 pub use stream::{BatchChecks, BatchRefused, Checked};

@@ -1,5 +1,5 @@
 //! What the caller chooses: the format and the units, with the names the CLI and the API use.
-//! [`IngestOptions`] is the reading part of [`crate::settings::Settings`], which flattens it
+//! [`IngestOptions`] is the reading part of the service's walk settings, which flatten it
 //! into its flags and its JSON, so each option is declared here once.
 
 use std::fmt;
@@ -293,13 +293,13 @@ where
 /// error lists the names, on the command line and over HTTP alike) and shows the names in
 /// `--help`.
 #[derive(Clone)]
-pub(crate) struct Named<T> {
+pub struct Named<T> {
     names: Vec<&'static str>,
     parse: fn(&str) -> Result<T, String>,
 }
 
 impl<T> Named<T> {
-    pub(crate) fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
+    pub fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
         Self {
             names: names.to_vec(),
             parse,
