@@ -79,6 +79,7 @@
 mod archive;
 mod columns;
 mod csv;
+mod detect;
 mod error;
 mod mapping;
 mod merge;
@@ -182,17 +183,6 @@ impl Report {
             });
         }
     }
-}
-
-/// Field indices of the `wanted` column names (whitespace and letter case aside), in order.
-pub(crate) fn find_columns(names: &[&str], wanted: &[&str; 7]) -> Option<[usize; 7]> {
-    let mut indices = [0; 7];
-    for (slot, want) in wanted.iter().enumerate() {
-        indices[slot] = names
-            .iter()
-            .position(|n| n.trim().eq_ignore_ascii_case(want))?;
-    }
-    Some(indices)
 }
 
 enum Decoder<R> {
@@ -311,7 +301,7 @@ impl<R: BufRead> SampleReader<R> {
             .map_err(|e| IngestError::new(Location::Start, IngestErrorKind::Io(e)))?;
         if opts.format == Format::MicroStrain && !microstrain::starts_with_record(&peeked.head) {
             // Reading the head again (it is a copy) costs nothing if it is not text.
-            if let Ok(d) = text::TextDecoder::open(&peeked.head[..], Format::Auto, 0) {
+            if let Ok(d) = detect::open(&peeked.head[..], Format::Auto, 0) {
                 let found = d.layout().format;
                 return Err(IngestError::new(
                     d.header_location(),
@@ -400,7 +390,7 @@ impl<R: BufRead> SampleReader<R> {
                 }
                 f => f,
             };
-            let d = text::TextDecoder::open(peeked, requested, opts.skip_rows).map_err(|e| {
+            let d = detect::open(peeked, requested, opts.skip_rows).map_err(|e| {
                 // Text that is not UTF-8 under `Auto` is most likely binary with a bad start.
                 match e.kind {
                     IngestErrorKind::NotText if opts.format == Format::Auto => IngestError::new(

@@ -11,16 +11,9 @@ use super::error::{IngestError, IngestErrorKind, Location, excerpt};
 use super::text::{LineReader, Split, TextLayout, next_nonblank};
 use super::{AccelUnit, Format, GyroUnit, TimeUnit};
 
-/// The seven columns, in the order t, accel, gyro.
-pub const MOVELLA_COLUMNS: [&str; 7] = [
-    "SampleTimeFine",
-    "Acc_X",
-    "Acc_Y",
-    "Acc_Z",
-    "Gyr_X",
-    "Gyr_Y",
-    "Gyr_Z",
-];
+/// The seven columns, in the order t, accel, gyro: Xsens' names (one list, in
+/// [`super::xsens`]), with `SampleTimeFine` in µs here.
+pub const MOVELLA_COLUMNS: [&str; 7] = super::xsens::XSENS_COLUMNS;
 
 /// `SampleTimeFine` wraps after this many µs.
 pub const SAMPLE_TIME_FINE_WRAP_US: f64 = 4_294_967_296.0;
@@ -94,7 +87,7 @@ pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
     {
         return None;
     }
-    let indices = super::find_columns(names, &MOVELLA_COLUMNS)?;
+    let indices = super::text::find_columns(names, &MOVELLA_COLUMNS)?;
     let mut layout = TextLayout::from_indices(
         Format::Movella,
         Split::Comma,

@@ -20,7 +20,7 @@ pub const PX4_COLUMNS: [&str; 7] = [
 ];
 
 pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
-    let indices = super::find_columns(names, &PX4_COLUMNS)?;
+    let indices = super::text::find_columns(names, &PX4_COLUMNS)?;
     let mut layout = TextLayout::from_indices(
         Format::Px4,
         Split::Comma,

@@ -11,7 +11,7 @@ pub const PYSHOE_COLUMNS: [&str; 7] = [
 ];
 
 pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
-    let indices = super::find_columns(names, &PYSHOE_COLUMNS)?;
+    let indices = super::text::find_columns(names, &PYSHOE_COLUMNS)?;
     Some(TextLayout::from_indices(
         Format::Pyshoe,
         Split::Comma,

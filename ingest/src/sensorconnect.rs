@@ -17,7 +17,7 @@
 //! Some exports open with metadata up to a `DATA_START` line, followed by the header.
 
 use super::error::{IngestError, IngestErrorKind, Location};
-use super::text::{LineReader, Split, TextLayout, next_nonblank, recognise as recognise_header};
+use super::text::{LineReader, Split, TextLayout, next_nonblank};
 use super::{AccelUnit, Format, GyroUnit};
 
 /// Lines of metadata read while looking for `DATA_START` before giving up on the preamble.
@@ -136,13 +136,14 @@ fn is_data_start(line: &str) -> bool {
 }
 
 /// After a first line that is no known header: skip a SensorConnect metadata preamble up to
-/// its `DATA_START` line and read the header after it. `Err(None)` when there is no such line
-/// within [`MAX_PREAMBLE_LINES`] (the caller reports the first line's header instead);
-/// `Err(Some(_))` when there is one but what follows it is not a known header.
+/// its `DATA_START` line and read the line after it, the header, for the caller to recognise
+/// (its line number and text). `Err(None)` when there is no such line within
+/// [`MAX_PREAMBLE_LINES`] (the caller reports the first line's header instead);
+/// `Err(Some(_))` when there is one but no header follows it.
 pub(crate) fn after_preamble<R: std::io::BufRead>(
     lines: &mut LineReader<R>,
     first: &str,
-) -> Result<(u64, String, TextLayout), Option<IngestError>> {
+) -> Result<(u64, String), Option<IngestError>> {
     let mut marker = is_data_start(first).then_some(0);
     let mut read = 0;
     while marker.is_none() && read < MAX_PREAMBLE_LINES {
@@ -154,14 +155,11 @@ pub(crate) fn after_preamble<R: std::io::BufRead>(
         }
     }
     let marker_line = marker.ok_or(None)?;
-    let (line_no, header) = next_nonblank(lines)?.ok_or_else(|| {
+    next_nonblank(lines)?.ok_or_else(|| {
         let at = Location::Line(marker_line.max(1));
         let msg = "SensorConnect export ends after its DATA_START line, before the header";
         Some(IngestError::new(at, IngestErrorKind::BadHeader(msg.into())))
-    })?;
-    let layout = recognise_header(&header)
-        .map_err(|kind| Some(IngestError::new(Location::Line(line_no), kind)))?;
-    Ok((line_no, header, layout))
+    })
 }
 
 #[cfg(test)]

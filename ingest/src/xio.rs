@@ -18,7 +18,7 @@ pub const XIO_COLUMNS: [&str; 7] = [
 ];
 
 pub(crate) fn recognise(names: &[&str]) -> Option<TextLayout> {
-    let indices = super::find_columns(names, &XIO_COLUMNS)?;
+    let indices = super::text::find_columns(names, &XIO_COLUMNS)?;
     Some(TextLayout::from_indices(
         Format::Xio,
         Split::Comma,

@@ -21,8 +21,16 @@ use super::text::{FallbackTime, LineReader, Split, TextLayout, next_nonblank};
 use super::{AccelUnit, Format, GyroUnit, TimeUnit};
 
 /// The seven columns, in the order t, accel, gyro: Xsens' names, which Movella DOT exports
-/// share (one list, in [`super::movella`]).
-pub const XSENS_COLUMNS: [&str; 7] = super::movella::MOVELLA_COLUMNS;
+/// share ([`super::movella`] takes them from here, so the dependency runs one way).
+pub const XSENS_COLUMNS: [&str; 7] = [
+    "SampleTimeFine",
+    "Acc_X",
+    "Acc_Y",
+    "Acc_Z",
+    "Gyr_X",
+    "Gyr_Y",
+    "Gyr_Z",
+];
 
 /// `SampleTimeFine` ticks per second.
 pub const SAMPLE_TIME_FINE_HZ: f64 = 10_000.0;
@@ -95,7 +103,7 @@ fn layout(line: &str, pre: &Preamble) -> Result<Option<TextLayout>, String> {
     if !has_fine {
         wanted[0] = "PacketCounter";
     }
-    let Some(indices) = super::find_columns(&names, &wanted) else {
+    let Some(indices) = super::text::find_columns(&names, &wanted) else {
         return Ok(None);
     };
     let mut layout = TextLayout::from_indices(
