@@ -85,6 +85,7 @@ mod mapping;
 mod merge;
 mod microstrain;
 mod movella;
+mod names;
 mod openshoe;
 mod options;
 mod parts;
@@ -113,8 +114,9 @@ pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePa
 pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
 pub use merge::Part;
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
+pub use names::ParseNameError;
 pub use options::Named;
-pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
+pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions};
 pub use reference::{ReferencePoint, read_reference};
 pub use stream::{BatchChecks, BatchRefused, Checked};
 pub use text::MAX_LINE_BYTES;

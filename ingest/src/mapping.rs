@@ -8,7 +8,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
-use super::options::ParseNameError;
+use super::names::ParseNameError;
 
 /// The seven values a sample needs, as `--columns` names them.
 pub const VALUE_KEYS: [&str; 7] = ["t", "ax", "ay", "az", "gx", "gy", "gz"];

@@ -9,6 +9,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::G;
 use super::mapping::{ColumnMap, Delimiter, TimeUnit};
+use super::names::{ParseNameError, parse_name};
 
 /// A file format, or `Auto` to recognise it from the content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -104,32 +105,6 @@ impl Format {
         );
         format!("{} {d}", if vowel { "an" } else { "a" })
     }
-}
-
-/// A name that is not one of the accepted ones.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown {what} {given:?} (expected one of: {})", accepted.join(", "))]
-pub struct ParseNameError {
-    pub what: &'static str,
-    pub given: String,
-    pub accepted: Vec<&'static str>,
-}
-
-fn parse_name<T: Copy>(
-    what: &'static str,
-    s: &str,
-    all: &[T],
-    name: fn(T) -> &'static str,
-) -> Result<T, ParseNameError> {
-    let s = s.trim();
-    all.iter()
-        .copied()
-        .find(|&v| name(v).eq_ignore_ascii_case(s))
-        .ok_or_else(|| ParseNameError {
-            what,
-            given: s.to_string(),
-            accepted: all.iter().map(|&v| name(v)).collect(),
-        })
 }
 
 impl FromStr for Format {
