@@ -1,5 +1,5 @@
 //! What the caller chooses: the format and the units, with the names the CLI and the API use.
-//! [`IngestOptions`] is the reading part of [`crate::settings::Settings`], which flattens it
+//! [`IngestOptions`] is the reading part of the service's walk settings, which flatten it
 //! into its flags and its JSON, so each option is declared here once.
 
 use std::fmt;
@@ -9,6 +9,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::G;
 use super::mapping::{ColumnMap, Delimiter, TimeUnit};
+use super::names::{ParseNameError, parse_name};
 
 /// A file format, or `Auto` to recognise it from the content.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
@@ -104,32 +105,6 @@ impl Format {
         );
         format!("{} {d}", if vowel { "an" } else { "a" })
     }
-}
-
-/// A name that is not one of the accepted ones.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown {what} {given:?} (expected one of: {})", accepted.join(", "))]
-pub struct ParseNameError {
-    pub what: &'static str,
-    pub given: String,
-    pub accepted: Vec<&'static str>,
-}
-
-fn parse_name<T: Copy>(
-    what: &'static str,
-    s: &str,
-    all: &[T],
-    name: fn(T) -> &'static str,
-) -> Result<T, ParseNameError> {
-    let s = s.trim();
-    all.iter()
-        .copied()
-        .find(|&v| name(v).eq_ignore_ascii_case(s))
-        .ok_or_else(|| ParseNameError {
-            what,
-            given: s.to_string(),
-            accepted: all.iter().map(|&v| name(v)).collect(),
-        })
 }
 
 impl FromStr for Format {
@@ -293,13 +268,13 @@ where
 /// error lists the names, on the command line and over HTTP alike) and shows the names in
 /// `--help`.
 #[derive(Clone)]
-pub(crate) struct Named<T> {
+pub struct Named<T> {
     names: Vec<&'static str>,
     parse: fn(&str) -> Result<T, String>,
 }
 
 impl<T> Named<T> {
-    pub(crate) fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
+    pub fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
         Self {
             names: names.to_vec(),
             parse,

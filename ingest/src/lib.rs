@@ -5,7 +5,7 @@
 //!
 //! ```no_run
 //! use std::{fs::File, io::BufReader};
-//! use pednav::ingest::{IngestOptions, SampleReader};
+//! use ingest::{IngestOptions, SampleReader};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let file = BufReader::new(File::open("walk.csv")?);
@@ -74,14 +74,18 @@
 //! 4 KiB chunks, and at most 51 samples are held back for the start-up checks (they are not
 //! handed on if an error comes before the checks are done). No input makes the reader panic.
 
+#![forbid(unsafe_code)]
+
 mod archive;
 mod columns;
 mod csv;
+mod detect;
 mod error;
 mod mapping;
 mod merge;
 mod microstrain;
 mod movella;
+mod names;
 mod openshoe;
 mod options;
 mod parts;
@@ -110,8 +114,9 @@ pub use error::{ACCEPTED_LAYOUTS, IngestError, IngestErrorKind, Location, TimePa
 pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, VALUE_KEYS};
 pub use merge::Part;
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
-pub(crate) use options::Named;
-pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions, ParseNameError};
+pub use names::ParseNameError;
+pub use options::Named;
+pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions};
 pub use reference::{ReferencePoint, read_reference};
 pub use stream::{BatchChecks, BatchRefused, Checked, Row};
 pub use text::MAX_LINE_BYTES;
@@ -213,17 +218,6 @@ impl SiScale {
     pub fn row(&self, r: &Row) -> ImuSample {
         self.sample(r[0], [r[1], r[2], r[3]], [r[4], r[5], r[6]])
     }
-}
-
-/// Field indices of the `wanted` column names (whitespace and letter case aside), in order.
-pub(crate) fn find_columns(names: &[&str], wanted: &[&str; 7]) -> Option<[usize; 7]> {
-    let mut indices = [0; 7];
-    for (slot, want) in wanted.iter().enumerate() {
-        indices[slot] = names
-            .iter()
-            .position(|n| n.trim().eq_ignore_ascii_case(want))?;
-    }
-    Some(indices)
 }
 
 enum Decoder<R> {
@@ -380,7 +374,7 @@ impl<R: BufRead> SampleReader<R> {
             .map_err(|e| IngestError::new(Location::Start, IngestErrorKind::Io(e)))?;
         if opts.format == Format::MicroStrain && !microstrain::starts_with_record(&peeked.head) {
             // Reading the head again (it is a copy) costs nothing if it is not text.
-            if let Ok(d) = text::TextDecoder::open(&peeked.head[..], Format::Auto, 0) {
+            if let Ok(d) = detect::open(&peeked.head[..], Format::Auto, 0) {
                 let found = d.layout().format;
                 return Err(IngestError::new(
                     d.header_location(),
@@ -469,7 +463,7 @@ impl<R: BufRead> SampleReader<R> {
                 }
                 f => f,
             };
-            let d = text::TextDecoder::open(peeked, requested, opts.skip_rows).map_err(|e| {
+            let d = detect::open(peeked, requested, opts.skip_rows).map_err(|e| {
                 // Text that is not UTF-8 under `Auto` is most likely binary with a bad start.
                 match e.kind {
                     IngestErrorKind::NotText if opts.format == Format::Auto => IngestError::new(
