@@ -259,6 +259,23 @@ impl SampleReader<std::io::Empty> {
         opts.check()
             .map_err(|m| IngestError::new(Location::Start, IngestErrorKind::BadOption(m)))
             .map_err(|e| e.for_caller(opts.caller))?;
+        // The rows are the canonical layout: a setting that declares another (a reprocess may
+        // carry one) is refused, as the walk's CSV would have refused it, not ignored.
+        let layout = [
+            ("format", !matches!(opts.format, Format::Auto | Format::Csv)),
+            ("columns", opts.columns.is_some()),
+            ("delimiter", opts.delimiter.is_some()),
+            ("skip_rows", opts.skip_rows > 0),
+        ];
+        if let Some((name, _)) = layout.iter().find(|(_, set)| *set) {
+            let m = format!(
+                "{} does not apply to a live walk: its samples are stored as [t, ax, ay, az, \
+                 gx, gy, gz] rows",
+                opts.caller.name(name)
+            );
+            let e = IngestError::new(Location::Start, IngestErrorKind::BadOption(m));
+            return Err(e.for_caller(opts.caller));
+        }
         let units = (
             opts.accel_unit.unwrap_or(AccelUnit::Mps2),
             opts.gyro_unit.unwrap_or(GyroUnit::Rad),

@@ -231,6 +231,14 @@ fn a_live_walk_s_batches_process_exactly_as_its_csv() {
     };
     let settings = serde_json::to_string(&settings).expect("settings");
 
+    // A layout the rows do not have (a reprocess may ask for one) is refused, not ignored.
+    let mut skipping: serde_json::Value = serde_json::from_str(&settings).expect("settings");
+    skipping["skip_rows"] = json!(1);
+    match run::run_live(batches.clone(), &skipping.to_string()) {
+        Err(run::RunError::Bad(e)) => assert!(e.contains("skip_rows does not apply"), "{e}"),
+        other => panic!("{other:?}"),
+    }
+
     let csv = live_csv(&batches);
     let text = run::run(&csv, None, &settings, u64::MAX).expect("the CSV");
     let direct = run::run_live(batches, &settings).expect("the batches");
