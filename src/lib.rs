@@ -1,10 +1,11 @@
 //! pednav: the positioning service around the pure navigation crate [`nav`].
 //!
-//! This library holds what touches the outside world: file formats ([`ingest`]), the
-//! processing job ([`process`]) and its file output ([`output`]), the simulator's file writer
-//! ([`simulate`]), the command line ([`cli`]) and the HTTP service: storage ([`store`]), the
-//! job queue ([`jobs`]), the routes ([`api`]), WGS84 coordinates ([`geo`]) and [`serve`],
-//! which `main` and the tests both call. `main.rs` only wires these together.
+//! This library holds what touches the outside world around the file formats (the [`ingest`]
+//! crate, re-exported): the processing job ([`process`]) and its file output ([`output`]), the
+//! simulator's file writer ([`simulate`]), the command line ([`cli`]) and the HTTP service:
+//! storage ([`store`]), the job queue ([`jobs`]), the routes ([`api`]), WGS84 coordinates
+//! ([`geo`]) and [`serve`], which `main` and the tests both call. `main.rs` only wires these
+//! together.
 
 #![forbid(unsafe_code)]
 

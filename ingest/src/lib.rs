@@ -73,6 +73,12 @@
 //! Memory stays flat: lines are capped at [`MAX_LINE_BYTES`], binary input is read in
 //! 4 KiB chunks, and at most 51 samples are held back for the start-up checks (they are not
 //! handed on if an error comes before the checks are done). No input makes the reader panic.
+//!
+//! # Features
+//!
+//! - `clap` (off by default): [`IngestOptions`] derives `clap::Args`, so a command line can
+//!   flatten its flags (`--format`, `--accel-unit`, …), and `Named` is the value parser that
+//!   lists a choice's names in `--help` and in its error. Without it the crate builds no clap.
 
 #![forbid(unsafe_code)]
 
@@ -115,6 +121,7 @@ pub use mapping::{ColumnMap, ColumnRef, Delimiter, ParseColumnsError, TimeUnit, 
 pub use merge::Part;
 pub use microstrain::TICKS_PER_SECOND as MICROSTRAIN_TICKS_PER_SECOND;
 pub use names::ParseNameError;
+#[cfg(feature = "clap")]
 pub use options::Named;
 pub use options::{AccelUnit, Caller, Format, GyroUnit, IngestOptions};
 pub use reference::{ReferencePoint, read_reference};

@@ -220,43 +220,45 @@ serde_by_name!(Format, AccelUnit, GyroUnit);
 
 /// How to read an input: flags of `pednav process` (flattened into the walk settings), fields
 /// of a session's settings JSON, and what [`super::SampleReader::new`] takes.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize, clap::Args)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::Args))]
 #[serde(default)]
 pub struct IngestOptions {
     /// Input format; `auto` recognises each by content.
-    #[arg(long, default_value = "auto", value_parser = Named::new(&Format::ALL.map(Format::name), text::<Format>))]
+    #[cfg_attr(feature = "clap", arg(long, default_value = "auto", value_parser = Named::new(&Format::ALL.map(Format::name), text::<Format>)))]
     pub format: Format,
     /// Accelerometer unit of the samples [default: the format's own, m/s² for canonical
     /// CSV]; given, it overrides the unit any format reads in.
-    #[arg(long, value_parser = Named::new(&AccelUnit::ALL.map(AccelUnit::name), text::<AccelUnit>))]
+    #[cfg_attr(feature = "clap", arg(long, value_parser = Named::new(&AccelUnit::ALL.map(AccelUnit::name), text::<AccelUnit>)))]
     pub accel_unit: Option<AccelUnit>,
     /// Gyro unit of the samples [default: the format's own, rad/s for canonical CSV];
     /// given, it overrides the unit any format reads in.
-    #[arg(long, value_parser = Named::new(&GyroUnit::ALL.map(GyroUnit::name), text::<GyroUnit>))]
+    #[cfg_attr(feature = "clap", arg(long, value_parser = Named::new(&GyroUnit::ALL.map(GyroUnit::name), text::<GyroUnit>)))]
     pub gyro_unit: Option<GyroUnit>,
     /// Declare the layout of a file no known layout matches: `t=Time,ax=Acc_X,ay=…,az=…,
     /// gx=…,gy=…,gz=…`, header names or 1-based field indexes. It reads the file as
     /// [`Format::Columns`] (the format must be `auto` or `columns`).
-    #[arg(long, value_parser = text::<ColumnMap>)]
+    #[cfg_attr(feature = "clap", arg(long, value_parser = text::<ColumnMap>))]
     pub columns: Option<ColumnMap>,
     /// Unit of the time column: s, ms, us or ns (every known text layout is in seconds).
-    #[arg(long, value_parser = text::<TimeUnit>)]
+    #[cfg_attr(feature = "clap", arg(long, value_parser = text::<TimeUnit>))]
     pub time_unit: Option<TimeUnit>,
     /// Field delimiter of a `--columns` layout: comma (the default), semicolon, tab, space,
     /// pipe or one character.
-    #[arg(long, value_parser = text::<Delimiter>)]
+    #[cfg_attr(feature = "clap", arg(long, value_parser = text::<Delimiter>))]
     pub delimiter: Option<Delimiter>,
     /// Lines to drop before the header (a preamble); with `--columns` of indexes only, before
     /// the first data row.
-    #[arg(long, default_value_t = 0)]
+    #[cfg_attr(feature = "clap", arg(long, default_value_t = 0))]
     pub skip_rows: u64,
     /// Whose options these are, for the words of the messages; not part of a setting.
     #[serde(skip)]
-    #[arg(skip)]
+    #[cfg_attr(feature = "clap", arg(skip))]
     pub caller: Caller,
 }
 
 /// A value parsed with its type's own `FromStr`, its error as the message.
+#[cfg(feature = "clap")]
 pub(crate) fn text<T: FromStr>(s: &str) -> Result<T, String>
 where
     T::Err: fmt::Display,
@@ -267,12 +269,14 @@ where
 /// A clap value parser for a named choice that parses with the type's own `FromStr` (so its
 /// error lists the names, on the command line and over HTTP alike) and shows the names in
 /// `--help`.
+#[cfg(feature = "clap")]
 #[derive(Clone)]
 pub struct Named<T> {
     names: Vec<&'static str>,
     parse: fn(&str) -> Result<T, String>,
 }
 
+#[cfg(feature = "clap")]
 impl<T> Named<T> {
     pub fn new(names: &[&'static str], parse: fn(&str) -> Result<T, String>) -> Self {
         Self {
@@ -282,6 +286,7 @@ impl<T> Named<T> {
     }
 }
 
+#[cfg(feature = "clap")]
 impl<T: Clone + Send + Sync + 'static> clap::builder::TypedValueParser for Named<T> {
     type Value = T;
 
