@@ -579,7 +579,8 @@ paths:
         (`"gyro_unit":"deg"`); `LiveAck`'s `dropped` counts the rows identical to the row
         before them, left out as an upload leaves them out. Close codes: 1000 after `ended` or `cancelled`, and the answer to a
         client's Close frame; 1009 a message over 1 MiB; 4001 the filter refused the walk
-        (the session is failed); 4003 another connection resumed the walk; 4008 fell more
+        (the session is failed); 4003 another connection resumed the walk (on another
+        node, with several on one database: the reason says so); 4008 fell more
         than 1,024 messages behind the walk; 4010 nothing heard for 45 s (the server pings
         every 15 s); 4029 fifty bad messages in a row; 4401 the key was revoked
         (within a second of `pednav keys revoke`); 4507 the server could not store what the
@@ -616,7 +617,9 @@ paths:
         server pings every 15 s and closes a watcher silent for 45 s with 4010; one whose
         socket takes nothing for 10 s is dropped. A client's Close frame is answered. A
         watcher of a revoked key is closed with 4401 within a second, and the key's tickets
-        open nothing.
+        open nothing. With several nodes on one database, a walk is watched on the node that
+        holds it: elsewhere (or once the walk moves to another node) the watcher is closed
+        with 4004, to ask for a new ticket, whose `url` is that node's.
       security:
         - bearer: []
         - {}
@@ -649,7 +652,9 @@ paths:
       summary: A one-use ticket to watch the session from a browser, good for 60 s.
       description: |
         At most 100 unused tickets per owner: a new one then replaces that owner's oldest. A
-        handshake that fails (not a WebSocket upgrade) does not use the ticket up.
+        handshake that fails (not a WebSocket upgrade) does not use the ticket up. Tickets
+        are kept in the database: any node of several on one database takes one, and the
+        `url` is the node that holds the walk.
       parameters:
         - { $ref: "#/components/parameters/id" }
       responses:
@@ -669,7 +674,9 @@ paths:
                     description: |
                       The absolute WebSocket URL to open, `ws://HOST/v1/sessions/{id}/live?ticket=…`
                       for the host the request was sent to (`wss://` when a proxy says, with
-                      `X-Forwarded-Proto: https`, that it took the request over TLS).
+                      `X-Forwarded-Proto: https`, that it took the request over TLS); for a
+                      walk another node holds, that node's `--public-url` (`wss://` for an
+                      `https://` one).
         "401": { $ref: "#/components/responses/Problem" }
         "404": { $ref: "#/components/responses/Problem" }
         "405": { $ref: "#/components/responses/MethodNotAllowed" }

@@ -96,6 +96,16 @@ pub struct ServeArgs {
     /// as if the device had sent `end`, and what was acknowledged becomes the session.
     #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u64).range(1..=86400))]
     pub live_abandon_s: u64,
+    /// The URL this node is reached at, `http://HOST:PORT` or `https://…` (as clients see it,
+    /// through any proxy): with several nodes on one database, a watch ticket asked of
+    /// another node points at the node that holds the walk, by this URL. Default: `http://`
+    /// and the address listened on (set it when listening on 0.0.0.0 or behind a proxy).
+    #[arg(long, value_parser = parse_public_url)]
+    pub public_url: Option<String>,
+    /// How long this node's hold on a live walk lasts without a heartbeat [s] (it renews it
+    /// three times as often): watchers are sent to a node that died for this long at most.
+    #[arg(long, default_value_t = 15, value_parser = clap::value_parser!(u64).range(1..=3600))]
+    pub live_lease_s: u64,
     /// Time a client has to send a request's headers [s], counted from the connection's
     /// opening or the end of the answer before (so also how long an idle keep-alive
     /// connection is kept); then the connection is closed.
@@ -122,6 +132,23 @@ pub struct ServeArgs {
     /// then draws walks in local metres.
     #[arg(long, value_parser = parse_tiles_url)]
     pub tiles_url: Option<String>,
+}
+
+fn parse_public_url(s: &str) -> Result<String, String> {
+    let rest = s
+        .strip_prefix("http://")
+        .or_else(|| s.strip_prefix("https://"))
+        .ok_or("expected an http:// or https:// URL, such as http://10.0.0.5:8080")?;
+    let rest = rest.trim_end_matches('/');
+    if rest.is_empty() {
+        return Err("no host after the scheme".into());
+    }
+    if rest.contains(['/', '?', '#', '@']) || rest.chars().any(char::is_whitespace) {
+        return Err("expected a scheme and HOST[:PORT] only, no path, query or user".into());
+    }
+    rest.parse::<axum::http::uri::Authority>()
+        .map_err(|e| format!("not a host[:port]: {e}"))?;
+    Ok(s.trim_end_matches('/').to_string())
 }
 
 fn parse_tiles_url(s: &str) -> Result<String, String> {

@@ -10,6 +10,7 @@
 
 pub mod api;
 pub mod cli;
+pub mod clock;
 pub mod evaluate;
 pub mod geo;
 pub mod ingest;

@@ -528,6 +528,8 @@ fn run_serve(args: &ServeArgs) -> Result<(), Failure> {
         max_db_bytes: args.max_db_mib.map(|m| m << 20),
         lease: std::time::Duration::from_secs(args.job_lease_s),
         live_abandon: std::time::Duration::from_secs(args.live_abandon_s),
+        live_lease: std::time::Duration::from_secs(args.live_lease_s),
+        public_url: args.public_url.clone(),
         web: pednav::web::WebConfig {
             assets_dir: args.assets_dir.clone(),
             tiles_url: args.tiles_url.clone(),

@@ -37,6 +37,15 @@ pub struct Config {
     /// Largest the database may grow to [bytes] (`serve --max-db-mib`); `None`: the disk's
     /// room.
     pub max_db_bytes: Option<u64>,
+    /// What time it is: the system's, or a test's [`crate::clock::ManualClock`] (used when
+    /// [`serve`] opens the store; [`serve_store`] takes the store's own).
+    pub clock: crate::clock::Clock,
+    /// The URL other nodes' clients reach this node at (`serve --public-url`): a live walk
+    /// this node holds names it in its lease, and a watch ticket asked of another node points
+    /// here. `None`: `http://` and the address the listener is bound to.
+    pub public_url: Option<String>,
+    /// How long this node's lease of a live walk lasts without a heartbeat.
+    pub live_lease: Duration,
 }
 
 impl Config {
@@ -53,8 +62,20 @@ impl Config {
             web: crate::web::WebConfig::default(),
             limits: crate::limits::Limits::default(),
             max_db_bytes: None,
+            clock: crate::clock::Clock::system(),
+            public_url: None,
+            live_lease: crate::live::LEASE,
         }
     }
+}
+
+/// Every route the service's API serves (the HTTP layer's and the live layer's), as
+/// (method, path): what `openapi.yaml` must describe.
+pub fn route_table() -> Vec<(axum::http::Method, &'static str)> {
+    api::route_table()
+        .into_iter()
+        .chain(crate::live::routes().iter().map(api::Route::entry))
+        .collect()
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -76,7 +97,7 @@ pub async fn serve(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let store = Store::open_capped(config.db.clone(), config.max_db_bytes)
+    let store = Store::open_with(config.db.clone(), config.max_db_bytes, config.clock.clone())
         .await
         .map_err(|source| ServeError::Store {
             db: config.db.clone(),
@@ -108,6 +129,26 @@ pub async fn serve_store(
             db: config.db.clone(),
             source,
         })?;
+    let node = crate::store::Node {
+        id: crate::store::hex(&crate::store::random_bytes::<8>().map_err(|source| {
+            ServeError::Store {
+                db: config.db.clone(),
+                source,
+            }
+        })?),
+        url: match &config.public_url {
+            Some(url) => url.trim_end_matches('/').to_string(),
+            None => format!("http://{}", listener.local_addr()?),
+        },
+    };
+    tracing::info!(node = %node.id, url = %node.url, "this node");
+    let hub = crate::live::Hub::new(
+        writer,
+        store.clone(),
+        config.live_abandon,
+        node,
+        config.live_lease,
+    );
     let (stop_tx, stop_rx) = watch::channel(false);
     let workers = queue.spawn_workers(config.workers, stop_rx.clone());
     let state = AppState {
@@ -118,11 +159,7 @@ pub async fn serve_store(
         trajectories: Arc::new(api::trajectory::BodyCache::new(
             config.trajectory_cache_bytes,
         )),
-        hub: Arc::new(crate::live::Hub::new(
-            writer,
-            store.clone(),
-            config.live_abandon,
-        )),
+        live: hub.clone(),
         revocations: Arc::default(),
         sockets: Arc::new(crate::limits::Sockets::new(config.limits.sockets_per_key)),
         readiness: Arc::new(crate::readiness::Readiness::new(&store).await),
@@ -140,10 +177,13 @@ pub async fn serve_store(
             .watch(store.clone(), stop_rx.clone()),
     );
     // Walks left under way by the last run wait for their devices as dropped ones do.
-    tokio::spawn(crate::live::device::abandon_all(state.clone()));
-    let app = api::router(state).merge(crate::web::router(config.web.clone()));
+    tokio::spawn(crate::live::device::abandon_all(state.clone(), hub.clone()));
+    let app = api::router(state, crate::live::routes())
+        .layer(axum::Extension(hub.clone()))
+        .merge(crate::web::router(config.web.clone()));
     let result = crate::limits::serve(listener, app, config.limits, shutdown).await;
     let _ = stop_tx.send(true);
+    hub.release_all().await;
     for w in workers {
         let _ = w.await;
     }

@@ -1,7 +1,10 @@
 //! The HTTP API: one module per resource, the error type, the DTOs and the route table.
 //!
-//! [`route_table`] is the one list of what the router serves; the router is built from it and a
-//! test compares it with `openapi.yaml`, so the two cannot drift apart.
+//! [`route_table`] is the one list of what this layer serves; the router is built from it and
+//! the routes other layers give it (the live layer's), and a test compares the whole table
+//! (`crate::server::route_table`) with `openapi.yaml`, so the two cannot drift apart. This
+//! layer names no other of the service's layers but the store: the live layer uses its
+//! extractors and errors, and is known here only as [`LiveWalks`].
 
 pub mod auth;
 pub mod biases;
@@ -37,8 +40,8 @@ pub struct AppState {
     pub telemetry: Arc<Telemetry>,
     /// Rendered trajectory bodies of done sessions.
     pub trajectories: Arc<trajectory::BodyCache>,
-    /// Live walks under way, and watch tickets.
-    pub hub: Arc<crate::live::Hub>,
+    /// Live walks under way (the live layer's).
+    pub live: Arc<dyn LiveWalks>,
     /// Keys seen revoked: their open sockets close.
     pub revocations: Arc<crate::revocation::Revocations>,
     /// The WebSockets each key has open.
@@ -47,15 +50,28 @@ pub struct AppState {
     pub readiness: Arc<crate::readiness::Readiness>,
 }
 
+/// What the HTTP layer needs of the live walks: a session deleted over HTTP stops its walk.
+pub trait LiveWalks: Send + Sync + std::fmt::Debug {
+    /// Delete `owner`'s session `id`, stopping its live walk if one is under way here.
+    fn delete<'a>(&'a self, owner: i64, id: &'a str) -> crate::store::Fut<'a, ()>;
+}
+
 /// One route: its method and path (axum's `{param}` syntax, as OpenAPI writes it) next to
-/// its handler, so the list below is the only place a route is declared.
-struct Route {
+/// its handler, so a route table is the only place a route is declared.
+pub struct Route {
     method: Method,
     path: &'static str,
     handler: MethodRouter<AppState>,
 }
 
-fn get<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Route {
+impl Route {
+    /// Its method and path.
+    pub fn entry(&self) -> (Method, &'static str) {
+        (self.method.clone(), self.path)
+    }
+}
+
+pub fn get<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Route {
     Route {
         method: Method::GET,
         path,
@@ -63,7 +79,7 @@ fn get<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Route {
     }
 }
 
-fn post<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Route {
+pub fn post<H: Handler<T, AppState>, T: 'static>(path: &'static str, h: H) -> Route {
     Route {
         method: Method::POST,
         path,
@@ -92,27 +108,32 @@ fn routes() -> Vec<Route> {
         get("/v1/sessions/{id}/trajectory", trajectory::points),
         get("/v1/sessions/{id}/trajectory.geojson", trajectory::geojson),
         get("/v1/sessions/{id}/biases", biases::series),
-        get("/v1/live", crate::live::device::connect),
-        get("/v1/sessions/{id}/live", crate::live::watch::connect),
-        post("/v1/sessions/{id}/live/ticket", crate::live::watch::ticket),
     ]
     .into_iter()
     .chain(export::routes())
     .collect()
 }
 
-/// Every route the router serves, as (method, path).
+/// Every route this layer serves, as (method, path).
 pub fn route_table() -> Vec<(Method, &'static str)> {
-    routes().into_iter().map(|r| (r.method, r.path)).collect()
+    routes().iter().map(Route::entry).collect()
 }
 
-/// The whole API.
-pub fn router(state: AppState) -> Router {
-    routes()
-        .into_iter()
+/// Every route of a router, as (method, path).
+type Table = Arc<[(Method, &'static str)]>;
+
+/// The whole API: this layer's routes and `more` (the live layer's).
+pub fn router(state: AppState, more: Vec<Route>) -> Router {
+    let all: Vec<Route> = routes().into_iter().chain(more).collect();
+    let table: Table = all.iter().map(Route::entry).collect();
+    let allowed = table.clone();
+    let observed = (state.clone(), table);
+    all.into_iter()
         .fold(Router::new(), |r, route| r.route(route.path, route.handler))
         .fallback(not_found)
-        .method_not_allowed_fallback(method_not_allowed)
+        .method_not_allowed_fallback(move |method: Method, uri: Uri| {
+            method_not_allowed(allowed.clone(), method, uri)
+        })
         // The multipart reader keeps to this limit (axum's default is 2 MB); the raw body is
         // read with the same limit by hand, to answer 413 before reading.
         .layer(axum::extract::DefaultBodyLimit::max(state.body_limit))
@@ -120,20 +141,24 @@ pub fn router(state: AppState) -> Router {
             state.clone(),
             query_text,
         ))
-        .layer(axum::middleware::from_fn_with_state(state.clone(), observe))
+        .layer(axum::middleware::from_fn_with_state(observed, observe))
         .with_state(state)
 }
 
 /// Count and log each request. A `Router::layer` middleware runs after routing, so it sees
 /// the matched route pattern, which is what the counters are labelled with.
-async fn observe(State(state): State<AppState>, req: Request, next: Next) -> Response {
+async fn observe(
+    State((state, table)): State<(AppState, Table)>,
+    req: Request,
+    next: Next,
+) -> Response {
     let method = req.method().clone();
     let path = req.uri().path().to_string();
     // The pattern as the route table holds it (`&'static`), so the label set is that table.
     let route = req
         .extensions()
         .get::<MatchedPath>()
-        .and_then(|m| route_pattern(m.as_str()))
+        .and_then(|m| table.iter().map(|(_, p)| *p).find(|p| *p == m.as_str()))
         .unwrap_or("unmatched");
     let started = Instant::now();
     let resp = next.run(req).await;
@@ -202,9 +227,9 @@ async fn not_found(uri: Uri) -> ApiError {
     ))
 }
 
-async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
-    let allowed: Vec<String> = route_table()
-        .into_iter()
+async fn method_not_allowed(table: Table, method: Method, uri: Uri) -> ApiError {
+    let allowed: Vec<String> = table
+        .iter()
         .filter(|(_, p)| path_matches(p, uri.path()))
         .map(|(m, _)| m.to_string())
         .collect();
@@ -216,16 +241,6 @@ async fn method_not_allowed(method: Method, uri: Uri) -> ApiError {
             allowed.join(", ")
         ),
     )
-}
-
-/// `matched` as the route table's own pattern.
-fn route_pattern(matched: &str) -> Option<&'static str> {
-    static PATTERNS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
-    PATTERNS
-        .get_or_init(|| route_table().into_iter().map(|(_, p)| p).collect())
-        .iter()
-        .copied()
-        .find(|p| *p == matched)
 }
 
 /// Does `path` match the route `pattern` (`{x}` matches one segment)?

@@ -270,7 +270,7 @@ pub async fn delete(
     Owner(owner): Owner,
     Path(id): Path<String>,
 ) -> ApiResult<axum::http::StatusCode> {
-    state.hub.delete(owner, &id).await.map_err(|e| match e {
+    state.live.delete(owner, &id).await.map_err(|e| match e {
         crate::store::StoreError::NotFound => ApiError::no_session(&id),
         e => e.into(),
     })?;

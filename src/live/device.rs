@@ -6,12 +6,14 @@ use super::protocol::{
     ClientMsg, MAX_MESSAGE, Position, READ_BUFFER, SUBPROTOCOL, ServerMsg, binary_batch, close,
 };
 use super::session::{CANCELLED, ENDED, Live, Note, Refused, Taken};
+use super::{Hub, MOVED_AWAY};
 use crate::api::AppState;
 use crate::api::auth::Owner;
 use crate::api::error::{ApiError, ApiResult};
 use crate::api::upload;
 use crate::settings::{LAYOUT, Source};
-use crate::store::{NewLive, StoreError};
+use crate::store::{NewLive, Node, StoreError};
+use axum::Extension;
 use axum::extract::State;
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
@@ -30,6 +32,9 @@ pub(super) const IDLE: Duration = Duration::from_secs(45);
 pub(super) const REVOKED_REASON: &str = "the API key of this connection was revoked";
 /// Bad messages in a row before the connection is closed.
 const MAX_ERRORS: u32 = 50;
+/// The reason a device's connection closes with (`TAKEN_OVER`) when its walk was resumed on
+/// another node.
+const MOVED_REASON: &str = "this walk was resumed on another node";
 
 /// The upgrade, or a problem+json answer a client can act on: 400 without the subprotocol
 /// offered, 426 for a request that is not a WebSocket handshake.
@@ -67,6 +72,7 @@ pub fn upgrade(
 /// `GET /v1/live`.
 pub async fn connect(
     State(state): State<AppState>,
+    Extension(hub): Extension<Arc<Hub>>,
     Owner(owner): Owner,
     headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
@@ -77,6 +83,7 @@ pub async fn connect(
         let _slot = slot;
         Device {
             state,
+            hub,
             owner,
             socket,
             walk: None,
@@ -89,6 +96,7 @@ pub async fn connect(
 
 struct Device {
     state: AppState,
+    hub: Arc<Hub>,
     owner: i64,
     socket: WebSocket,
     /// The walk this connection feeds.
@@ -110,6 +118,8 @@ struct Walk {
 /// What the walk this connection feeds did.
 enum WalkEvent {
     TakenOver,
+    /// Resumed on another node.
+    Moved,
     Position(Note),
     Lagged(u64),
     Failed(String),
@@ -143,7 +153,11 @@ impl Walk {
                     if changed.is_err() {
                         std::future::pending::<()>().await;
                     }
-                    if *self.rx.borrow_and_update() != self.mine {
+                    let now = *self.rx.borrow_and_update();
+                    if now == MOVED_AWAY {
+                        return WalkEvent::Moved;
+                    }
+                    if now != self.mine {
                         return WalkEvent::TakenOver;
                     }
                 }
@@ -213,6 +227,10 @@ impl Device {
                         close::TAKEN_OVER,
                         "another connection resumed this walk".into(),
                     ),
+                    WalkEvent::Moved => {
+                        self.walk = None;
+                        Next::Close(close::TAKEN_OVER, MOVED_REASON.into())
+                    }
                     WalkEvent::Position(note) => {
                         if self.socket.send(Message::Text(Utf8Bytes::from(&*note.text))).await.is_err() {
                             break;
@@ -250,8 +268,14 @@ impl Device {
         }
         // Gone without `end`: the walk waits for a resume, and is ended if none comes.
         if let Some(w) = self.walk.take() {
-            let wait = self.state.hub.abandon_after;
-            tokio::spawn(abandon(self.state.clone(), w.live, Some(w.mine), wait));
+            let wait = self.hub.abandon_after;
+            tokio::spawn(abandon(
+                self.state.clone(),
+                self.hub.clone(),
+                w.live,
+                Some(w.mine),
+                wait,
+            ));
         }
     }
 
@@ -355,16 +379,19 @@ impl Device {
                 latitude_deg: parsed.settings.latitude_deg,
                 longitude_deg: parsed.settings.longitude_deg,
                 height_m: parsed.settings.height_m,
+                holder: self.hub.node.clone(),
+                lease: self.hub.lease,
             })
             .await;
         let row = match created {
             Ok(row) => row,
             Err(e) => return Ok(self.storage_fault("the start", e).await),
         };
-        let live = Live::new(&row, self.owner, &self.state.hub.ctx)?;
+        // A new walk's lease is epoch 1 (`create_live`).
+        let live = Live::new(&row, self.owner, 1, &self.hub.ctx)?;
         live.holder.send_replace(1);
         let live = Arc::new(Mutex::new(live));
-        self.state.hub.insert(&row.id, live.clone());
+        self.hub.insert(&row.id, 1, live.clone());
         self.walk = Some(Walk::new(live, 1, f64::INFINITY).await.0);
         self.send(ServerMsg::Started {
             session_id: &row.id,
@@ -390,7 +417,8 @@ impl Device {
                 "another connection resumed this walk".into(),
             ));
         }
-        let taken = l.take(seq, &rows, &self.state.hub.writer).await;
+        let taken = l.take(seq, &rows, &self.hub.writer).await;
+        let epoch = l.epoch;
         drop(l);
         match taken {
             // The ack says only that the batch is stored: its positions follow as the
@@ -406,6 +434,12 @@ impl Device {
             Err(Refused::Bad(detail)) => Err(format!("batch {seq}: {detail}")),
             Err(Refused::Store(e)) => Ok(self.storage_fault(&format!("batch {seq}"), e).await),
             Err(Refused::Fatal(reason)) => Ok(self.fatal(reason).await),
+            Err(Refused::Lost) => {
+                // Another node took the walk over (its device resumed there): let it go.
+                self.walk = None;
+                self.hub.lost(&live_id(&live).await, epoch).await;
+                Ok(Next::Close(close::TAKEN_OVER, MOVED_REASON.into()))
+            }
         }
     }
 
@@ -432,7 +466,7 @@ impl Device {
     async fn fatal(&mut self, reason: String) -> Next {
         if let Some(w) = self.walk.take() {
             let id = w.live.lock().await.id.clone();
-            self.state.hub.remove(&id);
+            self.hub.remove(&id);
         }
         let detail = format!("the walk cannot go on: {reason}");
         self.send(ServerMsg::Error { detail: &detail }).await;
@@ -463,6 +497,11 @@ impl Device {
             }
             Err(Refused::Bad(e)) => return Err(e),
             Err(Refused::Store(e)) => return Ok(self.storage_fault("the end", e).await),
+            Err(Refused::Lost) => {
+                drop(l);
+                self.walk = None;
+                return Ok(Next::Close(close::TAKEN_OVER, MOVED_REASON.into()));
+            }
         }
         // Every position is on the track now: pass on what this connection has not yet, so
         // that `ended` comes after the last of them.
@@ -486,7 +525,9 @@ impl Device {
                 break;
             }
         }
-        let id = finish(&self.state, &mut l).await.map_err(internal)?;
+        let id = finish(&self.state, &self.hub, &mut l)
+            .await
+            .map_err(internal)?;
         drop(l);
         self.walk = None;
         self.send(ServerMsg::Ended { session_id: &id }).await;
@@ -505,12 +546,12 @@ impl Device {
         }
         self.state
             .store
-            .fail_live(&l.id, CANCELLED_BY_DEVICE)
+            .fail_live(&l.id, l.epoch, CANCELLED_BY_DEVICE)
             .await
             .map_err(internal)?;
         // The device hears it here, not from the track.
         self.walk = None;
-        self.state.hub.stop(&mut l, CANCELLED_BY_DEVICE);
+        self.hub.stop(&mut l, CANCELLED_BY_DEVICE);
         let id = l.id.clone();
         drop(l);
         self.send(ServerMsg::Cancelled {
@@ -525,7 +566,7 @@ impl Device {
         if self.walk.is_some() {
             return Err("a walk is under way on this connection: end it first".into());
         }
-        let live = open(&self.state, self.owner, &id).await?;
+        let live = take_up(&self.state, &self.hub, self.owner, &id).await?;
         let (holder_no, last_seq) = {
             let l = live.lock().await;
             if let Some(reason) = l.track.failed() {
@@ -555,21 +596,34 @@ impl Device {
     }
 }
 
+/// The id of walk `live`.
+async fn live_id(live: &Mutex<Live>) -> String {
+    live.lock().await.id.clone()
+}
+
 /// End `l`, whose batches have all run: its job is queued (its batches are its upload) and
 /// the watchers hear `ended`. The session's id.
-async fn finish(state: &AppState, l: &mut Live) -> Result<String, StoreError> {
-    state.store.end_live(&l.id).await?;
+async fn finish(state: &AppState, hub: &Hub, l: &mut Live) -> Result<String, StoreError> {
+    state.store.end_live(&l.id, l.epoch).await?;
     state.queue.notify();
     l.ended = true;
     l.track.ended(&l.id);
-    state.hub.remove(&l.id);
+    hub.remove(&l.id);
     Ok(l.id.clone())
 }
 
-/// A walk whose device has gone (connection `holder`; `None` for one rebuilt after a restart,
-/// which no connection has held): if no resume takes it up within `wait`, it is ended as
-/// `end` would, so that what was acknowledged becomes a session. One without a sample fails.
-async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, wait: Duration) {
+/// A walk whose device has gone (connection `holder`; `None` for one rebuilt without a
+/// device, after a restart or for a watcher, which no connection has held): if no resume
+/// takes it up within `wait`, it is ended as `end` would, so that what was acknowledged
+/// becomes a session. One without a sample fails. (A walk taken over by another node
+/// meanwhile is `ended` here: that node sees to it.)
+async fn abandon(
+    state: AppState,
+    hub: Arc<Hub>,
+    live: Arc<Mutex<Live>>,
+    holder: Option<u64>,
+    wait: Duration,
+) {
     tokio::time::sleep(wait).await;
     let mut l = live.lock().await;
     let now = *l.holder.borrow();
@@ -577,24 +631,24 @@ async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, w
         return;
     }
     let id = l.id.clone();
-    let after = state.hub.abandon_after.as_secs();
+    let after = hub.abandon_after.as_secs();
     if l.last_seq == 0 {
         let why =
             format!("the device left before sending a sample and did not resume within {after} s");
-        if let Err(e) = state.store.fail_live(&id, &why).await {
+        if let Err(e) = state.store.fail_live(&id, l.epoch, &why).await {
             tracing::error!(session = %id, "failing an abandoned live walk: {e}");
         }
         l.ended = true;
-        state.hub.remove(&id);
+        hub.remove(&id);
         return;
     }
     if let Err(e) = l.flush().await {
         // The filter gave up: the runner has failed the session already.
         tracing::warn!(session = %id, "abandoned live walk: {e:?}");
-        state.hub.remove(&id);
+        hub.remove(&id);
         return;
     }
-    match finish(&state, &mut l).await {
+    match finish(&state, &hub, &mut l).await {
         Ok(_) => tracing::info!(session = %id, "live walk ended: no resume within {after} s"),
         Err(e) => tracing::error!(session = %id, "ending an abandoned live walk: {e}"),
     }
@@ -602,9 +656,10 @@ async fn abandon(state: AppState, live: Arc<Mutex<Live>>, holder: Option<u64>, w
 
 /// After a restart: each walk left under way waits for its device as a dropped one does. On a
 /// database several nodes share, a walk under way may be another node's, its device connected
-/// there: it is ended here only once its batches have stopped coming for a whole
-/// `abandon_after` (a walk still fed is looked at again after another one).
-pub async fn abandon_all(state: AppState) {
+/// there: it is ended here only once no node has held its lease, and its batches have stopped
+/// coming, for a whole `abandon_after` (a walk still fed or held is looked at again after
+/// another one).
+pub async fn abandon_all(state: AppState, hub: Arc<Hub>) {
     let open_walks = match state.store.live_under_way().await {
         Ok(w) => w,
         Err(e) => {
@@ -614,16 +669,22 @@ pub async fn abandon_all(state: AppState) {
     };
     for (owner, id) in open_walks {
         let state = state.clone();
+        let hub = hub.clone();
         tokio::spawn(async move {
             let mut seen = match state.store.last_batch(&id).await {
                 Ok(n) => n,
                 Err(e) => return tracing::warn!(session = %id, "abandoned live walk: {e}"),
             };
             loop {
-                tokio::time::sleep(state.hub.abandon_after).await;
+                tokio::time::sleep(hub.abandon_after).await;
                 // Taken up since (a resume rebuilt it): that connection sees to it.
-                if state.hub.get(&id).is_some() {
+                if hub.get(&id).is_some() {
                     return;
+                }
+                if let Ok(Some(lease)) = state.store.live_lease(&id).await
+                    && lease.live_at(state.store.clock().now_ms())
+                {
+                    continue;
                 }
                 match state.store.last_batch(&id).await {
                     Ok(n) if n != seen => seen = n,
@@ -631,32 +692,138 @@ pub async fn abandon_all(state: AppState) {
                     Err(e) => return tracing::warn!(session = %id, "abandoned live walk: {e}"),
                 }
             }
-            match open(&state, owner, &id).await {
-                Ok(live) => abandon(state, live, None, Duration::ZERO).await,
+            match take_over(&state, &hub, owner, &id).await {
+                Ok(live) => abandon(state, hub, live, None, Duration::ZERO).await,
                 Err(e) => tracing::warn!(session = %id, "abandoned live walk: {e}"),
             }
         });
     }
 }
 
-/// `owner`'s unfinished live walk `id`: the one in memory, or rebuilt from the store (after
-/// a restart).
-pub async fn open(state: &AppState, owner: i64, id: &str) -> Result<Arc<Mutex<Live>>, String> {
-    let hub = &state.hub;
+/// Why a watcher cannot watch a walk here.
+pub enum Unwatchable {
+    /// No such walk under way for the key: it ended (or never was live).
+    Gone(String),
+    /// Another node holds it (its lease is live): watch it there.
+    Elsewhere(Node),
+}
+
+/// `owner`'s unfinished live walk `id` for a watcher: the one this node holds, or, if no
+/// node holds it (its node died, or the server restarted), rebuilt here from the store and
+/// held by this node, waiting for its device as an abandoned walk does. A walk another node
+/// holds is watched there.
+pub async fn open(
+    state: &AppState,
+    hub: &Arc<Hub>,
+    owner: i64,
+    id: &str,
+) -> Result<Arc<Mutex<Live>>, Unwatchable> {
     if let Some(live) = hub.get(id) {
         if live.lock().await.owner == owner {
             return Ok(live);
         }
-        return Err(no_walk(id));
+        return Err(Unwatchable::Gone(no_walk(id)));
+    }
+    let now = state.store.clock().now_ms();
+    match state.store.live_lease(id).await {
+        Ok(Some(lease)) if lease.live_at(now) && lease.node != hub.node => {
+            // Not a walk of this owner's: said as for one that is not there.
+            return match state.store.open_live(owner, id).await {
+                Ok(_) => Err(Unwatchable::Elsewhere(lease.node)),
+                Err(StoreError::NotFound) => Err(Unwatchable::Gone(no_walk(id))),
+                Err(e) => Err(Unwatchable::Gone(internal(e))),
+            };
+        }
+        Ok(_) => {}
+        Err(e) => return Err(Unwatchable::Gone(internal(e))),
+    }
+    let live = take_over(state, hub, owner, id)
+        .await
+        .map_err(Unwatchable::Gone)?;
+    let wait = hub.abandon_after;
+    tokio::spawn(abandon(
+        state.clone(),
+        hub.clone(),
+        live.clone(),
+        None,
+        wait,
+    ));
+    Ok(live)
+}
+
+/// `owner`'s unfinished live walk `id` for a device resuming it: the one this node holds if
+/// its lease is still this node's, else taken over here (whichever node held it: the device
+/// is connected here now) and rebuilt from the store.
+pub async fn take_up(
+    state: &AppState,
+    hub: &Arc<Hub>,
+    owner: i64,
+    id: &str,
+) -> Result<Arc<Mutex<Live>>, String> {
+    if let Some(held) = hub.held(id) {
+        if held.live.lock().await.owner != owner {
+            return Err(no_walk(id));
+        }
+        match state.store.renew_live(id, held.epoch, hub.lease).await {
+            Ok(true) => return Ok(held.live),
+            Ok(false) => hub.lost(id, held.epoch).await,
+            Err(e) => return Err(internal(e)),
+        }
+    }
+    take_over(state, hub, owner, id).await
+}
+
+/// Take `owner`'s walk `id` over for this node (a new lease epoch, whoever held it) and
+/// rebuild it from its stored batches, read after the takeover: the node before stores none
+/// after it, so none is missed or doubled.
+async fn take_over(
+    state: &AppState,
+    hub: &Arc<Hub>,
+    owner: i64,
+    id: &str,
+) -> Result<Arc<Mutex<Live>>, String> {
+    let gate = hub.opening(id);
+    let _turn = gate.lock().await;
+    let result = take_over_now(state, hub, owner, id).await;
+    hub.opened(id);
+    result
+}
+
+/// [`take_over`], its turn come: a takeover just before it on this node is the walk.
+async fn take_over_now(
+    state: &AppState,
+    hub: &Arc<Hub>,
+    owner: i64,
+    id: &str,
+) -> Result<Arc<Mutex<Live>>, String> {
+    if let Some(held) = hub.held(id) {
+        return if held.live.lock().await.owner == owner {
+            Ok(held.live)
+        } else {
+            Err(no_walk(id))
+        };
     }
     let row = match state.store.open_live(owner, id).await {
         Ok(row) => row,
         Err(StoreError::NotFound) => return Err(no_walk(id)),
         Err(e) => return Err(internal(e)),
     };
-    let live = Live::rebuild(&row, owner, &hub.ctx).await?;
-    // Two connections may rebuild at once: the first one kept is the one used.
-    Ok(hub.insert(id, Arc::new(Mutex::new(live))))
+    let taken = match state.store.take_live(id, &hub.node, hub.lease).await {
+        Ok(t) => t,
+        Err(StoreError::NotFound) => return Err(no_walk(id)),
+        Err(e) => return Err(internal(e)),
+    };
+    if let Some(before) = taken.before.as_ref().filter(|b| b.node != hub.node) {
+        tracing::info!(
+            session = %id,
+            from = %before.node.url,
+            epoch = taken.epoch,
+            "live walk taken over from another node"
+        );
+    }
+    let live = Live::rebuild(&row, owner, taken.epoch, &hub.ctx).await?;
+    // Two connections may take it over at once: the later epoch's is the one kept.
+    Ok(hub.insert(id, taken.epoch, Arc::new(Mutex::new(live))))
 }
 
 fn no_walk(id: &str) -> String {

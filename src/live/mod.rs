@@ -7,6 +7,13 @@
 //!
 //! The protocol (`pednav.v1`, JSON text messages) is in the README and `openapi.yaml`;
 //! [`protocol`] holds its messages and close codes.
+//!
+//! Across nodes on one database, a walk is held by one node at a time, with a lease in the
+//! database (the node's id and URL, heartbeated): its batches are stored only under the
+//! lease's current epoch, a resume on another node takes the walk over there (rebuilt from
+//! its stored batches) and the node before lets it go, and a watch ticket asked of any node
+//! points at the holder's URL. This layer uses the HTTP layer's extractors and errors and
+//! gives it its routes; the HTTP layer knows it only as [`api::LiveWalks`].
 
 pub mod closing;
 pub mod device;
@@ -15,15 +22,25 @@ pub mod session;
 pub mod watch;
 pub mod writer;
 
-use crate::store::{hex, random_bytes};
+use crate::api::{self, Route};
+use crate::store::{Fut, Node};
 use session::Live;
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::sync::{Arc, Mutex, Weak};
+use std::time::Duration;
 
 /// How long a walk whose device has gone waits for a resume, by default: ten minutes, for a
 /// phone that lost its signal in a lift or a tunnel.
 pub const ABANDON: Duration = Duration::from_secs(600);
+
+/// How long a node's lease of a live walk lasts without a heartbeat, by default (`serve
+/// --live-lease-s`). A resume on another node takes the walk over at once whatever the lease
+/// says (the device knows where it is connected); the lease says which node watchers are
+/// sent to, and after how long another node may adopt a walk whose node died.
+pub const LEASE: Duration = Duration::from_secs(15);
+/// Heartbeats per lease: a node renews its walks' leases this many times within one, so one
+/// renewal lost to a slow database does not lose the walk.
+const HEARTBEATS_PER_LEASE: u32 = 3;
 
 /// How long a watch ticket is good for.
 pub const TICKET_LIFETIME: Duration = Duration::from_secs(60);
@@ -32,25 +49,46 @@ pub const TICKET_LIFETIME: Duration = Duration::from_secs(60);
 /// so the whole store stays bounded.
 pub const MAX_TICKETS_PER_OWNER: usize = 100;
 
-/// A one-use ticket to watch a session from a browser, which cannot set headers.
-#[derive(Debug, Clone)]
-struct Ticket {
-    owner: i64,
-    session: String,
-    expires: Instant,
+/// The holder number a walk's connection sees when the walk has moved to another node.
+pub(crate) const MOVED_AWAY: u64 = u64::MAX;
+
+/// The live routes, for the API's router (their handlers take the [`Hub`] as an extension,
+/// which the server adds).
+pub fn routes() -> Vec<Route> {
+    vec![
+        api::get("/v1/live", device::connect),
+        api::get("/v1/sessions/{id}/live", watch::connect),
+        api::post("/v1/sessions/{id}/live/ticket", watch::ticket),
+    ]
 }
 
-/// The live sessions of this server, the watch tickets, and the writer their batches go
-/// through.
+/// A walk this node holds: its lease's epoch and the walk.
+#[derive(Debug, Clone)]
+struct Held {
+    epoch: i64,
+    live: Arc<tokio::sync::Mutex<Live>>,
+}
+
+/// The live walks this node holds, and the writer their batches go through.
 #[derive(Debug)]
 pub struct Hub {
-    live: Mutex<HashMap<String, Arc<tokio::sync::Mutex<Live>>>>,
-    tickets: Mutex<HashMap<String, Ticket>>,
+    live: Mutex<HashMap<String, Held>>,
+    /// One takeover at a time per walk on this node (a watcher and its device may ask for a
+    /// walk together after a restart): the second waits and takes the first one's walk,
+    /// rather than taking it over again under a later epoch and leaving the first one's
+    /// watchers on a walk that is no longer fed.
+    opening: Mutex<HashMap<String, Arc<tokio::sync::Mutex<()>>>>,
     pub writer: writer::Writer,
     /// What each walk's runner is started with.
     pub ctx: session::Ctx,
     /// How long a walk whose device has gone waits for a resume before it is ended.
     pub abandon_after: Duration,
+    /// This node, as its walks' leases name it.
+    pub node: Node,
+    /// How long a lease of this node's lasts without a heartbeat.
+    pub lease: Duration,
+    /// Itself, for the heartbeat tasks (which end when the hub is gone).
+    me: Weak<Hub>,
 }
 
 impl Hub {
@@ -58,38 +96,101 @@ impl Hub {
         writer: writer::Writer,
         store: crate::store::Store,
         abandon_after: Duration,
-    ) -> Self {
+        node: Node,
+        lease: Duration,
+    ) -> Arc<Self> {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        Self {
+        Arc::new_cyclic(|me| Self {
             live: Mutex::default(),
-            tickets: Mutex::default(),
+            opening: Mutex::default(),
             writer,
             ctx: session::Ctx {
                 store,
                 compute: Arc::new(tokio::sync::Semaphore::new(cores)),
             },
             abandon_after,
-        }
+            node,
+            lease,
+            me: me.clone(),
+        })
     }
 
     pub fn get(&self, id: &str) -> Option<Arc<tokio::sync::Mutex<Live>>> {
+        self.lock_live().get(id).map(|h| h.live.clone())
+    }
+
+    /// The walk under `id` and its lease's epoch.
+    fn held(&self, id: &str) -> Option<Held> {
         self.lock_live().get(id).cloned()
     }
 
-    /// Keep `live` under `id`, unless one is there already: that one is returned.
+    /// Keep `live`, built under lease epoch `epoch`, under `id`, unless one of a later (or
+    /// the same) epoch is there already: that one is returned. (Two connections may take a
+    /// walk over at once; the later epoch is the one the store takes batches of.) A walk
+    /// kept here has its lease renewed until it goes.
     pub fn insert(
         &self,
         id: &str,
+        epoch: i64,
         live: Arc<tokio::sync::Mutex<Live>>,
     ) -> Arc<tokio::sync::Mutex<Live>> {
-        self.lock_live()
+        let mut map = self.lock_live();
+        if let Some(h) = map.get(id)
+            && h.epoch >= epoch
+        {
+            return h.live.clone();
+        }
+        map.insert(
+            id.to_string(),
+            Held {
+                epoch,
+                live: live.clone(),
+            },
+        );
+        drop(map);
+        tokio::spawn(heartbeat(self.me.clone(), id.to_string(), epoch));
+        live
+    }
+
+    /// The lock that takeovers of walk `id` on this node take turns at.
+    pub(crate) fn opening(&self, id: &str) -> Arc<tokio::sync::Mutex<()>> {
+        self.opening
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
             .entry(id.to_string())
-            .or_insert(live)
+            .or_default()
             .clone()
+    }
+
+    /// A takeover of walk `id` is over: its lock goes (those waiting hold it still).
+    pub(crate) fn opened(&self, id: &str) {
+        self.opening
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .remove(id);
     }
 
     pub fn remove(&self, id: &str) {
         self.lock_live().remove(id);
+    }
+
+    /// The walk `id` of lease epoch `epoch` is no longer this node's (another node took it
+    /// over): it takes nothing more here, its connection here closes (the device is on the
+    /// other node now) and its watchers here are told to follow it there.
+    pub async fn lost(&self, id: &str, epoch: i64) {
+        let held = {
+            let mut map = self.lock_live();
+            match map.get(id) {
+                Some(h) if h.epoch == epoch => map.remove(id),
+                _ => None,
+            }
+        };
+        let Some(held) = held else { return };
+        let mut l = held.live.lock().await;
+        l.ended = true;
+        l.holder.send_replace(MOVED_AWAY);
+        l.track.moved();
+        tracing::info!(session = %id, epoch, "live walk taken over by another node");
     }
 
     /// Stop live walk `l` for good: nothing more is taken, and its device and watchers hear
@@ -102,7 +203,8 @@ impl Hub {
 
     /// Delete `owner`'s session `id` (`DELETE /v1/sessions/{id}`). A live walk under way is
     /// held while its rows go, so no batch is stored after them, and then stopped: its
-    /// sockets close.
+    /// sockets close. (A walk another node holds loses its lease with its rows: that node's
+    /// next batch or heartbeat finds it gone.)
     pub async fn delete(&self, owner: i64, id: &str) -> crate::store::Result<()> {
         let live = self.get(id);
         let mut held = match &live {
@@ -119,43 +221,55 @@ impl Hub {
         Ok(())
     }
 
-    fn lock_live(
-        &self,
-    ) -> std::sync::MutexGuard<'_, HashMap<String, Arc<tokio::sync::Mutex<Live>>>> {
+    /// The server is stopping: let every walk this node holds go at once (its lease made to
+    /// run out now), so that a watcher sent to another node is taken there without waiting
+    /// for the lease; their devices resume wherever they reconnect, as after any drop.
+    pub async fn release_all(&self) {
+        let held: Vec<(String, i64)> = self
+            .lock_live()
+            .drain()
+            .map(|(id, h)| (id, h.epoch))
+            .collect();
+        for (id, epoch) in held {
+            if let Err(e) = self.ctx.store.renew_live(&id, epoch, Duration::ZERO).await {
+                tracing::warn!(session = %id, "releasing a live walk's lease: {e}");
+            }
+        }
+    }
+
+    fn lock_live(&self) -> std::sync::MutexGuard<'_, HashMap<String, Held>> {
         self.live.lock().unwrap_or_else(|p| p.into_inner())
     }
+}
 
-    /// A new ticket for `owner` to watch `session`.
-    pub fn ticket(&self, owner: i64, session: &str) -> crate::store::Result<String> {
-        let ticket = hex(&random_bytes::<24>()?);
-        let now = Instant::now();
-        let mut t = self.tickets.lock().unwrap_or_else(|p| p.into_inner());
-        t.retain(|_, v| v.expires > now);
-        let theirs = t.values().filter(|v| v.owner == owner).count();
-        if theirs >= MAX_TICKETS_PER_OWNER
-            && let Some(oldest) = t
-                .iter()
-                .filter(|(_, v)| v.owner == owner)
-                .min_by_key(|(_, v)| v.expires)
-                .map(|(k, _)| k.clone())
-        {
-            t.remove(&oldest);
-        }
-        t.insert(
-            ticket.clone(),
-            Ticket {
-                owner,
-                session: session.to_string(),
-                expires: now + TICKET_LIFETIME,
-            },
-        );
-        Ok(ticket)
+impl api::LiveWalks for Hub {
+    fn delete<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, ()> {
+        Box::pin(Hub::delete(self, owner, id))
     }
+}
 
-    /// The owner a ticket was made for, if it is for `session` and still good; it is used up.
-    pub fn redeem(&self, ticket: &str, session: &str) -> Option<i64> {
-        let mut t = self.tickets.lock().unwrap_or_else(|p| p.into_inner());
-        let found = t.remove(ticket)?;
-        (found.session == session && found.expires > Instant::now()).then_some(found.owner)
+/// Renew the lease of walk `id` (epoch `epoch`) while this node holds it; when the store says
+/// another node has taken it over, let it go here ([`Hub::lost`]).
+async fn heartbeat(hub: Weak<Hub>, id: String, epoch: i64) {
+    let every = match hub.upgrade() {
+        Some(h) => h.lease / HEARTBEATS_PER_LEASE,
+        None => return,
+    };
+    let mut tick = tokio::time::interval(every);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    tick.tick().await;
+    loop {
+        tick.tick().await;
+        let Some(hub) = hub.upgrade() else { return };
+        if hub.held(&id).is_none_or(|h| h.epoch != epoch) {
+            return;
+        }
+        match hub.ctx.store.renew_live(&id, epoch, hub.lease).await {
+            Ok(true) => {}
+            Ok(false) => return hub.lost(&id, epoch).await,
+            // Tried again at the next beat; if the database stays away the lease runs out,
+            // and the fence keeps this node from storing what another has taken.
+            Err(e) => tracing::warn!(session = %id, "renewing a live walk's lease: {e}"),
+        }
     }
 }

@@ -21,8 +21,11 @@ pub mod close {
     /// The filter refused the walk (a gap longer than it bridges, a diverged state): the
     /// session is `failed` with the reason.
     pub const WALK_FAILED: u16 = 4001;
-    /// Another connection resumed this session.
+    /// Another connection resumed this session (on this node, or on another one).
     pub const TAKEN_OVER: u16 = 4003;
+    /// A watcher's walk is on another node (or moved there): ask any node for a new ticket,
+    /// whose `url` is the node that holds the walk.
+    pub const MOVED: u16 = 4004;
     /// A watcher fell too far behind the walk.
     pub const TOO_SLOW: u16 = 4008;
     /// Nothing heard from the peer (not even a pong) for too long.

@@ -39,6 +39,9 @@ const FEED: usize = 32;
 pub struct Live {
     pub id: String,
     pub owner: i64,
+    /// The epoch of this node's lease of the walk it was built under: its batches are
+    /// stored, and it is ended or failed, only while the walk's lease is that epoch's.
+    pub epoch: i64,
     /// The last batch stored, and the last sample time in it.
     pub last_seq: i64,
     last_t: Option<f64>,
@@ -74,6 +77,9 @@ pub enum Refused {
     Fatal(String),
     /// The batch could not be stored.
     Store(StoreError),
+    /// The walk is no longer this node's (another node took it over): nothing of it is
+    /// stored here any more.
+    Lost,
 }
 
 /// What a batch did.
@@ -110,6 +116,9 @@ pub struct Track {
     positions: std::sync::Mutex<Sent>,
     tx: broadcast::Sender<Note>,
     failed: watch::Sender<Option<String>>,
+    /// Set when the walk has moved to another node: its watchers here close, to follow it
+    /// there through a new ticket.
+    moved: watch::Sender<bool>,
 }
 
 /// What the track has sent: every position, and the walk's last message once it is sent.
@@ -125,6 +134,7 @@ impl Track {
             positions: std::sync::Mutex::default(),
             tx: broadcast::channel(WATCH_BUFFER).0,
             failed: watch::channel(None).0,
+            moved: watch::channel(false).0,
         }
     }
 
@@ -198,6 +208,16 @@ impl Track {
     /// Changes when the filter gives up.
     pub fn failures(&self) -> watch::Receiver<Option<String>> {
         self.failed.subscribe()
+    }
+
+    /// The walk has moved to another node: tell its watchers here.
+    pub fn moved(&self) {
+        self.moved.send_replace(true);
+    }
+
+    /// Becomes true when the walk moves to another node.
+    pub fn moves(&self) -> watch::Receiver<bool> {
+        self.moved.subscribe()
     }
 }
 
@@ -274,13 +294,15 @@ pub struct Ctx {
 }
 
 impl Live {
-    /// `owner`'s walk with `row`'s settings, at its start, with its runner started.
-    pub fn new(row: &SessionRecord, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+    /// `owner`'s walk with `row`'s settings, at its start under lease epoch `epoch`, with its
+    /// runner started.
+    pub fn new(row: &SessionRecord, owner: i64, epoch: i64, ctx: &Ctx) -> Result<Self, String> {
         let engine = Engine::new(row)?;
         let checks = checks(row)?;
         Ok(Self::with(
             row,
             owner,
+            epoch,
             engine,
             Arc::new(Track::new()),
             checks,
@@ -291,6 +313,7 @@ impl Live {
     fn with(
         row: &SessionRecord,
         owner: i64,
+        epoch: i64,
         engine: Engine,
         track: Arc<Track>,
         checks: BatchChecks,
@@ -303,10 +326,12 @@ impl Live {
             track.clone(),
             ctx.clone(),
             row.id.clone(),
+            epoch,
         ));
         Self {
             id: row.id.clone(),
             owner,
+            epoch,
             last_seq: 0,
             last_t: None,
             feed,
@@ -318,9 +343,15 @@ impl Live {
         }
     }
 
-    /// The walk so far, rebuilt from its stored batches (after a restart): every batch run
-    /// again, its positions kept for watchers, nothing sent.
-    pub async fn rebuild(row: &SessionRecord, owner: i64, ctx: &Ctx) -> Result<Self, String> {
+    /// The walk so far, rebuilt from its stored batches (after a restart, or a takeover from
+    /// another node under lease epoch `epoch`, read after the takeover committed): every
+    /// batch run again, its positions kept for watchers, nothing sent.
+    pub async fn rebuild(
+        row: &SessionRecord,
+        owner: i64,
+        epoch: i64,
+        ctx: &Ctx,
+    ) -> Result<Self, String> {
         let mut engine = Engine::new(row)?;
         let mut checks = checks(row)?;
         let batches = ctx
@@ -350,7 +381,7 @@ impl Live {
         .map_err(|e| format!("rebuilding the walk: {e}"))??;
         let track = Arc::new(Track::new());
         track.publish(&positions);
-        let mut live = Self::with(row, owner, engine, track, checks, ctx);
+        let mut live = Self::with(row, owner, epoch, engine, track, checks, ctx);
         if let Some((seq, last_t)) = last {
             live.last_seq = seq;
             live.last_t = last_t;
@@ -397,10 +428,16 @@ impl Live {
             Err(e) => return Err(Refused::Bad(e.message)),
         };
         let (rows, dropped) = (checked.rows, checked.dropped);
-        if let Err(e) = writer.append(&self.id, seq, encode(&rows)).await {
+        if let Err(e) = writer
+            .append(&self.id, seq, encode(&rows), self.epoch)
+            .await
+        {
             // Not taken: the checks forget it, so that its resend is judged as new.
             self.checks = before;
-            return Err(Refused::Store(e));
+            return Err(match e {
+                StoreError::Conflict(m) if m == crate::store::NOT_HELD => Refused::Lost,
+                e => Refused::Store(e),
+            });
         }
         self.last_seq = seq;
         self.last_t = rows.last().map(|r| r[0]).or(self.last_t);
@@ -534,6 +571,7 @@ async fn run(
     track: Arc<Track>,
     ctx: Ctx,
     id: String,
+    epoch: i64,
 ) {
     let mut gone = false;
     while let Some(item) = feed.recv().await {
@@ -545,7 +583,7 @@ async fn run(
             Feed::Rows(_) | Feed::Fail(_) if gone => continue,
             Feed::Fail(reason) => {
                 gone = true;
-                fail(&ctx, &track, &id, reason).await;
+                fail(&ctx, &track, &id, epoch, reason).await;
                 continue;
             }
             Feed::Rows(rows) => rows,
@@ -584,17 +622,24 @@ async fn run(
             Err(join) => {
                 tracing::error!(session = %id, "the live filter panicked: {join}");
                 // The engine went with the panic; nothing more can run.
-                return fail(&ctx, &track, &id, "internal error in the filter".into()).await;
+                return fail(
+                    &ctx,
+                    &track,
+                    &id,
+                    epoch,
+                    "internal error in the filter".into(),
+                )
+                .await;
             }
         };
         gone = true;
-        fail(&ctx, &track, &id, reason).await;
+        fail(&ctx, &track, &id, epoch, reason).await;
     }
 }
 
 /// Fail the session (its batches stay, and are what `/raw` gives), then tell its device.
-async fn fail(ctx: &Ctx, track: &Track, id: &str, reason: String) {
-    if let Err(e) = ctx.store.fail_live(id, &reason).await {
+async fn fail(ctx: &Ctx, track: &Track, id: &str, epoch: i64, reason: String) {
+    if let Err(e) = ctx.store.fail_live(id, epoch, &reason).await {
         tracing::error!(session = %id, "recording a failed live walk: {e}");
     }
     track.failed.send_replace(Some(reason));

@@ -2,41 +2,61 @@
 //! then `ended`. A watcher that falls behind is dropped; it never slows the walk. Idle
 //! watchers (a walk standing still sends nothing) are kept open with pings.
 
-use super::TICKET_LIFETIME;
 use super::closing::{self, NORMAL};
-use super::device::{IDLE, PING, REVOKED_REASON, open, upgrade};
+use super::device::{IDLE, PING, REVOKED_REASON, Unwatchable, open, upgrade};
 use super::protocol::{ServerMsg, TICKET_PARAM, close};
 use super::session::ENDED;
+use super::{Hub, MAX_TICKETS_PER_OWNER, TICKET_LIFETIME};
 use crate::api::AppState;
 use crate::api::auth::{Owner, owner_of};
 use crate::api::error::{ApiError, ApiResult};
-use crate::store::StoreError;
-use axum::Json;
+use crate::store::{StoreError, hex, random_bytes, ticket_hash};
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use axum::{Extension, Json};
 use serde_json::json;
 use std::collections::HashMap;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast::error::RecvError;
 
 /// `POST /v1/sessions/{id}/live/ticket`: a one-use ticket for a browser's WebSocket, which
 /// cannot send an Authorization header: `GET /v1/sessions/{id}/live?ticket=…` within 60 s.
+/// Tickets are kept in the database, so any node redeems one; the URL given is the node that
+/// holds the walk (its lease's `--public-url`), or this one (as the request reached it) for a
+/// walk no other node holds now.
 pub async fn ticket(
     State(state): State<AppState>,
+    Extension(hub): Extension<Arc<Hub>>,
     Owner(owner): Owner,
     Path(id): Path<String>,
     uri: axum::http::Uri,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
-    let origin = ws_origin(&uri, &headers)?;
+    let here = ws_origin(&uri, &headers)?;
     state.store.session(owner, &id).await.map_err(|e| match e {
         StoreError::NotFound => ApiError::no_session(&id),
         e => e.into(),
     })?;
-    let ticket = state.hub.ticket(owner, &id)?;
+    let now = state.store.clock().now_ms();
+    let origin = match state.store.live_lease(&id).await? {
+        Some(lease) if lease.live_at(now) && lease.node != hub.node => ws_url(&lease.node.url),
+        _ => here,
+    };
+    let ticket = hex(&random_bytes::<24>()?);
+    state
+        .store
+        .create_ticket(
+            &ticket_hash(&ticket),
+            owner,
+            &id,
+            TICKET_LIFETIME,
+            MAX_TICKETS_PER_OWNER,
+        )
+        .await?;
     Ok((
         StatusCode::CREATED,
         Json(json!({
@@ -46,6 +66,15 @@ pub async fn ticket(
         })),
     )
         .into_response())
+}
+
+/// A node's public URL (`http://…` or `https://…`) as the origin of its WebSocket URLs.
+fn ws_url(public: &str) -> String {
+    match public.split_once("://") {
+        Some(("https", rest)) => format!("wss://{}", rest.trim_end_matches('/')),
+        Some((_, rest)) => format!("ws://{}", rest.trim_end_matches('/')),
+        None => format!("ws://{}", public.trim_end_matches('/')),
+    }
 }
 
 /// `ws://HOST` for the host the request was sent to (HTTP/2's authority, else the `Host`
@@ -75,6 +104,7 @@ fn ws_origin(uri: &axum::http::Uri, headers: &HeaderMap) -> ApiResult<String> {
 /// `GET /v1/sessions/{id}/live`, with `Authorization: Bearer KEY` or `?ticket=`.
 pub async fn connect(
     State(state): State<AppState>,
+    Extension(hub): Extension<Arc<Hub>>,
     Path(id): Path<String>,
     Query(query): Query<HashMap<String, String>>,
     headers: HeaderMap,
@@ -86,8 +116,12 @@ pub async fn connect(
             // Checked before the ticket is used up: a handshake that fails keeps it.
             let ws = ws?;
             // A ticket is its key's: a revoked key's tickets open nothing.
-            match state.hub.redeem(t, &id) {
-                Some(owner) if state.store.key_is_live(owner).await? => (owner, Ok(ws)),
+            match state.store.redeem_ticket(&ticket_hash(t)).await? {
+                Some((owner, session))
+                    if session == id && state.store.key_is_live(owner).await? =>
+                {
+                    (owner, Ok(ws))
+                }
                 _ => {
                     return Err(ApiError::unauthorized(
                         "the ticket is unknown, used, expired, for another session or of a \
@@ -106,24 +140,38 @@ pub async fn connect(
     let slot = state.sockets.claim(owner)?;
     Ok(ws.on_upgrade(move |socket| async move {
         let _slot = slot;
-        watch(state, owner, row.id, socket).await
+        watch(state, hub, owner, row.id, socket).await
     }))
 }
 
-async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
+/// The reason a watcher's socket closes with (`close::MOVED`) when its walk is on another
+/// node.
+const MOVED_REASON: &str = "the walk is on another node: ask for a new ticket, whose url is there";
+
+async fn watch(state: AppState, hub: Arc<Hub>, owner: i64, id: String, socket: WebSocket) {
     let ended = ServerMsg::Ended { session_id: &id }.text();
     let mut w = Watcher { socket };
-    let Ok(live) = open(&state, owner, &id).await else {
-        // Not under way: it ended (or was uploaded); its trajectory is the record.
-        if w.send(Message::Text(ended.into())).await {
-            w.close(NORMAL, ENDED).await;
+    let live = match open(&state, &hub, owner, &id).await {
+        Ok(live) => live,
+        Err(Unwatchable::Elsewhere(node)) => {
+            tracing::debug!(session = %id, node = %node.url, "watcher sent to the walk's node");
+            w.close(close::MOVED, MOVED_REASON).await;
+            return;
         }
-        return;
+        Err(Unwatchable::Gone(_)) => {
+            // Not under way: it ended (or was uploaded); its trajectory is the record.
+            if w.send(Message::Text(ended.into())).await {
+                w.close(NORMAL, ENDED).await;
+            }
+            return;
+        }
     };
     // The history and the subscription at once: no position falls between them.
     let track = live.lock().await.track.clone();
     drop(live);
     let (history, mut rx, last) = track.subscribe(f64::NEG_INFINITY);
+    // Until the walk is gone from this node (then `rx` says how it ended).
+    let mut moved = Some(track.moves());
     drop(track);
     for p in history {
         let text = ServerMsg::Position(p).text();
@@ -150,6 +198,18 @@ async fn watch(state: AppState, owner: i64, id: String, socket: WebSocket) {
             () = &mut revoked => {
                 w.close(close::REVOKED, REVOKED_REASON).await;
                 return;
+            }
+            m = async {
+                match moved.as_mut() {
+                    Some(m) => m.wait_for(|m| *m).await.map(|_| ()).is_ok(),
+                    None => std::future::pending().await,
+                }
+            } => {
+                if m {
+                    w.close(close::MOVED, MOVED_REASON).await;
+                    return;
+                }
+                moved = None;
             }
             msg = rx.recv() => match msg {
                 Ok(note) => {

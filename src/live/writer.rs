@@ -5,7 +5,7 @@
 //! waiting, stores them in one statement (one multi-row `INSERT`, one commit, on either
 //! backend) on a connection of its own, and answers each only after that commit.
 
-use crate::store::{BatchSink, Store, StoreError};
+use crate::store::{BatchSink, NewBatch, Store, StoreError};
 use crate::telemetry::Telemetry;
 use std::sync::Arc;
 use std::time::Instant;
@@ -21,10 +21,7 @@ const PACE: std::time::Duration = std::time::Duration::from_millis(1);
 /// statement may have: SQLite's 32,766, Postgres' 65,535).
 const GROUP: usize = 512;
 
-type Job = (
-    (String, i64, Vec<u8>),
-    oneshot::Sender<Result<(), StoreError>>,
-);
+type Job = (NewBatch, oneshot::Sender<Result<(), StoreError>>);
 
 #[derive(Debug, Clone)]
 pub struct Writer {
@@ -83,11 +80,24 @@ impl Writer {
         Ok(Self { tx })
     }
 
-    /// Store batch `seq` of session `id`; returns once it is committed.
-    pub async fn append(&self, id: &str, seq: i64, samples: Vec<u8>) -> Result<(), StoreError> {
+    /// Store batch `seq` of session `id`, taken under lease epoch `epoch`; returns once it is
+    /// committed (or refused: the walk's lease is another epoch's now).
+    pub async fn append(
+        &self,
+        id: &str,
+        seq: i64,
+        samples: Vec<u8>,
+        epoch: i64,
+    ) -> Result<(), StoreError> {
         let (reply, answer) = oneshot::channel();
+        let batch = NewBatch {
+            session_id: id.to_string(),
+            seq,
+            samples,
+            epoch,
+        };
         self.tx
-            .send(((id.to_string(), seq, samples), reply))
+            .send((batch, reply))
             .await
             .map_err(|_| StoreError::Other("the batch writer has stopped".into()))?;
         answer

@@ -5,8 +5,9 @@
 //! that the trait can be used as `dyn Backend` (an `async fn` in a trait cannot, yet).
 
 use super::{
-    ApiKey, ClaimedJob, Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess,
-    Result, RetryPolicy, Room, SessionFilter, SessionRecord, SessionStatus, StoreError, Unwritable,
+    ApiKey, ClaimedJob, Created, Idempotency, JobState, LiveLease, NewBatch, NewLive, NewSession,
+    Node, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord, SessionStatus,
+    StoreError, Takeover, Unwritable,
 };
 use std::future::Future;
 use std::pin::Pin;
@@ -20,6 +21,9 @@ pub type BatchAndBefore = (Option<Vec<u8>>, Option<Vec<u8>>);
 pub type Fut<'a, T, E = StoreError> = Pin<Box<dyn Future<Output = Result<T, E>> + Send + 'a>>;
 
 pub trait Backend: Send + Sync + std::fmt::Debug {
+    /// What time it is for this store: every stamp and expiry it writes is read from it.
+    fn clock(&self) -> &crate::clock::Clock;
+
     // --- API keys (random, shown once, stored as their SHA-256) ---
 
     /// A new key named `name`: its record and the key itself (which is not stored).
@@ -116,8 +120,35 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
 
     // --- Live walks: created by `start`, fed batch by batch, ended with a job ---
 
-    /// A new live session with no job (status `live`): the job is queued when it ends.
+    /// A new live session with no job (status `live`), its lease `new.holder`'s (epoch 1):
+    /// the job is queued when it ends.
     fn create_live(&self, new: NewLive) -> Fut<'_, SessionRecord>;
+    /// Take live walk `id` over for `node`, for `lease` from now, whoever held it: the
+    /// lease's epoch grows by one, so that the batches of the one before are refused from
+    /// the moment this commits (a batch insert of the one before that was under way when
+    /// this began is waited for: what the new holder reads after this is all there is).
+    /// `NotFound` if it is not a walk under way (ended, failed, deleted).
+    fn take_live<'a>(&'a self, id: &'a str, node: &'a Node, lease: Duration) -> Fut<'a, Takeover>;
+    /// Extend epoch `epoch`'s lease of walk `id` to `lease` from now: false if the walk's
+    /// lease is no longer that epoch's (another node took it over, or it ended).
+    fn renew_live<'a>(&'a self, id: &'a str, epoch: i64, lease: Duration) -> Fut<'a, bool>;
+    /// Who holds live walk `id`, if anyone does (expired leases included: see
+    /// [`LiveLease::live_at`]).
+    fn live_lease<'a>(&'a self, id: &'a str) -> Fut<'a, Option<LiveLease>>;
+    /// Keep a watch ticket (its hash) of `owner` for `session` for `ttl`: expired ones go,
+    /// and beyond `max_per_owner` unused ones the owner's oldest go (per owner, so that no
+    /// owner can evict another's).
+    fn create_ticket<'a>(
+        &'a self,
+        hash: &'a str,
+        owner: i64,
+        session: &'a str,
+        ttl: Duration,
+        max_per_owner: usize,
+    ) -> Fut<'a, ()>;
+    /// Use up the ticket with hash `hash`: its (owner, session) if it was there and not
+    /// expired. A ticket is gone after this either way.
+    fn redeem_ticket<'a>(&'a self, hash: &'a str) -> Fut<'a, Option<(i64, String)>>;
     /// `owner`'s live session `id` that has not ended yet; `NotFound` otherwise.
     fn open_live<'a>(&'a self, owner: i64, id: &'a str) -> Fut<'a, SessionRecord> {
         Box::pin(async move {
@@ -139,10 +170,13 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Batch `seq` of live session `id` as stored, and the one before it (`None` where there
     /// is none), to judge a resend of `seq` by.
     fn batch_and_before<'a>(&'a self, id: &'a str, seq: i64) -> Fut<'a, BatchAndBefore>;
-    /// End live session `id`: its job is queued; its batches stay and are its upload.
-    fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()>;
-    /// Fail live session `id` with `error`. Its batches stay: `/raw` gives what was accepted.
-    fn fail_live<'a>(&'a self, id: &'a str, error: &'a str) -> Fut<'a, ()>;
+    /// End live session `id` under lease epoch `epoch`: its job is queued, its lease goes;
+    /// its batches stay and are its upload. `Conflict` ([`super::NOT_HELD`]) if the epoch
+    /// is no longer the walk's.
+    fn end_live<'a>(&'a self, id: &'a str, epoch: i64) -> Fut<'a, ()>;
+    /// Fail live session `id` with `error` under lease epoch `epoch` (as `end_live`), its
+    /// lease gone. Its batches stay: `/raw` gives what was accepted.
+    fn fail_live<'a>(&'a self, id: &'a str, epoch: i64, error: &'a str) -> Fut<'a, ()>;
     /// A connection of its own for the live batch writer's group commits.
     fn batch_sink(&self) -> Fut<'_, Box<dyn BatchSink>>;
     /// Housekeeping the batch writer's commits leave to another connection, once a second:
@@ -183,10 +217,12 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
 /// The live batch writer's connection: stores a group of batches (of any sessions) in one
 /// commit, and answers each batch on its own.
 pub trait BatchSink: Send {
-    /// Keep `batches` (session id, seq, samples): each gets its own result, so that a batch
-    /// that breaks a constraint (its session deleted mid-walk) fails alone.
+    /// Keep `batches`: each gets its own result, so that a batch that breaks a constraint
+    /// fails alone, and a batch whose lease epoch is no longer its walk's (another node took
+    /// the walk over, or its session was deleted) is not stored and fails with `Conflict`
+    /// ([`super::NOT_HELD`]), checked in the statement that stores it.
     fn append<'a>(
         &'a mut self,
-        batches: &'a [(String, i64, Vec<u8>)],
+        batches: &'a [NewBatch],
     ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>>;
 }

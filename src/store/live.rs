@@ -6,6 +6,75 @@
 
 use super::{Result, StoreError};
 
+/// A node of the service, as a live walk's lease names it: its id (random, per process) and
+/// the URL it is reached at (`serve --public-url`), where watch tickets point.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Node {
+    pub id: String,
+    pub url: String,
+}
+
+/// Who holds a live walk (`live_leases`): a node, until `expires_ms` (Unix ms) unless it
+/// heartbeats. `epoch` grows at each takeover; batches are stored only under the current one.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LiveLease {
+    pub node: Node,
+    pub epoch: i64,
+    pub expires_ms: i64,
+}
+
+impl LiveLease {
+    /// Is it still held at `now_ms`?
+    pub fn live_at(&self, now_ms: i64) -> bool {
+        self.expires_ms > now_ms
+    }
+}
+
+/// What a takeover of a live walk gives: the lease's new epoch, and the lease it replaced
+/// (`None` for a walk no node held, as one started before leases).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Takeover {
+    pub epoch: i64,
+    pub before: Option<LiveLease>,
+}
+
+/// One batch for the live batch writer: whose, its number and samples, and the epoch of the
+/// lease it was taken under. It is stored only while that epoch is the walk's (checked in the
+/// transaction that stores it); otherwise it fails with [`super::StoreError::Conflict`].
+#[derive(Debug, Clone)]
+pub struct NewBatch {
+    pub session_id: String,
+    pub seq: i64,
+    pub samples: Vec<u8>,
+    pub epoch: i64,
+}
+
+/// The conflict a batch (or an end) of a walk fails with once another holder has it.
+pub const NOT_HELD: &str = "this node no longer holds the live walk (another took it over)";
+
+/// A live walk's batches that a fenced insert did not store: each gets its own result, in
+/// order, `stored` holding the (session, seq) that went in.
+pub(super) fn fenced_results(batches: &[NewBatch], stored: &[(String, i64)]) -> Vec<Result<()>> {
+    batches
+        .iter()
+        .map(|b| {
+            if stored
+                .iter()
+                .any(|(id, seq)| *id == b.session_id && *seq == b.seq)
+            {
+                Ok(())
+            } else {
+                Err(StoreError::Conflict(NOT_HELD.into()))
+            }
+        })
+        .collect()
+}
+
+/// A watch ticket's hash as stored (the ticket itself is a secret, as a key is).
+pub fn ticket_hash(ticket: &str) -> String {
+    super::keys::hash(ticket)
+}
+
 /// What a live session starts with (as an upload's [`super::NewSession`], without a body).
 #[derive(Debug, Clone)]
 pub struct NewLive {
@@ -17,6 +86,9 @@ pub struct NewLive {
     pub latitude_deg: f64,
     pub longitude_deg: f64,
     pub height_m: f64,
+    /// The node that starts it, which holds its lease (epoch 1) for `lease` to begin with.
+    pub holder: Node,
+    pub lease: std::time::Duration,
 }
 
 /// A live session's upload: its stored batches as a canonical CSV in the units `start`

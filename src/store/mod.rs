@@ -18,18 +18,22 @@ pub use backend::{Backend, BatchSink, Fut};
 pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, JobState, RetryPolicy};
 pub use keys::{ApiKey, KEY_PREFIX};
-pub use live::{NewLive, decode as decode_batch, encode as encode_batch};
+pub use live::{
+    LiveLease, NOT_HELD, NewBatch, NewLive, Node, Takeover, decode as decode_batch,
+    encode as encode_batch, ticket_hash,
+};
 pub use room::{MIN_ROOM, Room};
 pub use sessions::{
     Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord, SessionStatus,
     UploadBody,
 };
 
+pub use crate::clock::Clock;
 use std::ffi::OsStr;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 /// Which database the service runs on: `--db sqlite:PATH` (or a bare path) or
 /// `--db postgres://…`.
@@ -167,9 +171,18 @@ impl Store {
         location: impl Into<Location>,
         max_bytes: Option<u64>,
     ) -> Result<Self> {
+        Self::open_with(location, max_bytes, Clock::system()).await
+    }
+
+    /// [`Store::open_capped`] with `clock` as its time (a test's [`crate::clock::ManualClock`]).
+    pub async fn open_with(
+        location: impl Into<Location>,
+        max_bytes: Option<u64>,
+        clock: Clock,
+    ) -> Result<Self> {
         match location.into() {
             Location::Sqlite(path) => Ok(Store(Arc::new(
-                sqlite::SqliteStore::open(&path, max_bytes).await?,
+                sqlite::SqliteStore::open(&path, max_bytes, clock).await?,
             ))),
             Location::Postgres(url) => {
                 if max_bytes.is_some() {
@@ -179,7 +192,7 @@ impl Store {
                             .into(),
                     ));
                 }
-                Ok(Store(Arc::new(postgres::PgStore::open(&url).await?)))
+                Ok(Store(Arc::new(postgres::PgStore::open(&url, clock).await?)))
             }
         }
     }
@@ -388,13 +401,6 @@ pub fn path_problem(path: &Path) -> Option<String> {
             dir.display()
         )
     })
-}
-
-/// Milliseconds since the Unix epoch, now.
-pub fn now_ms() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
 }
 
 /// RFC 3339 UTC text with milliseconds, e.g. `2026-12-12T09:15:17.123Z`.

@@ -7,9 +7,10 @@
 
 use super::sessions::{COLUMNS, STATUS, SessionRow, id_prefix, new_id, records};
 use super::{
-    ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, NewLive,
-    NewSession, Raw, Reprocess, Result, RetryPolicy, Room, SessionFilter, SessionRecord,
-    SessionStatus, StoreError, Unwritable, blobs, jobs, keys, live, now_ms, rfc3339,
+    ApiKey, Backend, BatchSink, ClaimedJob, Created, Fut, Idempotency, JobState, LiveLease,
+    NOT_HELD, NewBatch, NewLive, NewSession, Node, Raw, Reprocess, Result, RetryPolicy, Room,
+    SessionFilter, SessionRecord, SessionStatus, StoreError, Takeover, Unwritable, blobs, jobs,
+    keys, live, rfc3339,
 };
 use sqlx::postgres::{PgConnectOptions, PgConnection, PgPool, PgPoolOptions};
 use sqlx::{ConnectOptions, Connection, Postgres, QueryBuilder};
@@ -57,6 +58,43 @@ async fn enqueue(tx: &mut sqlx::Transaction<'_, Postgres>, id: &str, now: i64) -
     queued(tx).await
 }
 
+/// Drop epoch `epoch`'s lease of walk `id`, in `tx`: `Conflict` if the walk's lease is not
+/// that epoch's (another node took it over); the transaction is then dropped, undone.
+async fn release(tx: &mut sqlx::Transaction<'_, Postgres>, id: &str, epoch: i64) -> Result<()> {
+    let gone = sqlx::query("DELETE FROM live_leases WHERE session_id = $1 AND epoch = $2")
+        .bind(id.to_string())
+        .bind(epoch)
+        .execute(&mut **tx)
+        .await?;
+    if gone.rows_affected() == 1 {
+        Ok(())
+    } else {
+        Err(StoreError::Conflict(NOT_HELD.into()))
+    }
+}
+
+/// The insert of a group of batches, each only if its lease epoch is its walk's: the batches
+/// as a `VALUES` list joined with the leases, whose rows the join locks (`FOR SHARE`) until
+/// the commit. A takeover (`take_live`, which updates the row) waits for this commit and so
+/// reads every batch stored under the epoch before; an insert that comes after a takeover
+/// has begun waits for it and then, the epoch changed, stores nothing.
+fn fenced_insert(batches: &[NewBatch]) -> QueryBuilder<Postgres> {
+    let mut q = QueryBuilder::<Postgres>::new("WITH v (session_id, seq, samples, epoch) AS (");
+    q.push_values(batches, |mut row, b| {
+        row.push_bind(b.session_id.as_str())
+            .push_bind(b.seq)
+            .push_bind(b.samples.as_slice())
+            .push_bind(b.epoch);
+    });
+    q.push(
+        ") INSERT INTO live_batches (session_id, seq, samples) \
+         SELECT v.session_id, v.seq, v.samples FROM v JOIN live_leases l \
+         ON l.session_id = v.session_id AND l.epoch = v.epoch FOR SHARE OF l \
+         RETURNING session_id, seq",
+    );
+    q
+}
+
 /// A PostgreSQL database: connection pools with the schema applied.
 #[derive(Debug, Clone)]
 pub struct PgStore {
@@ -65,12 +103,14 @@ pub struct PgStore {
     chunk_reads: PgPool,
     /// How the pools' connections are opened, for the batch writer's own.
     options: PgConnectOptions,
+    /// What time it is, for every stamp and expiry this store writes.
+    clock: crate::clock::Clock,
 }
 
 impl PgStore {
     /// Connect to the database at `url` and apply the migrations. Postgres' migrator holds an
     /// advisory lock while it runs, so nodes starting together apply each migration once.
-    pub async fn open(url: &str) -> Result<Self> {
+    pub async fn open(url: &str, clock: crate::clock::Clock) -> Result<Self> {
         let options = PgConnectOptions::from_str(url)?;
         let pool = PgPoolOptions::new()
             .max_connections(MAX_CONNECTIONS)
@@ -87,6 +127,7 @@ impl PgStore {
             pool,
             chunk_reads,
             options,
+            clock,
         })
     }
 
@@ -107,10 +148,14 @@ fn ms(d: Duration) -> i64 {
 }
 
 impl Backend for PgStore {
+    fn clock(&self) -> &crate::clock::Clock {
+        &self.clock
+    }
+
     fn create_key<'a>(&'a self, name: &'a str) -> Fut<'a, (ApiKey, String)> {
         Box::pin(async move {
             let key = keys::new_key()?;
-            let created_at = rfc3339(now_ms());
+            let created_at = rfc3339(self.clock.now_ms());
             let id: i64 = sqlx::query_scalar(
                 "INSERT INTO api_keys (name, key_hash, created_at) VALUES ($1, $2, $3) \
                  RETURNING id",
@@ -154,7 +199,7 @@ impl Backend for PgStore {
             let changed = sqlx::query(
                 "UPDATE api_keys SET revoked_at = $1 WHERE id = $2 AND revoked_at IS NULL",
             )
-            .bind(rfc3339(now_ms()))
+            .bind(rfc3339(self.clock.now_ms()))
             .bind(id)
             .execute(&self.pool)
             .await?
@@ -232,8 +277,8 @@ impl Backend for PgStore {
 
     fn insert_session<'a>(&'a self, new: &'a NewSession, blob: i64) -> Fut<'a, Created> {
         Box::pin(async move {
-            let id = new_id()?;
-            let now = now_ms();
+            let id = new_id(self.clock.now_ms())?;
+            let now = self.clock.now_ms();
             let mut tx = self.pool.begin().await?;
             let (key, hash) = match &new.idempotency {
                 Some(i) => (Some(i.key.clone()), Some(i.request_hash.clone())),
@@ -288,7 +333,7 @@ impl Backend for PgStore {
 
     fn reprocess<'a>(&'a self, owner: i64, id: &'a str, new: Reprocess) -> Fut<'a, SessionRecord> {
         Box::pin(async move {
-            let now = now_ms();
+            let now = self.clock.now_ms();
             let mut tx = self.pool.begin().await?;
             // A live walk that stopped before its first batch has nothing to run again.
             let empty_live: Option<bool> = sqlx::query_scalar(
@@ -556,7 +601,7 @@ impl Backend for PgStore {
 
     fn claim_job(&self, lease: Duration) -> Fut<'_, Option<ClaimedJob>> {
         Box::pin(async move {
-            let now = now_ms();
+            let now = self.clock.now_ms();
             let mut tx = self.pool.begin().await?;
             // The ready job is locked as it is picked; a job another worker (of this node or
             // another) holds locked is skipped, not waited for, so claims never queue behind
@@ -597,7 +642,7 @@ impl Backend for PgStore {
     fn heartbeat_job<'a>(&'a self, job: &'a ClaimedJob, lease: Duration) -> Fut<'a, ()> {
         Box::pin(async move {
             sqlx::query("UPDATE jobs SET lease_until = $1 WHERE id = $2 AND state = 'running'")
-                .bind(now_ms().saturating_add(ms(lease)))
+                .bind(self.clock.now_ms().saturating_add(ms(lease)))
                 .bind(job.id)
                 .execute(&self.pool)
                 .await?;
@@ -632,7 +677,7 @@ impl Backend for PgStore {
                  finished_at = $2 WHERE id = $3",
             )
             .bind(metrics.to_string())
-            .bind(rfc3339(now_ms()))
+            .bind(rfc3339(self.clock.now_ms()))
             .bind(job.session_id.clone())
             .execute(&mut *tx)
             .await?;
@@ -654,7 +699,7 @@ impl Backend for PgStore {
     ) -> Fut<'a, bool> {
         Box::pin(async move {
             let give_up = permanent || job.attempts >= policy.max_attempts;
-            let now = now_ms();
+            let now = self.clock.now_ms();
             let mut tx = self.pool.begin().await?;
             if give_up {
                 sqlx::query(
@@ -716,8 +761,10 @@ impl Backend for PgStore {
 
     fn create_live(&self, new: NewLive) -> Fut<'_, SessionRecord> {
         Box::pin(async move {
-            let id = new_id()?;
-            let now = rfc3339(now_ms());
+            let now_ms = self.clock.now_ms();
+            let id = new_id(now_ms)?;
+            let now = rfc3339(now_ms);
+            let mut tx = self.pool.begin().await?;
             sqlx::query(
                 "INSERT INTO sessions (id, owner_key_id, name, device, settings, params, \
                  latitude_deg, longitude_deg, height_m, status, created_at, started_at, live) \
@@ -733,9 +780,163 @@ impl Backend for PgStore {
             .bind(new.longitude_deg)
             .bind(new.height_m)
             .bind(now)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query(
+                "INSERT INTO live_leases (session_id, node, url, epoch, expires_at) \
+                 VALUES ($1, $2, $3, 1, $4)",
+            )
+            .bind(id.clone())
+            .bind(new.holder.id)
+            .bind(new.holder.url)
+            .bind(now_ms.saturating_add(jobs::ms(new.lease)))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            self.session(new.owner_key_id, &id).await
+        })
+    }
+
+    fn take_live<'a>(&'a self, id: &'a str, node: &'a Node, lease: Duration) -> Fut<'a, Takeover> {
+        Box::pin(async move {
+            let now = self.clock.now_ms();
+            let mut tx = self.pool.begin().await?;
+            // The session's row first, as `end_live` and `fail_live` lock it: a walk ending
+            // meanwhile is waited for, and then is not under way.
+            let under_way: Option<i32> = sqlx::query_scalar(
+                "SELECT 1 FROM sessions s WHERE id = $1 AND live = 1 AND status = 'running' \
+                 AND NOT EXISTS (SELECT 1 FROM jobs j WHERE j.session_id = s.id) FOR UPDATE",
+            )
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await?;
+            if under_way.is_none() {
+                return Err(StoreError::NotFound);
+            }
+            // The lease's row, locked: a batch insert holding it (`FOR SHARE`) is waited for.
+            let before: Option<(String, String, i64, i64)> = sqlx::query_as(
+                "SELECT node, url, epoch, expires_at FROM live_leases WHERE session_id = $1 \
+                 FOR UPDATE",
+            )
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await?;
+            let epoch = before.as_ref().map_or(1, |b| b.2 + 1);
+            sqlx::query(
+                "INSERT INTO live_leases (session_id, node, url, epoch, expires_at) \
+                 VALUES ($1, $2, $3, $4, $5) ON CONFLICT (session_id) DO UPDATE SET \
+                 node = EXCLUDED.node, url = EXCLUDED.url, epoch = EXCLUDED.epoch, \
+                 expires_at = EXCLUDED.expires_at",
+            )
+            .bind(id.to_string())
+            .bind(node.id.clone())
+            .bind(node.url.clone())
+            .bind(epoch)
+            .bind(now.saturating_add(jobs::ms(lease)))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(Takeover {
+                epoch,
+                before: before.map(|(id, url, epoch, expires_ms)| LiveLease {
+                    node: Node { id, url },
+                    epoch,
+                    expires_ms,
+                }),
+            })
+        })
+    }
+
+    fn renew_live<'a>(&'a self, id: &'a str, epoch: i64, lease: Duration) -> Fut<'a, bool> {
+        Box::pin(async move {
+            let until = self.clock.now_ms().saturating_add(jobs::ms(lease));
+            let done = sqlx::query(
+                "UPDATE live_leases SET expires_at = $1 WHERE session_id = $2 AND epoch = $3",
+            )
+            .bind(until)
+            .bind(id.to_string())
+            .bind(epoch)
             .execute(&self.pool)
             .await?;
-            self.session(new.owner_key_id, &id).await
+            Ok(done.rows_affected() == 1)
+        })
+    }
+
+    fn live_lease<'a>(&'a self, id: &'a str) -> Fut<'a, Option<LiveLease>> {
+        Box::pin(async move {
+            let row: Option<(String, String, i64, i64)> = sqlx::query_as(
+                "SELECT node, url, epoch, expires_at FROM live_leases WHERE session_id = $1",
+            )
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+            Ok(row.map(|(id, url, epoch, expires_ms)| LiveLease {
+                node: Node { id, url },
+                epoch,
+                expires_ms,
+            }))
+        })
+    }
+
+    fn create_ticket<'a>(
+        &'a self,
+        hash: &'a str,
+        owner: i64,
+        session: &'a str,
+        ttl: Duration,
+        max_per_owner: usize,
+    ) -> Fut<'a, ()> {
+        Box::pin(async move {
+            let now = self.clock.now_ms();
+            let keep = i64::try_from(max_per_owner.saturating_sub(1)).unwrap_or(i64::MAX);
+            let mut tx = self.pool.begin().await?;
+            // The owner's key row, locked: two nodes making tickets for one owner at once
+            // take turns, so the owner's count stays within the bound.
+            sqlx::query("SELECT 1 FROM api_keys WHERE id = $1 FOR UPDATE")
+                .bind(owner)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("DELETE FROM live_tickets WHERE expires_at <= $1")
+                .bind(now)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query(
+                "DELETE FROM live_tickets WHERE owner_key_id = $1 AND ticket_hash NOT IN \
+                 (SELECT ticket_hash FROM live_tickets WHERE owner_key_id = $1 \
+                  ORDER BY expires_at DESC LIMIT $2)",
+            )
+            .bind(owner)
+            .bind(keep)
+            .execute(&mut *tx)
+            .await?;
+            sqlx::query(
+                "INSERT INTO live_tickets (ticket_hash, owner_key_id, session_id, expires_at) \
+                 VALUES ($1, $2, $3, $4)",
+            )
+            .bind(hash.to_string())
+            .bind(owner)
+            .bind(session.to_string())
+            .bind(now.saturating_add(jobs::ms(ttl)))
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            Ok(())
+        })
+    }
+
+    fn redeem_ticket<'a>(&'a self, hash: &'a str) -> Fut<'a, Option<(i64, String)>> {
+        Box::pin(async move {
+            let now = self.clock.now_ms();
+            let row: Option<(i64, String, i64)> = sqlx::query_as(
+                "DELETE FROM live_tickets WHERE ticket_hash = $1 \
+                 RETURNING owner_key_id, session_id, expires_at",
+            )
+            .bind(hash.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+            Ok(row
+                .filter(|(_, _, expires)| *expires > now)
+                .map(|(owner, session, _)| (owner, session)))
         })
     }
 
@@ -792,31 +993,36 @@ impl Backend for PgStore {
         })
     }
 
-    fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()> {
+    fn end_live<'a>(&'a self, id: &'a str, epoch: i64) -> Fut<'a, ()> {
         Box::pin(async move {
-            let now = now_ms();
+            let now = self.clock.now_ms();
             let mut tx = self.pool.begin().await?;
-            enqueue(&mut tx, id, now).await?;
+            // The session's row before the lease's, as `take_live` locks them.
             sqlx::query("UPDATE sessions SET status = 'queued', started_at = NULL WHERE id = $1")
                 .bind(id.to_string())
                 .execute(&mut *tx)
                 .await?;
+            release(&mut tx, id, epoch).await?;
+            enqueue(&mut tx, id, now).await?;
             tx.commit().await?;
             Ok(())
         })
     }
 
-    fn fail_live<'a>(&'a self, id: &'a str, error: &'a str) -> Fut<'a, ()> {
+    fn fail_live<'a>(&'a self, id: &'a str, epoch: i64, error: &'a str) -> Fut<'a, ()> {
         Box::pin(async move {
+            let mut tx = self.pool.begin().await?;
             sqlx::query(
                 "UPDATE sessions SET status = 'failed', error = $1, finished_at = $2 \
                  WHERE id = $3",
             )
             .bind(error.to_string())
-            .bind(rfc3339(now_ms()))
+            .bind(rfc3339(self.clock.now_ms()))
             .bind(id.to_string())
-            .execute(&self.pool)
+            .execute(&mut *tx)
             .await?;
+            release(&mut tx, id, epoch).await?;
+            tx.commit().await?;
             Ok(())
         })
     }
@@ -838,7 +1044,7 @@ impl Backend for PgStore {
         Box::pin(async move {
             Ok(
                 sqlx::query_scalar("INSERT INTO blobs (created_ms) VALUES ($1) RETURNING id")
-                    .bind(now_ms())
+                    .bind(self.clock.now_ms())
                     .fetch_one(&self.pool)
                     .await?,
             )
@@ -884,7 +1090,7 @@ impl Backend for PgStore {
                 "DELETE FROM blobs WHERE created_ms < $1 AND NOT EXISTS \
                  (SELECT 1 FROM uploads u WHERE u.body_blob = blobs.id)",
             )
-            .bind(now_ms().saturating_sub(ms(SWEEP_AGE)))
+            .bind(self.clock.now_ms().saturating_sub(ms(SWEEP_AGE)))
             .execute(&self.pool)
             .await?;
             Ok(done.rows_affected())
@@ -965,22 +1171,18 @@ struct PgSink {
 impl BatchSink for PgSink {
     fn append<'a>(
         &'a mut self,
-        batches: &'a [(String, i64, Vec<u8>)],
+        batches: &'a [NewBatch],
     ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>> {
         Box::pin(async move {
             if batches.is_empty() {
                 return Vec::new();
             }
-            let mut insert = QueryBuilder::<Postgres>::new(
-                "INSERT INTO live_batches (session_id, seq, samples) ",
-            );
-            insert.push_values(batches, |mut row, (id, seq, samples)| {
-                row.push_bind(id.as_str())
-                    .push_bind(*seq)
-                    .push_bind(samples.as_slice());
-            });
-            match insert.build().execute(&mut self.conn).await {
-                Ok(_) => batches.iter().map(|_| Ok(())).collect(),
+            let stored: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(batches)
+                .build_query_as()
+                .fetch_all(&mut self.conn)
+                .await;
+            match stored {
+                Ok(stored) => live::fenced_results(batches, &stored),
                 Err(e) if is_constraint(&e) => self.one_by_one(batches).await,
                 Err(e) => {
                     let e = StoreError::from(e);
@@ -995,7 +1197,7 @@ impl PgSink {
     /// The slow path: each batch its own statement, all in one transaction. A failed
     /// statement aborts a Postgres transaction, so each runs in a savepoint of its own, and
     /// only the bad ones are rolled back.
-    async fn one_by_one(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+    async fn one_by_one(&mut self, batches: &[NewBatch]) -> Vec<Result<()>> {
         let all_fail = |e: sqlx::Error| {
             let e = StoreError::from(e);
             batches.iter().map(|_| Err(e.again())).collect()
@@ -1005,20 +1207,17 @@ impl PgSink {
             Err(e) => return all_fail(e),
         };
         let mut results = Vec::with_capacity(batches.len());
-        for (id, seq, samples) in batches {
+        for b in batches {
             // A nested `begin` on the transaction's connection is a savepoint.
             let mut point = match Connection::begin(&mut *tx).await {
                 Ok(p) => p,
                 Err(e) => return all_fail(e),
             };
-            let r = sqlx::query(
-                "INSERT INTO live_batches (session_id, seq, samples) VALUES ($1, $2, $3)",
-            )
-            .bind(id.as_str())
-            .bind(*seq)
-            .bind(samples.as_slice())
-            .execute(&mut *point)
-            .await;
+            let one = std::slice::from_ref(b);
+            let r: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(one)
+                .build_query_as()
+                .fetch_all(&mut *point)
+                .await;
             let ended = match &r {
                 Ok(_) => point.commit().await,
                 Err(_) => point.rollback().await,
@@ -1026,7 +1225,10 @@ impl PgSink {
             if let Err(e) = ended {
                 return all_fail(e);
             }
-            results.push(r.map(|_| ()).map_err(StoreError::from));
+            results.push(match r {
+                Ok(stored) => live::fenced_results(one, &stored).remove(0),
+                Err(e) => Err(StoreError::from(e)),
+            });
         }
         match tx.commit().await {
             Ok(()) => results,

@@ -1,7 +1,7 @@
 //! Sessions (one uploaded walk each), their raw uploads and their results: the records both
 //! backends read and write.
 
-use super::{Result, Staged, hex, now_ms, random_bytes};
+use super::{Result, Staged, hex, random_bytes};
 
 /// Where a session is in its life, as the API shows it. (A job's state is [`JobState`]:
 /// a live walk under way has a status but no job.)
@@ -214,10 +214,10 @@ pub struct SessionFilter {
 
 /// Time-ordered unique id: 12 hex digits of Unix milliseconds (sorts as text until the year
 /// 10889), then 64 random bits so two uploads in the same millisecond do not collide.
-pub(super) fn new_id() -> Result<String> {
+pub(super) fn new_id(now_ms: i64) -> Result<String> {
     Ok(format!(
         "{}{}",
-        id_prefix(now_ms()),
+        id_prefix(now_ms),
         hex(&random_bytes::<8>()?)
     ))
 }

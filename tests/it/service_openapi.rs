@@ -7,7 +7,7 @@
 //! schemathesis once CI runs it). The test refuses flow style at those two levels, so a
 //! rewrite that the reader could not follow fails loudly rather than passing.
 
-use pednav::api::route_table;
+use pednav::server::route_table;
 use pednav::settings::Settings;
 use std::collections::BTreeSet;
 

@@ -5,6 +5,7 @@
 use crate::common;
 
 use common::{Server, short_walk};
+use pednav::clock::ManualClock;
 use pednav::store::{ApiKey, Created, NewSession, RetryPolicy, SessionRecord, Store, UploadBody};
 use std::time::Duration;
 
@@ -32,15 +33,35 @@ async fn create(store: &Store, (new, body): (NewSession, UploadBody)) -> Session
     }
 }
 
-/// A fresh database with one key (and its secret) and one queued session of the short walk.
-async fn store_with_session() -> (tempfile::TempDir, Store, ApiKey, String, SessionRecord) {
+/// What [`store_with_session`] makes: the database's directory, the store on it, its clock,
+/// one key (and its secret) and one queued session of the short walk.
+struct Fixture {
+    dir: tempfile::TempDir,
+    store: Store,
+    clock: ManualClock,
+    key: ApiKey,
+    secret: String,
+    session: SessionRecord,
+}
+
+/// A fresh database, on a clock that moves only when the test moves it, with one key and one
+/// queued session of the short walk.
+async fn store_with_session() -> Fixture {
     let dir = tempfile::tempdir().expect("temporary directory");
-    let store = Store::open(&dir.path().join("pednav.db"))
+    let clock = ManualClock::new();
+    let store = Store::open_with(&dir.path().join("pednav.db"), None, clock.clock())
         .await
         .expect("open");
     let (key, secret) = store.create_key("alice").await.expect("key");
     let session = create(&store, new_session(key.id, short_walk())).await;
-    (dir, store, key, secret, session)
+    Fixture {
+        dir,
+        store,
+        clock,
+        key,
+        secret,
+        session,
+    }
 }
 
 /// A lease that has already run out: the claim looks like a worker that died at once.
@@ -48,14 +69,21 @@ const EXPIRED: Duration = Duration::ZERO;
 /// Long enough that a lease in a test cannot run out.
 const HELD: Duration = Duration::from_secs(600);
 
-async fn expire_lease() {
-    // Leases compare Unix milliseconds; wait past the one the claim took.
-    tokio::time::sleep(Duration::from_millis(5)).await;
+/// Move `clock` past a lease of [`EXPIRED`] taken now (leases compare Unix milliseconds).
+fn expire_lease(clock: &ManualClock) {
+    clock.advance(Duration::from_millis(1));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_left_running_by_a_dead_process_runs_after_restart() {
-    let (dir, store, key, secret, session) = store_with_session().await;
+    let Fixture {
+        dir,
+        store,
+        clock,
+        key,
+        secret,
+        session,
+    } = store_with_session().await;
     // A worker takes the job and dies without a word: the session stays `running`.
     let job = store
         .claim_job(EXPIRED)
@@ -73,9 +101,9 @@ async fn a_job_left_running_by_a_dead_process_runs_after_restart() {
         "running"
     );
     store.close().await;
-    expire_lease().await;
+    expire_lease(&clock);
 
-    let server = Server::start_in(dir, |_| {}).await;
+    let server = Server::start_in(dir, |c| c.clock = clock.clock()).await;
     let s = server.wait(&secret, &session.id).await;
     assert_eq!(s["status"], "done", "{s}");
     assert!(
@@ -87,10 +115,17 @@ async fn a_job_left_running_by_a_dead_process_runs_after_restart() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_whose_worker_keeps_dying_fails_at_the_limit() {
-    let (dir, store, _, secret, session) = store_with_session().await;
+    let Fixture {
+        dir,
+        store,
+        clock,
+        secret,
+        session,
+        ..
+    } = store_with_session().await;
     let limit = RetryPolicy::default().max_attempts;
     for attempt in 1..=limit {
-        expire_lease().await;
+        expire_lease(&clock);
         let job = store
             .claim_job(EXPIRED)
             .await
@@ -99,9 +134,9 @@ async fn a_job_whose_worker_keeps_dying_fails_at_the_limit() {
         assert_eq!(job.attempts, attempt);
     }
     store.close().await;
-    expire_lease().await;
+    expire_lease(&clock);
 
-    let server = Server::start_in(dir, |_| {}).await;
+    let server = Server::start_in(dir, |c| c.clock = clock.clock()).await;
     let s = server.wait(&secret, &session.id).await;
     assert_eq!(s["status"], "failed", "{s}");
     let error = s["error"].as_str().expect("error");
@@ -196,7 +231,12 @@ async fn failures_back_off_then_give_up_and_a_handed_back_job_keeps_its_attempt(
 /// once it is done it can, and its upload, results and job go with it.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_running_session_is_not_deleted_under_its_worker() {
-    let (_dir, store, key, _, session) = store_with_session().await;
+    let Fixture {
+        store,
+        key,
+        session,
+        ..
+    } = store_with_session().await;
     let job = store.claim_job(HELD).await.expect("claim").expect("a job");
     match store.delete_session(key.id, &session.id).await {
         Err(pednav::store::StoreError::Conflict(m)) => {

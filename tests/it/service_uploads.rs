@@ -464,7 +464,10 @@ async fn reprocess_runs_again_with_new_settings_over_the_old() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn list_filters_by_creation_time() {
-    let server = Server::start().await;
+    // A clock that moves only when told: each upload a second after the one before, so that
+    // their creation times (kept to the millisecond) are apart without waiting for them.
+    let clock = pednav::clock::ManualClock::new();
+    let server = Server::start_with(|c| c.clock = clock.clock()).await;
     let key = server.key("alice");
     let mut made = Vec::new();
     for name in ["a", "b", "c"] {
@@ -479,8 +482,7 @@ async fn list_filters_by_creation_time() {
         )
         .await;
         made.push(s);
-        // Creation times are kept to the millisecond: keep them apart.
-        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        clock.advance(std::time::Duration::from_secs(1));
     }
     let names = |v: &Value| -> Vec<String> {
         v["sessions"]

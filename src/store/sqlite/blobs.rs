@@ -1,7 +1,7 @@
 //! Upload blobs in SQLite: each chunk its own short write transaction (see `store::blobs`).
 
 use super::SqliteStore;
-use crate::store::{Result, now_ms};
+use crate::store::Result;
 
 impl SqliteStore {
     /// A new, empty blob.
@@ -9,7 +9,7 @@ impl SqliteStore {
         let _write = self.writing().await;
         Ok(
             sqlx::query_scalar("INSERT INTO blobs (created_ms) VALUES (?) RETURNING id")
-                .bind(now_ms())
+                .bind(self.clock.now_ms())
                 .fetch_one(&self.pool)
                 .await?,
         )

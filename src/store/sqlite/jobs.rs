@@ -3,7 +3,7 @@
 
 use super::SqliteStore;
 use crate::store::jobs::ms;
-use crate::store::{ClaimedJob, Result, RetryPolicy, now_ms, rfc3339};
+use crate::store::{ClaimedJob, Result, RetryPolicy, rfc3339};
 use std::time::Duration;
 
 impl SqliteStore {
@@ -11,7 +11,7 @@ impl SqliteStore {
     /// `lease`, and mark its session running. One `UPDATE … RETURNING` statement, so two
     /// workers cannot take the same job.
     pub async fn claim_job(&self, lease: Duration) -> Result<Option<ClaimedJob>> {
-        let now = now_ms();
+        let now = self.clock.now_ms();
         // An idle worker polls every second: look first, so that a poll with nothing to do
         // reads only and never makes a writer (a live batch's commit) wait.
         let ready: bool = sqlx::query_scalar(
@@ -61,7 +61,7 @@ impl SqliteStore {
     pub async fn heartbeat_job(&self, job: &ClaimedJob, lease: Duration) -> Result<()> {
         let _write = self.writing().await;
         sqlx::query("UPDATE jobs SET lease_until = ? WHERE id = ? AND state = 'running'")
-            .bind(now_ms().saturating_add(ms(lease)))
+            .bind(self.clock.now_ms().saturating_add(ms(lease)))
             .bind(job.id)
             .execute(&self.pool)
             .await?;
@@ -94,7 +94,7 @@ impl SqliteStore {
              WHERE id = ?",
         )
         .bind(metrics.to_string())
-        .bind(rfc3339(now_ms()))
+        .bind(rfc3339(self.clock.now_ms()))
         .bind(job.session_id.clone())
         .execute(&mut *tx)
         .await?;
@@ -117,7 +117,7 @@ impl SqliteStore {
         policy: &RetryPolicy,
     ) -> Result<bool> {
         let give_up = permanent || job.attempts >= policy.max_attempts;
-        let now = now_ms();
+        let now = self.clock.now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         if give_up {

@@ -2,13 +2,13 @@
 
 use super::SqliteStore;
 use crate::store::keys::{hash, new_key};
-use crate::store::{ApiKey, Result, StoreError, now_ms, rfc3339};
+use crate::store::{ApiKey, Result, StoreError, rfc3339};
 
 impl SqliteStore {
     /// A new key named `name`: its record and the key itself (which is not stored).
     pub async fn create_key(&self, name: &str) -> Result<(ApiKey, String)> {
         let key = new_key()?;
-        let created_at = rfc3339(now_ms());
+        let created_at = rfc3339(self.clock.now_ms());
         let _write = self.writing().await;
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO api_keys (name, key_hash, created_at) VALUES (?, ?, ?) RETURNING id",
@@ -51,7 +51,7 @@ impl SqliteStore {
         let changed = {
             let _write = self.writing().await;
             sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
-                .bind(rfc3339(now_ms()))
+                .bind(rfc3339(self.clock.now_ms()))
                 .bind(id)
                 .execute(&self.pool)
                 .await?

@@ -1,11 +1,17 @@
 //! Live sessions in SQLite, and the batch writer's connection (see `store::live`).
 
 use super::SqliteStore;
+use crate::store::jobs::ms;
+use crate::store::live::fenced_results;
 use crate::store::sessions::new_id;
-use crate::store::{BatchSink, NewLive, Result, SessionRecord, StoreError, now_ms, rfc3339};
+use crate::store::{
+    BatchSink, LiveLease, NOT_HELD, NewBatch, NewLive, Node, Result, SessionRecord, StoreError,
+    Takeover, rfc3339,
+};
 use sqlx::{ConnectOptions, Connection, QueryBuilder, Sqlite, SqliteConnection};
 use std::future::Future;
 use std::pin::Pin;
+use std::time::Duration;
 
 /// WAL frames (pages, 4 KiB by default: 8 MiB) past which `checkpoint` starts the WAL over.
 const WAL_FRAMES: i64 = 2048;
@@ -18,9 +24,10 @@ impl SqliteStore {
     /// A new live session, stored as `running` with no job, which the API shows as `live`
     /// (see `sessions::STATUS`): the job is queued when the walk ends.
     pub async fn create_live(&self, new: NewLive) -> Result<SessionRecord> {
-        let id = new_id()?;
-        let now = now_ms();
+        let id = new_id(self.clock.now_ms())?;
+        let now = self.clock.now_ms();
         let _write = self.writing().await;
+        let mut tx = self.pool.begin().await?;
         sqlx::query(
             "INSERT INTO sessions (id, owner_key_id, name, device, settings, params, \
              latitude_deg, longitude_deg, height_m, status, created_at, started_at, live) \
@@ -37,9 +44,153 @@ impl SqliteStore {
         .bind(new.height_m)
         .bind(rfc3339(now))
         .bind(rfc3339(now))
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
+        sqlx::query(
+            "INSERT INTO live_leases (session_id, node, url, epoch, expires_at) \
+             VALUES (?, ?, ?, 1, ?)",
+        )
+        .bind(id.clone())
+        .bind(new.holder.id)
+        .bind(new.holder.url)
+        .bind(now.saturating_add(ms(new.lease)))
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        drop(_write);
         self.session(new.owner_key_id, &id).await
+    }
+
+    /// Take live walk `id` over for `node` (see `Backend::take_live`). One writer at a time
+    /// (the write lock), so the check that the walk is under way and the new epoch are one
+    /// step, and no batch insert is between them.
+    pub async fn take_live(&self, id: &str, node: &Node, lease: Duration) -> Result<Takeover> {
+        let now = self.clock.now_ms();
+        let _write = self.writing().await;
+        let mut tx = self.pool.begin().await?;
+        let under_way: bool = sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM sessions s WHERE id = ? AND live = 1 \
+             AND status = 'running' AND NOT EXISTS (SELECT 1 FROM jobs j WHERE j.session_id = s.id))",
+        )
+        .bind(id.to_string())
+        .fetch_one(&mut *tx)
+        .await?;
+        if !under_way {
+            return Err(StoreError::NotFound);
+        }
+        let before: Option<(String, String, i64, i64)> = sqlx::query_as(
+            "SELECT node, url, epoch, expires_at FROM live_leases WHERE session_id = ?",
+        )
+        .bind(id.to_string())
+        .fetch_optional(&mut *tx)
+        .await?;
+        let epoch = before.as_ref().map_or(1, |b| b.2 + 1);
+        sqlx::query(
+            "INSERT INTO live_leases (session_id, node, url, epoch, expires_at) \
+             VALUES (?1, ?2, ?3, ?4, ?5) ON CONFLICT (session_id) DO UPDATE SET \
+             node = ?2, url = ?3, epoch = ?4, expires_at = ?5",
+        )
+        .bind(id.to_string())
+        .bind(node.id.clone())
+        .bind(node.url.clone())
+        .bind(epoch)
+        .bind(now.saturating_add(ms(lease)))
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Takeover {
+            epoch,
+            before: before.map(|(id, url, epoch, expires_ms)| LiveLease {
+                node: Node { id, url },
+                epoch,
+                expires_ms,
+            }),
+        })
+    }
+
+    /// Extend epoch `epoch`'s lease of walk `id`; false if it is not that epoch's any more.
+    pub async fn renew_live(&self, id: &str, epoch: i64, lease: Duration) -> Result<bool> {
+        let until = self.clock.now_ms().saturating_add(ms(lease));
+        let _write = self.writing().await;
+        let done =
+            sqlx::query("UPDATE live_leases SET expires_at = ? WHERE session_id = ? AND epoch = ?")
+                .bind(until)
+                .bind(id.to_string())
+                .bind(epoch)
+                .execute(&self.pool)
+                .await?;
+        Ok(done.rows_affected() == 1)
+    }
+
+    /// Who holds walk `id`, if anyone.
+    pub async fn live_lease(&self, id: &str) -> Result<Option<LiveLease>> {
+        let row: Option<(String, String, i64, i64)> = sqlx::query_as(
+            "SELECT node, url, epoch, expires_at FROM live_leases WHERE session_id = ?",
+        )
+        .bind(id.to_string())
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(row.map(|(id, url, epoch, expires_ms)| LiveLease {
+            node: Node { id, url },
+            epoch,
+            expires_ms,
+        }))
+    }
+
+    /// Keep a watch ticket (see `Backend::create_ticket`).
+    pub async fn create_ticket(
+        &self,
+        hash: &str,
+        owner: i64,
+        session: &str,
+        ttl: Duration,
+        max_per_owner: usize,
+    ) -> Result<()> {
+        let now = self.clock.now_ms();
+        let keep = i64::try_from(max_per_owner.saturating_sub(1)).unwrap_or(i64::MAX);
+        let _write = self.writing().await;
+        let mut tx = self.pool.begin().await?;
+        sqlx::query("DELETE FROM live_tickets WHERE expires_at <= ?")
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query(
+            "DELETE FROM live_tickets WHERE owner_key_id = ?1 AND ticket_hash NOT IN \
+             (SELECT ticket_hash FROM live_tickets WHERE owner_key_id = ?1 \
+              ORDER BY expires_at DESC LIMIT ?2)",
+        )
+        .bind(owner)
+        .bind(keep)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "INSERT INTO live_tickets (ticket_hash, owner_key_id, session_id, expires_at) \
+             VALUES (?, ?, ?, ?)",
+        )
+        .bind(hash.to_string())
+        .bind(owner)
+        .bind(session.to_string())
+        .bind(now.saturating_add(ms(ttl)))
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Use up a watch ticket: its (owner, session) if it was good.
+    pub async fn redeem_ticket(&self, hash: &str) -> Result<Option<(i64, String)>> {
+        let now = self.clock.now_ms();
+        let _write = self.writing().await;
+        let row: Option<(i64, String, i64)> = sqlx::query_as(
+            "DELETE FROM live_tickets WHERE ticket_hash = ? \
+             RETURNING owner_key_id, session_id, expires_at",
+        )
+        .bind(hash.to_string())
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(row
+            .filter(|(_, _, expires)| *expires > now)
+            .map(|(owner, session, _)| (owner, session)))
     }
 
     /// The live walks under way (not ended, not failed): (owner, id) of each.
@@ -94,10 +245,11 @@ impl SqliteStore {
     /// End live session `id`: its job is queued. Its batches stay and are its upload (read
     /// as a CSV by `Store::upload`), so that ending two hundred walks at once writes two
     /// hundred small rows, not every sample again.
-    pub async fn end_live(&self, id: &str) -> Result<()> {
-        let now = now_ms();
+    pub async fn end_live(&self, id: &str, epoch: i64) -> Result<()> {
+        let now = self.clock.now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
+        release(&mut tx, id, epoch).await?;
         sqlx::query("INSERT INTO jobs (session_id, state, run_after) VALUES (?, 'queued', ?)")
             .bind(id.to_string())
             .bind(now)
@@ -113,17 +265,35 @@ impl SqliteStore {
 
     /// Fail live session `id` with `error` (the filter refused its samples). Its batches
     /// stay: `/raw` gives what was accepted.
-    pub async fn fail_live(&self, id: &str, error: &str) -> Result<()> {
+    pub async fn fail_live(&self, id: &str, epoch: i64, error: &str) -> Result<()> {
         let _write = self.writing().await;
+        let mut tx = self.pool.begin().await?;
+        release(&mut tx, id, epoch).await?;
         sqlx::query(
             "UPDATE sessions SET status = 'failed', error = ?, finished_at = ? WHERE id = ?",
         )
         .bind(error.to_string())
-        .bind(rfc3339(now_ms()))
+        .bind(rfc3339(self.clock.now_ms()))
         .bind(id.to_string())
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
+        tx.commit().await?;
         Ok(())
+    }
+}
+
+/// Drop epoch `epoch`'s lease of walk `id`, in `tx`: `Conflict` if the walk's lease is not
+/// that epoch's (another node took it over).
+async fn release(tx: &mut sqlx::Transaction<'_, Sqlite>, id: &str, epoch: i64) -> Result<()> {
+    let gone = sqlx::query("DELETE FROM live_leases WHERE session_id = ? AND epoch = ?")
+        .bind(id.to_string())
+        .bind(epoch)
+        .execute(&mut **tx)
+        .await?;
+    if gone.rows_affected() == 1 {
+        Ok(())
+    } else {
+        Err(StoreError::Conflict(NOT_HELD.into()))
     }
 }
 
@@ -194,32 +364,49 @@ impl SqliteStore {
 impl BatchSink for SqliteSink {
     fn append<'a>(
         &'a mut self,
-        batches: &'a [(String, i64, Vec<u8>)],
+        batches: &'a [NewBatch],
     ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>> {
         Box::pin(SqliteSink::append(self, batches))
     }
 }
 
+/// The insert of a group of batches, each only if its lease epoch is its walk's: the
+/// batches as a `VALUES` list joined with the leases, so the check and the insert are one
+/// statement (and, with the write lock held, nothing changes a lease between them).
+fn fenced_insert(batches: &[NewBatch]) -> QueryBuilder<Sqlite> {
+    let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, samples, epoch) AS (");
+    q.push_values(batches, |mut row, b| {
+        row.push_bind(b.session_id.as_str())
+            .push_bind(b.seq)
+            .push_bind(b.samples.as_slice())
+            .push_bind(b.epoch);
+    });
+    q.push(
+        ") INSERT INTO live_batches (session_id, seq, samples) \
+         SELECT v.session_id, v.seq, v.samples FROM v JOIN live_leases l \
+         ON l.session_id = v.session_id AND l.epoch = v.epoch WHERE true \
+         RETURNING session_id, seq",
+    );
+    q
+}
+
 impl SqliteSink {
     /// Keep several batches (of any sessions) in one statement: one commit, one sync, for
-    /// however many devices are streaming. Each gets its own result: if the statement fails
-    /// on a constraint (a session deleted mid-walk, say), the batches are tried one by one so
-    /// that only the bad one fails.
-    pub async fn append(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+    /// however many devices are streaming. Each gets its own result: a batch whose walk this
+    /// node no longer holds is not stored; if the statement fails on a constraint, the
+    /// batches are tried one by one so that only the bad one fails.
+    pub async fn append(&mut self, batches: &[NewBatch]) -> Vec<Result<()>> {
         if batches.is_empty() {
             return Vec::new();
         }
         let write = self.write.clone();
         let _write = write.lock().await;
-        let mut insert =
-            QueryBuilder::<Sqlite>::new("INSERT INTO live_batches (session_id, seq, samples) ");
-        insert.push_values(batches, |mut row, (id, seq, samples)| {
-            row.push_bind(id.as_str())
-                .push_bind(*seq)
-                .push_bind(samples.as_slice());
-        });
-        match insert.build().execute(&mut self.conn).await {
-            Ok(_) => batches.iter().map(|_| Ok(())).collect(),
+        let stored: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(batches)
+            .build_query_as()
+            .fetch_all(&mut self.conn)
+            .await;
+        match stored {
+            Ok(stored) => fenced_results(batches, &stored),
             Err(e) if is_constraint(&e) => self.one_by_one(batches).await,
             Err(e) => {
                 let e = StoreError::from(e);
@@ -229,7 +416,7 @@ impl SqliteSink {
     }
 
     /// The slow path: each batch its own statement, all in one transaction.
-    async fn one_by_one(&mut self, batches: &[(String, i64, Vec<u8>)]) -> Vec<Result<()>> {
+    async fn one_by_one(&mut self, batches: &[NewBatch]) -> Vec<Result<()>> {
         let all_fail = |e: sqlx::Error| {
             let e = StoreError::from(e);
             batches.iter().map(|_| Err(e.again())).collect()
@@ -239,15 +426,16 @@ impl SqliteSink {
             Err(e) => return all_fail(e),
         };
         let mut results = Vec::with_capacity(batches.len());
-        for (id, seq, samples) in batches {
-            let r =
-                sqlx::query("INSERT INTO live_batches (session_id, seq, samples) VALUES (?, ?, ?)")
-                    .bind(id.as_str())
-                    .bind(*seq)
-                    .bind(samples.as_slice())
-                    .execute(&mut *tx)
-                    .await;
-            results.push(r.map(|_| ()).map_err(StoreError::from));
+        for b in batches {
+            let one = std::slice::from_ref(b);
+            let r: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(one)
+                .build_query_as()
+                .fetch_all(&mut *tx)
+                .await;
+            results.push(match r {
+                Ok(stored) => fenced_results(one, &stored).remove(0),
+                Err(e) => Err(StoreError::from(e)),
+            });
         }
         match tx.commit().await {
             Ok(()) => results,

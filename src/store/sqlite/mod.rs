@@ -57,6 +57,8 @@ pub struct SqliteStore {
     gate: Arc<tokio::sync::Mutex<()>>,
     /// The connection `checkpoint` starts the WAL over on (made at its first need).
     checkpointer: Arc<tokio::sync::Mutex<Option<sqlx::SqliteConnection>>>,
+    /// What time it is, for every stamp and expiry this store writes.
+    pub(super) clock: crate::clock::Clock,
 }
 
 /// The write lock of an ordinary writer (see `SqliteStore::gate`).
@@ -83,17 +85,25 @@ impl SqliteStore {
     /// the database, `<db>-lock`: the second process waits there and finds the schema applied.
     /// (Not on the database file itself: closing any descriptor of it drops the POSIX locks
     /// SQLite holds on it in this process.)
-    pub async fn open(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
+    pub async fn open(
+        path: &Path,
+        max_bytes: Option<u64>,
+        clock: crate::clock::Clock,
+    ) -> Result<Self> {
         if let Some(problem) = path_problem(path) {
             return Err(StoreError::Other(problem.into()));
         }
         let lock = open_lock(path).await?;
-        let result = Self::open_locked(path, max_bytes).await;
+        let result = Self::open_locked(path, max_bytes, clock).await;
         drop(lock);
         result
     }
 
-    async fn open_locked(path: &Path, max_bytes: Option<u64>) -> Result<Self> {
+    async fn open_locked(
+        path: &Path,
+        max_bytes: Option<u64>,
+        clock: crate::clock::Clock,
+    ) -> Result<Self> {
         let mut options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -123,6 +133,7 @@ impl SqliteStore {
             write: Arc::new(tokio::sync::Mutex::new(())),
             gate: Arc::new(tokio::sync::Mutex::new(())),
             checkpointer: Arc::default(),
+            clock,
         })
     }
 
@@ -219,6 +230,10 @@ async fn open_lock(db: &Path) -> Result<std::fs::File> {
 
 /// Each method is the inherent one of the same name, in this module's files.
 impl Backend for SqliteStore {
+    fn clock(&self) -> &crate::clock::Clock {
+        &self.clock
+    }
+
     fn create_key<'a>(&'a self, name: &'a str) -> Fut<'a, (ApiKey, String)> {
         Box::pin(SqliteStore::create_key(self, name))
     }
@@ -329,11 +344,45 @@ impl Backend for SqliteStore {
     ) -> Fut<'a, crate::store::backend::BatchAndBefore> {
         Box::pin(SqliteStore::batch_and_before(self, id, seq))
     }
-    fn end_live<'a>(&'a self, id: &'a str) -> Fut<'a, ()> {
-        Box::pin(SqliteStore::end_live(self, id))
+    fn end_live<'a>(&'a self, id: &'a str, epoch: i64) -> Fut<'a, ()> {
+        Box::pin(SqliteStore::end_live(self, id, epoch))
     }
-    fn fail_live<'a>(&'a self, id: &'a str, error: &'a str) -> Fut<'a, ()> {
-        Box::pin(SqliteStore::fail_live(self, id, error))
+    fn fail_live<'a>(&'a self, id: &'a str, epoch: i64, error: &'a str) -> Fut<'a, ()> {
+        Box::pin(SqliteStore::fail_live(self, id, epoch, error))
+    }
+    fn take_live<'a>(
+        &'a self,
+        id: &'a str,
+        node: &'a crate::store::Node,
+        lease: Duration,
+    ) -> Fut<'a, crate::store::Takeover> {
+        Box::pin(SqliteStore::take_live(self, id, node, lease))
+    }
+    fn renew_live<'a>(&'a self, id: &'a str, epoch: i64, lease: Duration) -> Fut<'a, bool> {
+        Box::pin(SqliteStore::renew_live(self, id, epoch, lease))
+    }
+    fn live_lease<'a>(&'a self, id: &'a str) -> Fut<'a, Option<crate::store::LiveLease>> {
+        Box::pin(SqliteStore::live_lease(self, id))
+    }
+    fn create_ticket<'a>(
+        &'a self,
+        hash: &'a str,
+        owner: i64,
+        session: &'a str,
+        ttl: Duration,
+        max_per_owner: usize,
+    ) -> Fut<'a, ()> {
+        Box::pin(SqliteStore::create_ticket(
+            self,
+            hash,
+            owner,
+            session,
+            ttl,
+            max_per_owner,
+        ))
+    }
+    fn redeem_ticket<'a>(&'a self, hash: &'a str) -> Fut<'a, Option<(i64, String)>> {
+        Box::pin(SqliteStore::redeem_ticket(self, hash))
     }
     fn batch_sink(&self) -> Fut<'_, Box<dyn BatchSink>> {
         Box::pin(async move {

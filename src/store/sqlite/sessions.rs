@@ -4,7 +4,7 @@ use super::SqliteStore;
 use crate::store::sessions::{COLUMNS, STATUS, SessionRow, id_prefix, new_id, records};
 use crate::store::{
     Created, Idempotency, JobState, NewSession, Raw, Reprocess, Result, SessionFilter,
-    SessionRecord, SessionStatus, StoreError, blobs, jobs, live, now_ms, rfc3339,
+    SessionRecord, SessionStatus, StoreError, blobs, jobs, live, rfc3339,
 };
 
 impl SqliteStore {
@@ -12,8 +12,8 @@ impl SqliteStore {
     /// once this returns, the upload survives a crash and will be processed. Two uploads
     /// racing with one idempotency key meet at the unique index; the loser replays.
     pub async fn insert_session(&self, new: &NewSession, blob: i64) -> Result<Created> {
-        let id = new_id()?;
-        let now = now_ms();
+        let id = new_id(self.clock.now_ms())?;
+        let now = self.clock.now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         let (key, hash) = match &new.idempotency {
@@ -88,7 +88,7 @@ impl SqliteStore {
     /// over with no attempts used. A session being processed is refused with `Conflict`, as
     /// delete is; one that is still queued just takes the new settings.
     pub async fn reprocess(&self, owner: i64, id: &str, new: Reprocess) -> Result<SessionRecord> {
-        let now = now_ms();
+        let now = self.clock.now_ms();
         let _write = self.writing().await;
         let mut tx = self.pool.begin().await?;
         // A live walk that stopped before its first batch has nothing to run again.

@@ -138,7 +138,10 @@ async fn a_failed_handshake_keeps_its_ticket() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn one_owner_cannot_evict_anothers_tickets() {
-    let server = Server::start().await;
+    // Tickets are kept in the database, a write each: the flood may take longer than a
+    // ticket's 60 s, so the clock stands still, and only eviction could void alice's ticket.
+    let clock = pednav::clock::ManualClock::new();
+    let server = Server::start_with(|c| c.clock = clock.clock()).await;
     let alice = server.key("alice");
     let mallory = server.key("mallory");
     let (_dev, id) = walking(&server, &alice).await;

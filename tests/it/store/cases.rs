@@ -2,11 +2,11 @@
 //! that it says the same of both backends.
 
 use pednav::store::{
-    Created, Idempotency, JobState, NewLive, NewSession, Raw, Reprocess, RetryPolicy,
-    SessionFilter, SessionStatus, Store, StoreError, UploadBody,
+    Created, Idempotency, JobState, NOT_HELD, NewBatch, NewLive, NewSession, Node, Raw, Reprocess,
+    RetryPolicy, SessionFilter, SessionStatus, Store, StoreError, UploadBody,
 };
 use std::collections::HashSet;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const LEASE: Duration = Duration::from_secs(30);
 
@@ -40,16 +40,45 @@ async fn upload(store: &Store, new: NewSession, body: &[u8]) -> pednav::store::S
     }
 }
 
-/// Claim until a job comes (a job just made due is claimable within the millisecond).
-async fn claim(store: &Store, lease: Duration) -> pednav::store::ClaimedJob {
-    let deadline = Instant::now() + Duration::from_secs(5);
-    loop {
-        if let Some(job) = store.claim_job(lease).await.expect("claim") {
-            return job;
-        }
-        assert!(Instant::now() < deadline, "no job became claimable");
-        tokio::time::sleep(Duration::from_millis(2)).await;
+/// The suite's clock (every case runs on a manual one), to move it.
+pub fn clock(store: &Store) -> &pednav::clock::ManualClock {
+    store
+        .clock()
+        .manual()
+        .expect("the store suite runs on a manual clock")
+}
+
+/// A live walk's lease in these cases: long enough never to run out unless the clock is
+/// moved past it.
+const LIVE_LEASE: Duration = Duration::from_secs(15);
+
+/// Node `name`, as a lease names it.
+fn node(name: &str) -> Node {
+    Node {
+        id: format!("node-{name}"),
+        url: format!("http://{name}.example:8080"),
     }
+}
+
+/// Batch `seq` of walk `id`, taken under lease epoch `epoch`.
+fn batch(id: &str, seq: i64, samples: Vec<u8>, epoch: i64) -> NewBatch {
+    NewBatch {
+        session_id: id.to_string(),
+        seq,
+        samples,
+        epoch,
+    }
+}
+
+/// Claim a job that is due (its lease made to run out, or queued at the clock's time): the
+/// clock is moved past it first, as the next poll of a worker would find it.
+async fn claim(store: &Store, lease: Duration) -> pednav::store::ClaimedJob {
+    clock(store).advance(Duration::from_millis(1));
+    store
+        .claim_job(lease)
+        .await
+        .expect("claim")
+        .expect("no job was claimable")
 }
 
 pub async fn keys(store: Store) {
@@ -492,6 +521,8 @@ pub async fn live_walks(store: Store) {
             latitude_deg: 1.0,
             longitude_deg: 2.0,
             height_m: 3.0,
+            holder: node("a"),
+            lease: LIVE_LEASE,
         })
         .await
         .expect("live");
@@ -511,18 +542,18 @@ pub async fn live_walks(store: Store) {
     assert_eq!(store.last_batch(&row.id).await.expect("last"), 0);
     let mut sink = store.batch_sink().await.expect("sink");
     let batches = vec![
-        (row.id.clone(), 1, pednav::store::encode_batch(&rows(0.0))),
-        (row.id.clone(), 2, pednav::store::encode_batch(&rows(0.03))),
+        batch(&row.id, 1, pednav::store::encode_batch(&rows(0.0)), 1),
+        batch(&row.id, 2, pednav::store::encode_batch(&rows(0.03)), 1),
     ];
     assert!(sink.append(&batches).await.iter().all(Result::is_ok));
     assert_eq!(store.last_batch(&row.id).await.expect("last"), 2);
     let (two, one) = store.batch_and_before(&row.id, 2).await.expect("pair");
-    assert_eq!(two.as_deref(), Some(batches[1].2.as_slice()));
-    assert_eq!(one.as_deref(), Some(batches[0].2.as_slice()));
+    assert_eq!(two.as_deref(), Some(batches[1].samples.as_slice()));
+    assert_eq!(one.as_deref(), Some(batches[0].samples.as_slice()));
     assert_eq!(store.batches(&row.id).await.expect("batches").len(), 2);
     // A reprocess or delete of a walk under way is refused... a delete is the caller's to
     // close first: here the walk ends.
-    store.end_live(&row.id).await.expect("end");
+    store.end_live(&row.id, 1).await.expect("end");
     assert!(matches!(
         store.open_live(me, &row.id).await,
         Err(StoreError::NotFound)
@@ -557,11 +588,13 @@ pub async fn live_walks(store: Store) {
             latitude_deg: 0.0,
             longitude_deg: 0.0,
             height_m: 0.0,
+            holder: node("a"),
+            lease: LIVE_LEASE,
         })
         .await
         .expect("live");
     store
-        .fail_live(&failing.id, "the filter gave up")
+        .fail_live(&failing.id, 1, "the filter gave up")
         .await
         .expect("fail");
     let f = store.session(me, &failing.id).await.expect("row");
@@ -604,6 +637,8 @@ pub async fn batch_group_commit(store: Store) {
                 latitude_deg: 0.0,
                 longitude_deg: 0.0,
                 height_m: 0.0,
+                holder: node("a"),
+                lease: LIVE_LEASE,
             })
             .await
             .expect("live");
@@ -613,8 +648,8 @@ pub async fn batch_group_commit(store: Store) {
     let sample = pednav::store::encode_batch(&[[0.0; 7]]);
     // One group of many sessions' batches: one statement, every one stored.
     let one = &sample;
-    let group: Vec<(String, i64, Vec<u8>)> = (1..=100)
-        .flat_map(|seq| ids.iter().map(move |id| (id.clone(), seq, one.clone())))
+    let group: Vec<NewBatch> = (1..=100)
+        .flat_map(|seq| ids.iter().map(move |id| batch(id, seq, one.clone(), 1)))
         .collect();
     let results = sink.append(&group).await;
     assert_eq!(results.len(), 300);
@@ -623,10 +658,10 @@ pub async fn batch_group_commit(store: Store) {
     // ones fail, the others are stored.
     store.delete_session(me, &ids[2]).await.expect("delete");
     let mixed = vec![
-        (ids[0].clone(), 101, sample.clone()),
-        (ids[0].clone(), 100, sample.clone()),
-        (ids[1].clone(), 101, sample.clone()),
-        (ids[2].clone(), 101, sample.clone()),
+        batch(&ids[0], 101, sample.clone(), 1),
+        batch(&ids[0], 100, sample.clone(), 1),
+        batch(&ids[1], 101, sample.clone(), 1),
+        batch(&ids[2], 101, sample.clone(), 1),
     ];
     let results = sink.append(&mixed).await;
     let ok: Vec<bool> = results.iter().map(Result::is_ok).collect();
@@ -636,6 +671,168 @@ pub async fn batch_group_commit(store: Store) {
     assert_eq!(store.batches(&ids[1]).await.expect("batches").len(), 101);
     // The writer's housekeeping runs on either backend.
     store.checkpoint().await.expect("checkpoint");
+}
+
+/// A walk to hold in the lease cases: `holder`'s, epoch 1.
+async fn live_walk(store: &Store, me: i64, holder: &str) -> String {
+    store
+        .create_live(NewLive {
+            owner_key_id: me,
+            name: None,
+            device: None,
+            settings: "{}".into(),
+            params: "{}".into(),
+            latitude_deg: 0.0,
+            longitude_deg: 0.0,
+            height_m: 0.0,
+            holder: node(holder),
+            lease: LIVE_LEASE,
+        })
+        .await
+        .expect("live")
+        .id
+}
+
+/// A live walk's lease: its holder and expiry, renewal, takeover (the epoch grows, the one
+/// before learns it at its next renewal) and the fence: a batch, an end or a failure under an
+/// epoch that is not the walk's any more is refused, and stores nothing.
+pub async fn live_leases(store: Store) {
+    let me = owner(&store).await;
+    let id = live_walk(&store, me, "a").await;
+    let now = store.clock().now_ms();
+    let lease = store.live_lease(&id).await.expect("lease").expect("held");
+    assert_eq!((lease.node.clone(), lease.epoch), (node("a"), 1));
+    assert!(lease.live_at(now));
+    // Expiry: it runs out unless renewed; a renewal starts it over from the clock's time.
+    clock(&store).advance(LIVE_LEASE);
+    assert!(!lease.live_at(store.clock().now_ms()));
+    assert!(store.renew_live(&id, 1, LIVE_LEASE).await.expect("renew"));
+    let renewed = store.live_lease(&id).await.expect("lease").expect("held");
+    assert!(renewed.live_at(store.clock().now_ms()));
+    assert!(renewed.expires_ms > lease.expires_ms);
+    let sample = pednav::store::encode_batch(&[[0.0; 7]]);
+    let mut sink = store.batch_sink().await.expect("sink");
+    let ok = sink.append(&[batch(&id, 1, sample.clone(), 1)]).await;
+    assert!(ok[0].is_ok(), "{ok:?}");
+    // Node b takes it over while a's lease is live (its device resumed there).
+    let taken = store
+        .take_live(&id, &node("b"), LIVE_LEASE)
+        .await
+        .expect("take over");
+    assert_eq!(taken.epoch, 2);
+    assert_eq!(
+        taken.before.map(|b| (b.node, b.epoch)),
+        Some((node("a"), 1))
+    );
+    // a's batch under epoch 1 is not stored; b's under 2 is.
+    let refused = sink.append(&[batch(&id, 2, sample.clone(), 1)]).await;
+    assert!(
+        matches!(&refused[0], Err(StoreError::Conflict(m)) if m == NOT_HELD),
+        "{refused:?}"
+    );
+    let results = sink.append(&[batch(&id, 2, sample.clone(), 2)]).await;
+    assert!(results[0].is_ok(), "{results:?}");
+    let stored = store.batches(&id).await.expect("batches");
+    assert_eq!(
+        stored.iter().map(|(seq, _)| *seq).collect::<Vec<_>>(),
+        [1, 2]
+    );
+    // a learns at its next heartbeat; b's renewals hold.
+    assert!(!store.renew_live(&id, 1, LIVE_LEASE).await.expect("renew"));
+    assert!(store.renew_live(&id, 2, LIVE_LEASE).await.expect("renew"));
+    let held = store.live_lease(&id).await.expect("lease").expect("held");
+    assert_eq!((held.node, held.epoch), (node("b"), 2));
+    // Neither an end nor a failure under a's epoch goes through, and both leave the walk as
+    // it was; b's end does, and the lease goes with it.
+    assert!(matches!(
+        store.end_live(&id, 1).await,
+        Err(StoreError::Conflict(m)) if m == NOT_HELD
+    ));
+    assert!(matches!(
+        store.fail_live(&id, 1, "a's filter").await,
+        Err(StoreError::Conflict(m)) if m == NOT_HELD
+    ));
+    assert_eq!(
+        store.session(me, &id).await.expect("row").status,
+        SessionStatus::Live
+    );
+    store.end_live(&id, 2).await.expect("end");
+    assert!(store.live_lease(&id).await.expect("lease").is_none());
+    // An ended walk is taken over by no one, and takes no batch.
+    assert!(matches!(
+        store.take_live(&id, &node("a"), LIVE_LEASE).await,
+        Err(StoreError::NotFound)
+    ));
+    let late = sink.append(&[batch(&id, 3, sample.clone(), 2)]).await;
+    assert!(matches!(&late[0], Err(StoreError::Conflict(m)) if m == NOT_HELD));
+    // A takeover always moves the epoch, even by the node that holds the walk (one that let
+    // it go from memory and takes it up again): what it stored before is fenced off too.
+    let other = live_walk(&store, me, "a").await;
+    let t = store
+        .take_live(&other, &node("a"), LIVE_LEASE)
+        .await
+        .expect("take");
+    assert_eq!(
+        t.epoch, 2,
+        "a node taking its own walk again still moves the epoch"
+    );
+}
+
+/// Watch tickets: one use, an expiry on the store's clock, for the session they were made
+/// for, and at most `max` unused per owner (the owner's oldest go; another's stay).
+pub async fn live_tickets(store: Store) {
+    const TTL: Duration = Duration::from_secs(60);
+    const MAX: usize = 3;
+    let me = owner(&store).await;
+    let (other, _) = store.create_key("bob").await.expect("key");
+    let id = live_walk(&store, me, "a").await;
+    let hash = |n: u32| pednav::store::ticket_hash(&format!("ticket-{n}"));
+    store
+        .create_ticket(&hash(0), me, &id, TTL, MAX)
+        .await
+        .expect("ticket");
+    assert_eq!(
+        store.redeem_ticket(&hash(0)).await.expect("redeem"),
+        Some((me, id.clone()))
+    );
+    assert_eq!(store.redeem_ticket(&hash(0)).await.expect("redeem"), None);
+    // Expired: gone, and not redeemable.
+    store
+        .create_ticket(&hash(1), me, &id, TTL, MAX)
+        .await
+        .expect("ticket");
+    clock(&store).advance(TTL);
+    assert_eq!(store.redeem_ticket(&hash(1)).await.expect("redeem"), None);
+    // Bounded per owner: of five, the last three are kept; bob's is untouched.
+    store
+        .create_ticket(&hash(100), other.id, &id, TTL, MAX)
+        .await
+        .expect("ticket");
+    for n in 10..15 {
+        clock(&store).advance(Duration::from_millis(1));
+        store
+            .create_ticket(&hash(n), me, &id, TTL, MAX)
+            .await
+            .expect("ticket");
+    }
+    let kept: Vec<bool> = {
+        let mut kept = Vec::new();
+        for n in 10..15 {
+            kept.push(
+                store
+                    .redeem_ticket(&hash(n))
+                    .await
+                    .expect("redeem")
+                    .is_some(),
+            );
+        }
+        kept
+    };
+    assert_eq!(kept, [false, false, true, true, true]);
+    assert_eq!(
+        store.redeem_ticket(&hash(100)).await.expect("redeem"),
+        Some((other.id, id.clone()))
+    );
 }
 
 pub async fn blobs_in_chunks(store: Store) {

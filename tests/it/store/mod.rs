@@ -70,10 +70,15 @@ impl Db {
         }
     }
 
+    /// The store on it, on a manual clock of its own (`cases::clock` moves it).
     pub async fn open(&self) -> Store {
-        Store::open(self.location.clone())
-            .await
-            .unwrap_or_else(|e| panic!("opening {}: {e}", self.location))
+        Store::open_with(
+            self.location.clone(),
+            None,
+            pednav::clock::ManualClock::new().clock(),
+        )
+        .await
+        .unwrap_or_else(|e| panic!("opening {}: {e}", self.location))
     }
 
     /// The value `serve --db` takes for it.
@@ -174,6 +179,8 @@ both!(
     lease_expiry,
     delete_and_reprocess,
     live_walks,
+    live_leases,
+    live_tickets,
     batch_group_commit,
     blobs_in_chunks,
     readiness,

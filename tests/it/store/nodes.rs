@@ -1,6 +1,8 @@
 //! Two `pednav serve --db postgres://…` nodes on one database (issue 16): uploads to node A
 //! are processed by node B's workers while A's are busy, and node A killed with SIGKILL in the
 //! middle of a job loses no accepted upload: B finishes every one once A's lease runs out.
+//! Node A killed with SIGKILL in the middle of a live walk: the device resumes on B with no
+//! sample lost or doubled, and a watcher follows it there through a ticket asked of B.
 
 #![cfg(unix)]
 
@@ -30,9 +32,14 @@ struct Node {
 
 impl Node {
     fn start(db: &str) -> Self {
+        Self::start_with(db, &[])
+    }
+
+    fn start_with(db: &str, extra: &[&str]) -> Self {
         let mut child = Command::new(BIN)
             .args(["serve", "--listen", "127.0.0.1:0", "--workers", "1"])
             .args(["--job-lease-s", LEASE_S, "--db", db])
+            .args(extra)
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
@@ -246,6 +253,247 @@ async fn two_nodes_share_the_queue_and_survive_a_kill() {
         b.said(&format!("session={inflight} attempt=2")),
         "B's claim of {inflight} was not its second attempt"
     );
+    drop(a);
+    drop(b);
+    db.finish().await;
+}
+
+/// The nodes' hold on a live walk [s] (`--live-lease-s`): short, so that a ticket asked of B
+/// would point at A (dead) for two seconds at most even if the device had not resumed yet.
+const LIVE_LEASE_S: &str = "2";
+
+/// A WebSocket to `url` (`ws://…`), offering `pednav.v1`, with `key` as its bearer if given.
+async fn ws(url: &str, key: Option<&str>) -> crate::live::Ws {
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let mut req = url.into_client_request().expect("request");
+    req.headers_mut().insert(
+        "sec-websocket-protocol",
+        "pednav.v1".parse().expect("header"),
+    );
+    if let Some(k) = key {
+        req.headers_mut().insert(
+            "authorization",
+            format!("Bearer {k}").parse().expect("header"),
+        );
+    }
+    tokio_tungstenite::connect_async(req)
+        .await
+        .unwrap_or_else(|e| panic!("WebSocket to {url}: {e}"))
+        .0
+}
+
+/// A ticket to watch `id`, asked of `node`: the URL to open with it.
+async fn ticket(client: &reqwest::Client, node: &Node, key: &str, id: &str) -> String {
+    let resp = client
+        .post(format!("{}/v1/sessions/{id}/live/ticket", node.base))
+        .bearer_auth(key)
+        .send()
+        .await
+        .expect("ticket");
+    assert_eq!(resp.status(), 201);
+    let v: serde_json::Value = resp.json().await.expect("JSON");
+    v["url"].as_str().expect("url").to_string()
+}
+
+/// The positions a watcher gets until `n` have come after time `after` (or the socket ends):
+/// all it got.
+async fn watch_until(w: &mut crate::live::Ws, after: f64, n: usize) -> Vec<serde_json::Value> {
+    let mut got = Vec::new();
+    while got
+        .iter()
+        .filter(|p: &&serde_json::Value| p["t"].as_f64().is_some_and(|t| t > after))
+        .count()
+        < n
+    {
+        match crate::live::recv(w).await {
+            Ok(v) if v["type"] == "position" => got.push(v),
+            Ok(v) => panic!("the watcher got {v}"),
+            Err(code) => panic!(
+                "the watcher was closed ({code:?}) after {} positions",
+                got.len()
+            ),
+        }
+    }
+    got
+}
+
+/// Send batch `seq` of `rows`; read up to its ack, counting the positions before it in
+/// `positions`: the rows the server dropped as repeats.
+async fn acked(
+    dev: &mut crate::live::Ws,
+    seq: usize,
+    rows: &[[f64; 7]],
+    positions: &mut usize,
+) -> usize {
+    use futures_util::SinkExt;
+    let msg = serde_json::json!({"type": "samples", "seq": seq, "samples": rows});
+    dev.send(tokio_tungstenite::tungstenite::Message::Text(
+        msg.to_string().into(),
+    ))
+    .await
+    .expect("send");
+    loop {
+        let v = crate::live::recv(dev).await.expect("the ack");
+        match v["type"].as_str() {
+            Some("ack") => {
+                assert_eq!(v["seq"], seq, "{v}");
+                return v["dropped"].as_u64().expect("dropped") as usize;
+            }
+            Some("position") => *positions += 1,
+            _ => panic!("waiting for ack {seq}: {v}"),
+        }
+    }
+}
+
+/// Node A killed with SIGKILL in the middle of a live walk, one batch sent and not yet
+/// acknowledged: the device resumes on node B, which takes the walk over (A's lease still
+/// live: A never let it go) and rebuilds it from the stored batches; the device goes on from
+/// the `last_seq` B gives, so the ended session holds exactly the acknowledged samples, none
+/// lost or twice. A watcher that asked B for a ticket while A held the walk was sent to A;
+/// after the kill it asks B again, is sent to B, and sees the walk's positions go on there.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_live_walk_survives_its_node_killed() {
+    use crate::live::{BATCH, expect, send, settings, walk};
+    use serde_json::json;
+    let name = "a_live_walk_survives_its_node_killed";
+    let Some(db) = Db::fresh(Kind::Postgres, name).await else {
+        return;
+    };
+    let url = db.arg();
+    let key = crate::common::keys_create(std::path::Path::new(&url), "nodes");
+    let lease = ["--live-lease-s", LIVE_LEASE_S];
+    let mut a = Node::start_with(&url, &lease);
+    let b = Node::start_with(&url, &lease);
+    let ws_base = |n: &Node| n.base.replacen("http", "ws", 1);
+    let client = reqwest::Client::new();
+    let rows = walk();
+    let chunks: Vec<&[[f64; 7]]> = rows.chunks(BATCH).collect();
+    // Half the walk: past its first standstill, so that it has positions to watch.
+    let cut = chunks.len() / 2;
+
+    // The device starts on A and streams half the walk, every batch acknowledged.
+    let mut dev = ws(&format!("{}/v1/live", ws_base(&a)), Some(&key)).await;
+    send(&mut dev, json!({"type": "start", "settings": settings()})).await;
+    let id = expect(&mut dev, "started").await["session_id"]
+        .as_str()
+        .expect("id")
+        .to_string();
+    let (mut kept, mut heard) = (0, 0);
+    for (i, chunk) in chunks.iter().enumerate().take(cut) {
+        kept += chunk.len() - acked(&mut dev, i + 1, chunk, &mut heard).await;
+    }
+    assert!(heard > 0, "no position in the first half of the walk");
+    // A watcher asks B: the ticket points at A, which holds the walk, and works there.
+    let at_a = ticket(&client, &b, &key, &id).await;
+    assert!(
+        at_a.starts_with(&format!("{}/v1/sessions/{id}/live?ticket=", ws_base(&a))),
+        "a ticket asked of B points at A, which holds the walk: {at_a}"
+    );
+    let mut watcher = ws(&at_a, None).await;
+    let seen_on_a = watch_until(&mut watcher, f64::NEG_INFINITY, 1).await;
+    // The next batch goes out, and A dies before its ack can come: stored or not, the
+    // device cannot know.
+    send(
+        &mut dev,
+        json!({"type": "samples", "seq": cut + 1, "samples": chunks[cut]}),
+    )
+    .await;
+    a.child.kill().expect("SIGKILL node A");
+    a.child.wait().expect("reap node A");
+    drop(dev);
+    drop(watcher);
+
+    // The device resumes on B at once (A's lease is still live: B takes the walk over).
+    let mut dev = ws(&format!("{}/v1/live", ws_base(&b)), Some(&key)).await;
+    send(&mut dev, json!({"type": "resume", "session_id": id})).await;
+    let last_seq = expect(&mut dev, "resumed").await["last_seq"]
+        .as_u64()
+        .expect("last_seq") as usize;
+    assert!(
+        last_seq == cut || last_seq == cut + 1,
+        "B says {last_seq} batches are stored; {cut} were acknowledged and one more sent"
+    );
+    if last_seq == cut + 1 {
+        // Stored before the kill, never acknowledged: B has it, the device does not resend.
+        kept += chunks[cut].len();
+    }
+    // The watcher asks B again: now B holds the walk, and the ticket points there.
+    let at_b = ticket(&client, &b, &key, &id).await;
+    assert!(
+        at_b.starts_with(&format!("{}/v1/sessions/{id}/live?ticket=", ws_base(&b))),
+        "after the takeover a ticket points at B: {at_b}"
+    );
+    let mut watcher = ws(&at_b, None).await;
+    let history = watch_until(&mut watcher, f64::NEG_INFINITY, 1).await;
+    let before = history
+        .last()
+        .and_then(|p| p["t"].as_f64())
+        .expect("a position");
+    assert!(
+        before >= seen_on_a[0]["t"].as_f64().expect("t"),
+        "B's rebuilt walk has what the watcher saw on A"
+    );
+    // The rest of the walk, from where B said, on B; the watcher sees it go on.
+    let watching = tokio::spawn(async move {
+        let more = watch_until(&mut watcher, before, 5).await;
+        (watcher, more)
+    });
+    for (i, chunk) in chunks.iter().enumerate().skip(last_seq) {
+        kept += chunk.len() - acked(&mut dev, i + 1, chunk, &mut heard).await;
+    }
+    let (mut watcher, more) = watching.await.expect("the watcher");
+    assert!(
+        more.iter()
+            .any(|p| p["t"].as_f64().is_some_and(|t| t > before)),
+        "the watcher on B saw no position after the takeover"
+    );
+    send(&mut dev, json!({"type": "end"})).await;
+    loop {
+        let v = crate::live::recv(&mut dev).await.expect("ended");
+        if v["type"] == "ended" {
+            break;
+        }
+    }
+    loop {
+        match crate::live::recv(&mut watcher).await {
+            Ok(v) if v["type"] == "ended" => break,
+            Ok(_) => {}
+            Err(code) => panic!("the watcher was closed ({code:?}) before `ended`"),
+        }
+    }
+    assert!(b.said("live walk taken over from another node"));
+    all_done(&client, &b, &key, std::slice::from_ref(&id)).await;
+    // The session holds every acknowledged sample once: as many, and in strictly increasing
+    // time (a batch stored twice would repeat its times).
+    let raw = client
+        .get(format!("{}/v1/sessions/{id}/raw", b.base))
+        .bearer_auth(&key)
+        .send()
+        .await
+        .expect("raw")
+        .text()
+        .await
+        .expect("text");
+    let times: Vec<f64> = raw
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().expect("t").parse().expect("a time"))
+        .collect();
+    assert_eq!(times.len(), kept, "samples stored vs acknowledged");
+    assert!(
+        times.windows(2).all(|w| w[0] < w[1]),
+        "a sample is stored twice"
+    );
+    let s: serde_json::Value = client
+        .get(format!("{}/v1/sessions/{id}", b.base))
+        .bearer_auth(&key)
+        .send()
+        .await
+        .expect("session")
+        .json()
+        .await
+        .expect("JSON");
+    assert_eq!(s["metrics"]["samples"], kept, "{s}");
     drop(a);
     drop(b);
     db.finish().await;
