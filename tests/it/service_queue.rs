@@ -231,7 +231,9 @@ async fn failures_back_off_then_give_up_and_a_handed_back_job_keeps_its_attempt(
 /// once it is done it can, and its upload, results and job go with it.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_running_session_is_not_deleted_under_its_worker() {
+    // `dir` bound, not dropped: the database is in it.
     let Fixture {
+        dir: _dir,
         store,
         key,
         session,
