@@ -14,7 +14,7 @@
 
 use pednav::jobs::run;
 use pednav::nav::sim::{SimConfig, Simulator};
-use pednav::store::{Location, NewLive, Store, Upload};
+use pednav::store::{Location, NewBatch, NewLive, Node, Store, Upload};
 use std::time::Instant;
 
 /// An hour at 200 Hz, in batches of 20 (what a device sends 10 times a second).
@@ -22,6 +22,9 @@ const SAMPLES: usize = 720_000;
 const BATCH: usize = 20;
 /// Batches in one group commit, as the service's writer takes them at most.
 const GROUP: usize = 512;
+/// The live lease the example walk is created with: longer than the whole run, so that it never
+/// lapses in between.
+const LEASE: std::time::Duration = std::time::Duration::from_secs(3600);
 
 #[tokio::main(flavor = "current_thread")]
 async fn main() {
@@ -61,6 +64,11 @@ async fn store(db: &std::path::Path) {
             latitude_deg: 52.94,
             longitude_deg: 0.0,
             height_m: 50.0,
+            holder: Node {
+                id: "bench".into(),
+                url: "http://127.0.0.1:0".into(),
+            },
+            lease: LEASE,
         })
         .await
         .expect("a live walk");
@@ -77,17 +85,23 @@ async fn store(db: &std::path::Path) {
         })
         .collect();
     let mut sink = store.batch_sink().await.expect("the writer's connection");
-    let batches: Vec<(String, i64, Vec<u8>)> = rows
+    let batches: Vec<NewBatch> = rows
         .chunks(BATCH)
         .zip(1..)
-        .map(|(c, seq)| (row.id.clone(), seq, pednav::store::encode_batch(c)))
+        .map(|(c, seq)| NewBatch {
+            session_id: row.id.clone(),
+            seq,
+            samples: pednav::store::encode_batch(c),
+            // The walk's first holder: `create_live` gives it epoch 1.
+            epoch: 1,
+        })
         .collect();
     for group in batches.chunks(GROUP) {
         for r in sink.append(group).await {
             r.expect("stored");
         }
     }
-    store.end_live(&row.id).await.expect("ended");
+    store.end_live(&row.id, 1).await.expect("ended");
     println!("{}", row.id);
 }
 

@@ -1,10 +1,10 @@
 //! One job: the stored upload through [`crate::process::run`], into what the store keeps.
 //! Blocking and CPU-bound: the worker calls it on tokio's blocking pool.
 
-use crate::ingest::{Caller, ReferencePoint, SampleReader, read_reference};
 use crate::process::{self, ProcessError};
 use crate::settings::Settings;
 use crate::store::Batches;
+use ingest::{Caller, ReferencePoint, SampleReader, read_reference};
 use nav::pipeline::{Estimate, Footfall, Sink};
 use std::io::BufRead;
 

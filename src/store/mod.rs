@@ -19,8 +19,9 @@ pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, JobState, RetryPolicy};
 pub use keys::{ApiKey, KEY_PREFIX};
 pub use live::{
-    Batches, CSV_HEADER as LIVE_CSV_HEADER, NewLive, csv as live_csv, decode as decode_batch,
-    encode as encode_batch, rows as batch_rows, write_csv as write_live_csv,
+    Batches, CSV_HEADER as LIVE_CSV_HEADER, LiveLease, NOT_HELD, NewBatch, NewLive, Node, Takeover,
+    csv as live_csv, decode as decode_batch, encode as encode_batch, rows as batch_rows,
+    ticket_hash, write_csv as write_live_csv,
 };
 pub use room::{MIN_ROOM, Room};
 pub use sessions::{
@@ -28,11 +29,12 @@ pub use sessions::{
     Upload, UploadBody,
 };
 
+pub use crate::clock::Clock;
 use std::ffi::OsStr;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 /// Which database the service runs on: `--db sqlite:PATH` (or a bare path) or
 /// `--db postgres://…`.
@@ -170,9 +172,18 @@ impl Store {
         location: impl Into<Location>,
         max_bytes: Option<u64>,
     ) -> Result<Self> {
+        Self::open_with(location, max_bytes, Clock::system()).await
+    }
+
+    /// [`Store::open_capped`] with `clock` as its time (a test's [`crate::clock::ManualClock`]).
+    pub async fn open_with(
+        location: impl Into<Location>,
+        max_bytes: Option<u64>,
+        clock: Clock,
+    ) -> Result<Self> {
         match location.into() {
             Location::Sqlite(path) => Ok(Store(Arc::new(
-                sqlite::SqliteStore::open(&path, max_bytes).await?,
+                sqlite::SqliteStore::open(&path, max_bytes, clock).await?,
             ))),
             Location::Postgres(url) => {
                 if max_bytes.is_some() {
@@ -182,7 +193,7 @@ impl Store {
                             .into(),
                     ));
                 }
-                Ok(Store(Arc::new(postgres::PgStore::open(&url).await?)))
+                Ok(Store(Arc::new(postgres::PgStore::open(&url, clock).await?)))
             }
         }
     }
@@ -391,13 +402,6 @@ pub fn path_problem(path: &Path) -> Option<String> {
             dir.display()
         )
     })
-}
-
-/// Milliseconds since the Unix epoch, now.
-pub fn now_ms() -> i64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as i64)
 }
 
 /// RFC 3339 UTC text with milliseconds, e.g. `2026-12-12T09:15:17.123Z`.
