@@ -7,8 +7,8 @@ use super::error::{ApiError, ApiResult};
 use super::upload::{self, Upload};
 use crate::settings::Source;
 use crate::store::{
-    Batches, Created, Idempotency, LIVE_CSV_HEADER, NewSession, Raw, Reprocess, SessionFilter,
-    SessionRecord, SessionStatus, StoreError, UploadBody, parse_rfc3339, write_live_csv,
+    Batches, Created, Idempotency, NewSession, Raw, Reprocess, SessionFilter, SessionRecord,
+    SessionStatus, StoreError, UploadBody, parse_rfc3339, write_live_csv,
 };
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
@@ -283,7 +283,8 @@ fn live_csv(
     futures_util::stream::iter(std::iter::from_fn(move || {
         let mut out = Vec::with_capacity(LIVE_CSV_CHUNK + LIVE_CSV_CHUNK / 4);
         if std::mem::take(&mut header) {
-            out.extend_from_slice(LIVE_CSV_HEADER.as_bytes());
+            // Writing to a Vec cannot fail.
+            let _ = ingest::write_canonical_csv_header(&mut out);
         }
         while out.len() < LIVE_CSV_CHUNK {
             let Some((_, blob)) = batches.next() else {

@@ -106,27 +106,23 @@ pub(super) fn nonempty(batches: Batches) -> super::Result<Batches> {
     Ok(batches)
 }
 
-/// The header of a live walk's CSV (`/raw`): the canonical CSV's.
-pub const CSV_HEADER: &str = "t,ax,ay,az,gx,gy,gz\n";
-
-/// Append `blob`'s rows to `out` as lines of the canonical CSV, in the units `start`
-/// declared, each number as the shortest text that reads back the same (what `/raw` of a
-/// live walk has always given, after [`CSV_HEADER`]).
+/// Append `blob`'s rows to `out` as lines of the canonical CSV (ingest's own row writer), in
+/// the units `start` declared, each number as the shortest text that reads back the same
+/// (what `/raw` of a live walk has always given, after the canonical header).
 pub fn write_csv(blob: &[u8], out: &mut Vec<u8>) {
-    use std::io::Write;
     for r in rows_of(blob) {
+        // The row's values as they are: no unit is converted here.
+        let s = nav::imu::ImuSample::new(r[0], [r[1], r[2], r[3]], [r[4], r[5], r[6]]);
         // Writing to a Vec cannot fail.
-        let _ = writeln!(
-            out,
-            "{},{},{},{},{},{},{}",
-            r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-        );
+        let _ = ingest::write_canonical_csv_row(&mut *out, &s);
     }
 }
 
 /// A whole walk's CSV, header first: [`write_csv`] over every batch.
 pub fn csv(batches: &[(i64, Vec<u8>)]) -> Vec<u8> {
-    let mut out = CSV_HEADER.as_bytes().to_vec();
+    let mut out = Vec::new();
+    // Writing to a Vec cannot fail.
+    let _ = ingest::write_canonical_csv_header(&mut out);
     for (_, blob) in batches {
         write_csv(blob, &mut out);
     }

@@ -19,9 +19,9 @@ pub use blobs::{BlobWriter, CHUNK, HEAD, Staged};
 pub use jobs::{ClaimedJob, JobState, RetryPolicy};
 pub use keys::{ApiKey, KEY_PREFIX};
 pub use live::{
-    Batches, CSV_HEADER as LIVE_CSV_HEADER, LiveLease, NOT_HELD, NewBatch, NewLive, Node, Takeover,
-    csv as live_csv, decode as decode_batch, encode as encode_batch, rows as batch_rows,
-    ticket_hash, write_csv as write_live_csv,
+    Batches, LiveLease, NOT_HELD, NewBatch, NewLive, Node, Takeover, csv as live_csv,
+    decode as decode_batch, encode as encode_batch, rows as batch_rows, ticket_hash,
+    write_csv as write_live_csv,
 };
 pub use room::{MIN_ROOM, Room};
 pub use sessions::{
