@@ -20,8 +20,16 @@ use crate::zupt::{Calibration, Decision, Detector};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// A stance that starts within this time of the previous one's end continues the same step:
-/// the detector flickers at the edges of a stance [s].
-const MIN_SWING_S: f64 = 0.1;
+/// no foot swings through a stride that fast [s]. The detector flickers at the edges of a
+/// stance, and a foot that rolls in stance, or a swing whose statistic dips, breaks one
+/// stance into two. On the development set such breaks last 0.11–0.18 s (SensorConnect 31 at
+/// 21.3 s, 0.11 s with the foot turning at 0.7 rad/s at most: one step counted twice, 34
+/// strides for 33; OpenShoe's loops 2, 33 and 38, three more), while the shortest gap between
+/// the stances of two real steps is 0.32 s (VICON's shuffling trial 2017-11-22-11-28-39; a
+/// running stride's is 0.45 s and more). 0.1 s let those breaks through as steps.
+/// SensorConnect 43's 0.24 s gap near its end, before a stance of 0.05 s, stays a step:
+/// nothing in the signal says which it is.
+const MIN_SWING_S: f64 = 0.2;
 
 /// Watches a turning platform through the walk: in the still core of every stance the gyro's
 /// y axis reads the platform's rate, so a change of its sign from one stance to the next is a

@@ -80,6 +80,10 @@ pub struct DetectorConfig {
     pub gait_ratio: f64,
     /// The most the gait may raise the threshold by (a factor; 1 turns gait following off).
     pub gait_max_raise: f64,
+    /// How far below the swing's peak a stance reaches (a ratio of statistics; 0 turns this
+    /// part off): the threshold is also raised to the highest statistic of the last
+    /// `gait_window_s` divided by this, within the same bounds. See [`GaitLevel`].
+    pub gait_peak_ratio: f64,
 }
 
 impl Default for DetectorConfig {
@@ -99,6 +103,7 @@ impl Default for DetectorConfig {
             gait_window_s: 1.2,
             gait_ratio: 10.0,
             gait_max_raise: 10f64.powf(1.5),
+            gait_peak_ratio: 150.0,
         }
     }
 }
@@ -115,16 +120,17 @@ impl DetectorConfig {
     pub fn for_kind(kind: DetectorKind) -> Self {
         // The gait's reach was measured on SHOE's scale (ARED is its gyro term, on the same
         // scale); MV and MAG, which see the accelerometer alone, keep their fixed thresholds.
-        let (threshold, full_weight_below, gait_max_raise) = match kind {
-            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3, 10f64.powf(1.5)),
-            DetectorKind::Mv => (150.0, 150.0, 1.0),
-            DetectorKind::Mag => (100.0, 100.0, 1.0),
+        let (threshold, full_weight_below, gait_max_raise, gait_peak_ratio) = match kind {
+            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3, 10f64.powf(1.5), 150.0),
+            DetectorKind::Mv => (150.0, 150.0, 1.0, 0.0),
+            DetectorKind::Mag => (100.0, 100.0, 1.0, 0.0),
         };
         Self {
             kind,
             threshold,
             full_weight_below,
             gait_max_raise,
+            gait_peak_ratio,
             ..Self::default()
         }
     }
@@ -160,6 +166,11 @@ impl DetectorConfig {
         }
         if !(self.gait_max_raise.is_finite() && self.gait_max_raise >= 1.0) {
             return Err(bad("detector_gait_max_raise", "must be ≥ 1"));
+        }
+        if !(self.gait_peak_ratio == 0.0
+            || self.gait_peak_ratio.is_finite() && self.gait_peak_ratio >= 1.0)
+        {
+            return Err(bad("detector_gait_peak_ratio", "must be 0 (off) or ≥ 1"));
         }
         Ok(())
     }
@@ -211,8 +222,21 @@ pub struct Decision {
 /// stances, one above running's floor adds false stances to a walk. The floor itself is what
 /// follows the gait: a stance is where the statistic stays within `gait_ratio` of the lowest
 /// value of the last `gait_window_s` (one stride at the slowest running cadence), never below
-/// the configured threshold and never above `max_threshold`. The window's minimum is kept
-/// with a monotonic queue: constant memory, O(1) per sample.
+/// the configured threshold and never above `max_threshold`.
+///
+/// The floor alone lags a change of gait: after a standstill, or when a walk breaks into a
+/// run, the last stride's floor is a quiet one and the threshold stays low while the first
+/// running stances go by (SensorConnect 35, which starts fast; VICON's running trials
+/// 2017-11-27-11-11-24 and -11-13-41, 0.105 and 0.228 m with the floor alone). What is not
+/// slow to follow is the swing: a harder stride swings harder, and its stance sits about as
+/// far below its swing's peak whatever the pace. So the threshold is also raised to the peak
+/// of the last `gait_window_s` over `gait_peak_ratio` (issue 12 suggests the stride's
+/// intensity). On the development set's stances and swings (stance floors 10^3–10^6, swing
+/// peaks 10^7–10^8.5), 150 (10^2.2) finds those two trials' stances (0.042 and 0.150 m) and
+/// keeps the walks' own: OpenShoe's, x-io's and the walking trials' figures move by under
+/// 0.01 m; 30 adds false stances to OpenShoe's walks (return error 0.31 → 0.52 %), 300
+/// finds fewer of the running ones. The window's minimum and maximum are kept with monotonic
+/// queues: constant memory, O(1) per sample.
 #[derive(Debug, Clone)]
 struct GaitLevel {
     window: u64,
@@ -221,6 +245,10 @@ struct GaitLevel {
     max: f64,
     /// (sample counter, statistic), statistics increasing from front to back.
     mins: VecDeque<(u64, f64)>,
+    /// The peak's divisor, 0 for none.
+    peak_ratio: f64,
+    /// (sample counter, statistic), statistics decreasing from front to back.
+    maxs: VecDeque<(u64, f64)>,
     count: u64,
 }
 
@@ -238,6 +266,8 @@ impl GaitLevel {
             base: cfg.threshold,
             max: cfg.threshold * cfg.gait_max_raise,
             mins: VecDeque::new(),
+            peak_ratio: cfg.gait_peak_ratio,
+            maxs: VecDeque::new(),
             count: 0,
         }
     }
@@ -258,7 +288,23 @@ impl GaitLevel {
             self.mins.pop_front();
         }
         let floor = self.mins.front().map_or(statistic, |&(_, v)| v);
-        (self.ratio * floor).clamp(self.base, self.max) / self.base
+        let mut level = self.ratio * floor;
+        if self.peak_ratio > 0.0 {
+            while self.maxs.back().is_some_and(|&(_, v)| v <= statistic) {
+                self.maxs.pop_back();
+            }
+            self.maxs.push_back((k, statistic));
+            while self
+                .maxs
+                .front()
+                .is_some_and(|&(i, _)| i + self.window <= k)
+            {
+                self.maxs.pop_front();
+            }
+            let peak = self.maxs.front().map_or(statistic, |&(_, v)| v);
+            level = level.max(peak / self.peak_ratio);
+        }
+        level.clamp(self.base, self.max) / self.base
     }
 }
 
@@ -547,6 +593,88 @@ mod tests {
         assert_eq!(stances_found(0.5, 0.6, 0.05, 2.0), 12, "walk");
         // A run whose swing dips as low as its stance cannot be told apart: more than twelve.
         assert!(stances_found(0.12, 0.45, 1.0, 1.0) > 12);
+    }
+
+    /// A run from a standstill at 200 Hz: `still_s` at rest, then twelve strides of a 0.12 s
+    /// stance whose foot still turns at `stance_rate` and a 0.45 s swing at `swing_rate`, with
+    /// the detector `cfg`. Returns the stance runs found after the standstill's own.
+    fn running_stances_after_rest(
+        cfg: &DetectorConfig,
+        stance_rate: f64,
+        swing_rate: f64,
+    ) -> usize {
+        let dt = 0.005;
+        let c = Calibration {
+            sigma_a: 0.01,
+            sigma_g: f64::to_radians(0.1),
+            g_ref: 9.8,
+            gyro_offset: Vector3::zeros(),
+            platform_rate: 0.0,
+        };
+        let mut d = Detector::new(cfg, c, dt);
+        let (mut runs, mut was) = (0, false);
+        let mut count = |dec: Decision| {
+            if dec.stance && !was {
+                runs += 1;
+            }
+            was = dec.stance;
+        };
+        let (still_s, stance_s, swing_s) = (2.0, 0.12, 0.45);
+        let period = stance_s + swing_s;
+        let n = ((still_s + 12.0 * period) / dt) as usize;
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let rate = if t < still_s {
+                0.0
+            } else if (t - still_s) % period < swing_s {
+                swing_rate
+            } else {
+                stance_rate
+            };
+            let w = if k % 2 == 0 { rate } else { -rate };
+            if let Some(dec) = d.push(ImuSample::new(t, [0.0, 0.0, 9.8], [0.0, w, 0.0])) {
+                count(dec);
+            }
+        }
+        d.flush(&mut count);
+        runs - 1
+    }
+
+    /// Known answers (issue 12): a run that starts from a standstill, its stances at 10^5.2
+    /// (0.7 rad/s on the reference scale), just above the fixed threshold, and its swings at
+    /// 10^7.5 (10 rad/s). The stride floor alone stays at the standstill's for the window
+    /// after it and misses the first stances; the swing's peak over 150 (10^5.3) finds all
+    /// twelve at once. A walk's still stances are found either way, and a swing at the run's
+    /// pace with no stance in it (the stance as hard as 4 rad/s, 10^6.7) gives none.
+    #[test]
+    fn a_run_from_a_standstill_is_followed_from_its_first_stride() {
+        let cfg = DetectorConfig::default();
+        let floor_alone = DetectorConfig {
+            gait_peak_ratio: 0.0,
+            ..cfg
+        };
+        assert_eq!(running_stances_after_rest(&cfg, 0.7, 10.0), 12);
+        let missed = running_stances_after_rest(&floor_alone, 0.7, 10.0);
+        assert!(missed < 12, "the floor alone found {missed}");
+        assert_eq!(running_stances_after_rest(&cfg, 0.05, 10.0), 12);
+        assert_eq!(running_stances_after_rest(&floor_alone, 0.05, 10.0), 12);
+        assert_eq!(running_stances_after_rest(&cfg, 4.0, 10.0), 0);
+    }
+
+    #[test]
+    fn a_peak_ratio_below_one_is_refused() {
+        for bad in [0.5, -1.0, f64::NAN, f64::INFINITY] {
+            let cfg = DetectorConfig {
+                gait_peak_ratio: bad,
+                ..DetectorConfig::default()
+            };
+            assert!(cfg.validate().is_err(), "{bad}");
+        }
+        let off = DetectorConfig {
+            gait_peak_ratio: 0.0,
+            ..DetectorConfig::default()
+        };
+        assert!(off.validate().is_ok());
     }
 
     #[test]

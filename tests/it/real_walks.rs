@@ -25,8 +25,8 @@ const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
 const XIO: &str = "xio/short_walk.csv";
 
 /// x-io's short walk, a closed loop of about 24 m. Issue target 0.08 m; x-io's own algorithm
-/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.071 m (0.046 m before issue 12's
-/// stance updates).
+/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.063 m (0.071 m before the
+/// swing-peak threshold, 0.046 m before issue 12's stance updates).
 #[test]
 fn xio_short_walk_closes_within_8_cm() {
     const TARGET_M: f64 = 0.08;
@@ -40,7 +40,7 @@ fn xio_short_walk_closes_within_8_cm() {
 }
 
 /// PyShoe's VICON trial: mean 2-D error against the VICON track after fitting the heading.
-/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.032 m smoothed, 0.033 m with the
+/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.038 m smoothed, 0.039 m with the
 /// forward filter alone (`--no-smoothing`, what live tracking gives). The reference leaves out
 /// the 77 rows where VICON lost the marker (tests/data/README.md).
 #[test]
@@ -60,8 +60,8 @@ fn pyshoe_vicon_mean_error_within_4_cm() {
 }
 
 /// OpenShoe's run 44, a closed loop of about 77 m (returned within ±1 cm). Issue target
-/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.087 m (0.043 m before issue 12, partly luck).
-/// The mean of a 1.8 s standstill carries
+/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.055 m (0.087 m before the swing-peak
+/// threshold, 0.043 m before issue 12, partly luck). The mean of a 1.8 s standstill carries
 /// about ±0.015 °/s of vertical-bias error, worth about ±0.07 m on this loop, so 0.043 m
 /// means "comfortably under 0.10 m", no more.
 #[test]
@@ -111,8 +111,8 @@ fn a_walk_with_a_fifth_of_a_second_of_quiet_is_aligned() {
 /// Issue 12, gait: VICON trial 2017-12-15-18-03-05 is a run. At the fixed SHOE threshold of
 /// 10^5 a running stance, whose statistic bottoms out at 10^4.9–10^6, is mostly missed (main:
 /// metres of error on the running trials, up to 10.6 m). The threshold now follows the
-/// stride's floor: 26 footfalls, 0.216 m mean after the heading fit (issue: none above
-/// 0.40 m).
+/// stride's floor, and the swing's peak: 27 footfalls, 0.202 m mean after the heading fit
+/// (issue: none above 0.40 m).
 #[test]
 fn a_running_trial_keeps_its_stances() {
     let vicon = data("pyshoe-vicon/2017-12-15-18-03-05_vicon.csv");
@@ -122,6 +122,44 @@ fn a_running_trial_keeps_its_stances() {
     );
     assert!(num(&v, "mean_hpe_m") <= 0.40, "{v}");
     assert!(num(&v, "steps") >= 24.0, "{v}");
+}
+
+/// Issue 12, gait: VICON trial 2017-11-27-11-13-41 is a run whose first strides come before
+/// the stride floor has left the quiet start behind. With the threshold following the floor
+/// alone (main at 196a9b7) it found 16 strides and scored 0.228 m after the heading fit; with
+/// the swing's peak raising it too, 18 strides and 0.150 m. The bound sits between the two.
+#[test]
+fn a_run_is_followed_from_its_first_strides() {
+    let path = data("pyshoe-vicon/2017-11-27-11-13-41.csv");
+    let pair = format!("{}={}", path.display(), path.display());
+    let v = crate::common::json(&crate::common::pednav(&[
+        "evaluate",
+        "--reference",
+        &pair,
+        "--json",
+    ]));
+    let s = &v["walks"][0]["scores"];
+    assert!(num(s, "armse_m") <= 0.19, "{s}");
+    assert!(num(s, "strides") >= 18.0, "{s}");
+}
+
+/// Issue 12, steps: SensorConnect walk 31 has 33 strides. At 21.3 s the foot rolls in a stance
+/// and the detector breaks the stance in two for 0.11 s; counted as a new step whenever the
+/// break outlasted 0.1 s (main at 196a9b7: 34 strides, the control points then compared with
+/// the nearest track point), it is one step now that two stances closer than 0.2 s are one,
+/// and the footfalls pair with the control points one to one (0.23 m).
+#[test]
+fn a_stance_broken_by_a_roll_is_one_step() {
+    let path = data("sensorconnect/SensorConnectData_31.csv");
+    let gcp = data("sensorconnect/SensorConnectData_31.gcp.csv");
+    let pair = format!("{}={}", path.display(), gcp.display());
+    let v = crate::common::json(&crate::common::pednav(&[
+        "evaluate", "--gcp", &pair, "--json",
+    ]));
+    let s = &v["walks"][0]["scores"];
+    assert_eq!(num(s, "strides"), 33.0, "{s}");
+    assert_eq!(s["control_points"]["pairing"], "matched", "{s}");
+    assert!(num(&s["control_points"], "footfall_error_m") <= 0.4, "{s}");
 }
 
 /// A copy of a walk file with some of its rows changed, in the test's own temporary folder.
@@ -140,7 +178,7 @@ fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile:
 /// 0.18 s, and the walk was refused. The same knock (three samples at 2.5 times the specific
 /// force) is put into the short walk's standstill: motion must now last 30 ms to end a
 /// standstill, so the walk aligns on its standstill and closes as without the knock
-/// (0.064 m; 0.071 m unknocked; x-io's own 0.082 m).
+/// (0.056 m; 0.063 m unknocked; x-io's own 0.082 m).
 #[test]
 fn a_knock_in_the_standstill_does_not_end_it() {
     let (_dir, path) = edited(XIO, "knocked.csv", |lines| {
@@ -166,9 +204,13 @@ const SC35: &str = "sensorconnect/SensorConnectData_35.csv";
 /// heel to toe at 0.4 °/s in fits and starts, which main took for a turning platform, and its
 /// fast strides clip the lateral gyro at 500 °/s, which main charged to the gyro bias (−5 °/s
 /// about y by the end): it ended 5.98 m from the last control point. Now the platform must
-/// turn steadily to be one, and a clipped sample is attitude noise, not bias evidence: all 28
-/// strides, the y bias −0.19 °/s, the end 0.75 m off (1.3 % of the walk's 55 m; issue 12 asks
-/// for a median of 0.6 m and none beyond 10 %) and the matched footfalls 1.19 m (main 1.77 m).
+/// turn steadily to be one, and a clipped sample is attitude noise, not bias evidence: the y
+/// bias −0.19 °/s, the end 0.75 m off (1.3 % of the walk's 55 m; issue 12 asks for a median
+/// of 0.6 m and none beyond 10 %). Of its 28 strides 27 are counted, within one as the issue
+/// asks: the first, a 0.9 m step off the standstill whose stance stays above 10^5, is missed,
+/// and a 0.06 s dip in a swing 0.15 s after a stance is no longer a step of its own (28 were
+/// counted while it was, with the footfalls then paired one to one but one stride apart:
+/// 1.19 m); each control point is 0.15 m from the track.
 #[test]
 fn a_clipping_gyro_and_a_rocking_start_keep_the_heading() {
     let path = data(SC35);
@@ -183,7 +225,7 @@ fn a_clipping_gyro_and_a_rocking_start_keep_the_heading() {
     let bias_y = p["gyro_bias_deg_s"][1].as_f64().expect("bias");
     assert!(bias_y.abs() < 1.0, "y bias {bias_y} °/s");
     let s = &w["scores"];
-    assert_eq!(num(s, "strides"), 28.0, "{s}");
+    assert!((27.0..=29.0).contains(&num(s, "strides")), "{s}");
     assert!(num(s, "end_error_m") <= 1.0, "{s}");
-    assert!(num(&s["control_points"], "footfall_error_m") <= 1.4, "{s}");
+    assert!(num(&s["control_points"], "footfall_error_m") <= 0.4, "{s}");
 }
