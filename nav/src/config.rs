@@ -50,8 +50,29 @@ pub struct FilterConfig {
     /// for what the strapdown model misses on a foot (vibration, scale factor, coning at heel
     /// strike).
     pub accel_noise: f64,
-    /// Angle random walk [rad/√s], likewise above the gyro's density.
+    /// Angle random walk [rad/√s]: with `gyro_noise_measured`, the most the filter assumes;
+    /// otherwise what it assumes.
     pub gyro_noise: f64,
+    /// Take the angle random walk from the gyro itself: its white noise in the first
+    /// standstill (the per-sample 1σ times √dt, the density the sensor shows at rest), within
+    /// `gyro_noise_floor` and `gyro_noise`. A fixed figure above every sensor's own density
+    /// (0.05 °/√s, where the GX2 of OpenShoe shows 0.020, the GX3-25 of the VICON trials 0.029,
+    /// the GX5-25 and x-io's NGIMU 0.008) lets each ZUPT turn the heading by what the
+    /// correlations of a noisier gyro would allow, and the heading, which nothing else holds on
+    /// a fixed IMU, wanders by that much stride after stride. With the sensor's own: OpenShoe's
+    /// four loops 0.31 % mean, 0.68 % worst → 0.23 %, 0.35 %; x-io 0.28 → 0.23 %; VICON's mean
+    /// 0.103 → 0.104 m, SensorConnect's footfall mean 0.424 → 0.432 m and walk 43's end
+    /// 1.75 → 2.03 m. Half the
+    /// measured density did better still on OpenShoe (0.20 %) but would assume a gyro quieter
+    /// than it is. A standstill that fidgets measures motion, not noise: the cap keeps it.
+    /// A rotating IMU keeps `gyro_noise`: its platform's motion is more than the gyro's noise,
+    /// and with the measured figure the simulated 0.6 °/s platform at rest took 1,312 s, not
+    /// 111 s, to hold its z bias within 0.01 °/s (`scripts/paper.sh`).
+    pub gyro_noise_measured: bool,
+    /// The least angle random walk assumed [rad/√s]: below the quietest gyro seen
+    /// (0.008 °/s/√Hz), so that a sensor reading the same value at rest (a perfect or heavily
+    /// quantised one) does not make the attitude exempt from noise.
+    pub gyro_noise_floor: f64,
     /// Accelerometer bias random walk [m/s²/√s].
     pub accel_bias_walk: f64,
     /// Gyro bias random walk [rad/s/√s].
@@ -103,6 +124,8 @@ impl Default for FilterConfig {
         Self {
             accel_noise: 0.03,
             gyro_noise: f64::to_radians(0.05),
+            gyro_noise_measured: true,
+            gyro_noise_floor: 1.0e-4,
             accel_bias_walk: 1e-4,
             gyro_bias_walk: f64::to_radians(5e-4),
             accel_bias_prior: 0.01 * crate::earth::STANDARD_GRAVITY,
@@ -234,6 +257,7 @@ impl Config {
         for (name, v) in [
             ("accel_noise", f.accel_noise),
             ("gyro_noise", f.gyro_noise),
+            ("gyro_noise_floor", f.gyro_noise_floor),
             ("accel_bias_walk", f.accel_bias_walk),
             ("gyro_bias_walk", f.gyro_bias_walk),
             ("accel_bias_prior", f.accel_bias_prior),

@@ -480,7 +480,20 @@ impl Runner {
         set(&mut p0, idx::BG, bg);
         let q = ProcessNoise {
             vel: f.accel_noise * f.accel_noise,
-            att: f.gyro_noise * f.gyro_noise,
+            att: {
+                // The gyro's own white noise, as the standstill showed it (see
+                // `FilterConfig::gyro_noise_measured`); the cap wins over the floor. Not on a
+                // turning platform, whose own motion the strapdown does not model (its rate's
+                // jitter, its axis off the sensor's y): there the configured figure stands.
+                let arw = if f.gyro_noise_measured && !rotating {
+                    (al.sigma_g * al.dt.sqrt())
+                        .max(f.gyro_noise_floor)
+                        .min(f.gyro_noise)
+                } else {
+                    f.gyro_noise
+                };
+                arw * arw
+            },
             accel_bias: f.accel_bias_walk * f.accel_bias_walk,
             gyro_bias: f.gyro_bias_walk * f.gyro_bias_walk,
         };

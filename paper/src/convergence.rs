@@ -178,6 +178,8 @@ pub fn filter(setup: &Setup, rotation: Rotation) -> Config {
     let sensor = sensor(setup);
     cfg.filter.accel_noise = sensor.accel_noise_density;
     cfg.filter.gyro_noise = sensor.gyro_noise_density;
+    // The filter knows its simulated sensor's noise exactly: nothing to measure.
+    cfg.filter.gyro_noise_measured = false;
     cfg.filter.accel_bias_walk = ACCEL_BIAS_WALK;
     cfg.filter.gyro_bias_walk = GYRO_BIAS_WALK;
     cfg.filter.gyro_bias_init = GyroBiasInit::Zero;

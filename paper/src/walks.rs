@@ -102,6 +102,9 @@ pub fn filter(method: Method) -> Config {
         ..Config::default()
     };
     cfg.filter.stance_rate_sigma = 0.0;
+    // And its configured angle random walk, not the one the standstill measures (pednav's,
+    // like the zero-angular-rate update): the paper's filter as these figures were made with.
+    cfg.filter.gyro_noise_measured = false;
     debug_assert_eq!(cfg.filter.gyro_bias_init, GyroBiasInit::Standstill);
     cfg
 }

@@ -25,8 +25,9 @@ const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
 const XIO: &str = "xio/short_walk.csv";
 
 /// x-io's short walk, a closed loop of about 24 m. Issue target 0.08 m; x-io's own algorithm
-/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.063 m (0.071 m before the
-/// swing-peak threshold, 0.046 m before issue 12's stance updates).
+/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.053 m (0.071 m before the
+/// swing-peak threshold and the measured angle random walk, 0.046 m before issue 12's stance
+/// updates).
 #[test]
 fn xio_short_walk_closes_within_8_cm() {
     const TARGET_M: f64 = 0.08;
@@ -40,7 +41,7 @@ fn xio_short_walk_closes_within_8_cm() {
 }
 
 /// PyShoe's VICON trial: mean 2-D error against the VICON track after fitting the heading.
-/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.038 m smoothed, 0.039 m with the
+/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.038 m smoothed, 0.040 m with the
 /// forward filter alone (`--no-smoothing`, what live tracking gives). The reference leaves out
 /// the 77 rows where VICON lost the marker (tests/data/README.md).
 #[test]
@@ -60,8 +61,8 @@ fn pyshoe_vicon_mean_error_within_4_cm() {
 }
 
 /// OpenShoe's run 44, a closed loop of about 77 m (returned within ±1 cm). Issue target
-/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.055 m (0.087 m before the swing-peak
-/// threshold, 0.043 m before issue 12, partly luck). The mean of a 1.8 s standstill carries
+/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.054 m (0.087 m before the swing-peak
+/// threshold and the measured angle random walk, 0.043 m before issue 12, partly luck). The mean of a 1.8 s standstill carries
 /// about ±0.015 °/s of vertical-bias error, worth about ±0.07 m on this loop, so 0.043 m
 /// means "comfortably under 0.10 m", no more.
 #[test]
@@ -77,6 +78,21 @@ fn openshoe_run_44_closes_within_10_cm() {
     // thresholds trip (at 2.7 s): what is left is about 1.8 s.
     let still = num(&v["alignment"], "duration_s");
     assert!((1.5..2.3).contains(&still), "{v}");
+}
+
+/// Issue 12, heading: OpenShoe's run 38, the same 78 m loop as 44, was its worst (0.67 % of
+/// the distance at main 196a9b7; issue: none above 0.50 %). Its heading wandered with what
+/// each ZUPT made of a gyro assumed 2.5 times noisier than the GX2 shows at rest
+/// (0.05 against 0.020 °/√s); with the filter's angle random walk the gyro's own, measured in
+/// the first standstill, it returns within 0.33 %.
+#[test]
+fn openshoe_run_38_closes_within_half_a_percent() {
+    const TARGET_PERCENT: f64 = 0.50;
+    let v = process("openshoe/Measurement_100521_38_data_inert.txt", &[]);
+    assert!(num(&v, "rpe_percent") <= TARGET_PERCENT, "{v}");
+    let arw = num(&v["alignment"], "gyro_noise_deg_s")
+        * (1.0 / num(&v["alignment"], "sample_rate_hz")).sqrt();
+    assert!((0.015..0.025).contains(&arw), "{v}");
 }
 
 /// The same walks through the other detectors: each finds the stances and keeps the loop
@@ -178,7 +194,7 @@ fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile:
 /// 0.18 s, and the walk was refused. The same knock (three samples at 2.5 times the specific
 /// force) is put into the short walk's standstill: motion must now last 30 ms to end a
 /// standstill, so the walk aligns on its standstill and closes as without the knock
-/// (0.056 m; 0.063 m unknocked; x-io's own 0.082 m).
+/// (0.046 m; 0.053 m unknocked; x-io's own 0.082 m).
 #[test]
 fn a_knock_in_the_standstill_does_not_end_it() {
     let (_dir, path) = edited(XIO, "knocked.csv", |lines| {
