@@ -1,7 +1,7 @@
 //! Throughput of the navigation core: samples per second through the whole streaming pipeline
 //! (detector, strapdown, 15-state prediction, ZUPT updates, footfall bookkeeping), on one core,
 //! for a fixed IMU, a rotating one, and with the batch smoother on.
-//! The issue's target is ≥ 1,000,000 samples/s. Run with `cargo bench -p nav`.
+//! The target (issue 17) is ≥ 3,000,000 samples/s for `fixed`. Run with `cargo bench -p nav`.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use nav::config::Config;

@@ -20,13 +20,13 @@
 //!
 //! Cost per sample is constant; the products below exploit the block structure of `F` and
 //! `H` and the symmetry of `P` (only its upper triangle is computed, then mirrored), so a
-//! prediction is eighteen 3×3 products (~500 multiplications) instead of two dense 15×15
-//! products (~6,700).
+//! prediction is about 600 multiplications (nine 15-long row combinations and the 3×3
+//! products of the upper triangle) instead of two dense 15×15 products (~6,700).
 
 use crate::attitude::skew;
 use crate::error::Error;
 use crate::mechanization::StepTerms;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use std::ops::AddAssign;
 
 /// Named index ranges of the state blocks.
@@ -98,54 +98,123 @@ impl Ekf {
     ///
     /// and `P' = M Φᵀ` only the column blocks p, v and θ of `M`:
     /// `P'_ip = M_ip + dt M_iv`, `P'_iv = M_iv + M_iθ Aᵀ + M_ia Bᵀ`, `P'_iθ = M_iθ + M_ig Bᵀ`.
-    /// Of these, the upper triangle needs eighteen 3×3 products (the dense form: two 15×15).
+    ///
+    /// The nine rows of `M` that change are each a combination of whole rows of `P`, and a row
+    /// of the symmetric `P` is its column, stored contiguously (column-major), so `M` is built
+    /// from sums of contiguous 15-long vectors without copying 3×3 blocks out (about 300
+    /// multiplications); `P'` then needs the 3×3 products with `Aᵀ` and `Bᵀ` for the upper
+    /// triangle only (about 190). `A` has a zero diagonal, whose terms are left out (adding
+    /// a zero product is exact). Each entry is summed in the order nalgebra's 3×3 products sum
+    /// it (`Σ_k` from k = 0, that sum added to the other term), so the result is the block
+    /// form's to the bit (a test holds it to that).
     pub fn predict(&mut self, terms: &StepTerms, dt: f64) {
         use idx::*;
         let a = -skew(&terms.f_n) * dt;
         let b = -terms.c_nb * dt;
-        let at = a.transpose();
-        let bt = b.transpose();
-        let p = &mut self.p;
-        let blk = |p: &Cov, i: usize, j: usize| -> Matrix3<f64> {
-            p.fixed_view::<3, 3>(i, j).into_owned()
-        };
-        // Row blocks of M = Φ P that the upper triangle of P' reads.
-        let m_row_p = |p: &Cov, j: usize| blk(p, P, j) + blk(p, V, j) * dt;
-        let m_row_v = |p: &Cov, j: usize| blk(p, V, j) + a * blk(p, TH, j) + b * blk(p, BA, j);
-        let m_row_th = |p: &Cov, j: usize| blk(p, TH, j) + b * blk(p, BG, j);
-        let (m_pp, m_pv, m_pth, m_pa, m_pg) = (
-            m_row_p(p, P),
-            m_row_p(p, V),
-            m_row_p(p, TH),
-            m_row_p(p, BA),
-            m_row_p(p, BG),
-        );
-        let (m_vv, m_vth, m_va, m_vg) = (
-            m_row_v(p, V),
-            m_row_v(p, TH),
-            m_row_v(p, BA),
-            m_row_v(p, BG),
-        );
-        let (m_thth, m_tha, m_thg) = (m_row_th(p, TH), m_row_th(p, BA), m_row_th(p, BG));
-        // The upper triangle of P' = M Φᵀ, mirrored; (a,a), (a,g) and (g,g) are unchanged.
-        // Diagonal blocks are symmetric in exact arithmetic and averaged with their transpose
-        // so that round-off cannot make them otherwise.
         let q = self.q;
-        put_diagonal(p, P, m_pp + m_pv * dt, 0.0);
-        put_diagonal(p, V, m_vv + m_vth * at + m_va * bt, q.vel * dt);
-        put_diagonal(p, TH, m_thth + m_thg * bt, q.att * dt);
-        put(p, P, V, m_pv + m_pth * at + m_pa * bt);
-        put(p, P, TH, m_pth + m_pg * bt);
-        put(p, P, BA, m_pa);
-        put(p, P, BG, m_pg);
-        put(p, V, TH, m_vth + m_vg * bt);
-        put(p, V, BA, m_va);
-        put(p, V, BG, m_vg);
-        put(p, TH, BA, m_tha);
-        put(p, TH, BG, m_thg);
+        let p: &mut [f64; N * N] = self
+            .p
+            .as_mut_slice()
+            .try_into()
+            .expect("a 15×15 matrix has 225 entries");
+        // Row x of P read as its column x (entry (x, j) of a symmetric matrix is (j, x)).
+        let col = |x: usize| -> &[f64; N] {
+            p[x * N..x * N + N]
+                .try_into()
+                .expect("a column has 15 entries")
+        };
+        // The θ rows as stored: the clipped-gyro noise (see the pipeline) is added to the
+        // (θ, θ) block without mirroring, so that block alone may differ from its transpose in
+        // the last bit, and the rows are read the way the block products read them.
+        let mut rth = [*col(TH), *col(TH + 1), *col(TH + 2)];
+        for (k, row) in rth.iter_mut().enumerate() {
+            for c in 0..3 {
+                row[TH + c] = p[(TH + c) * N + TH + k];
+            }
+        }
+        let rv = [col(V), col(V + 1), col(V + 2)];
+        let ra = [col(BA), col(BA + 1), col(BA + 2)];
+        let rg = [col(BG), col(BG + 1), col(BG + 2)];
+        // `Σ_k c_k x_k[j]` over rows of P, in nalgebra's order; `A`'s rows have one zero each.
+        let a_row = |r: usize| -> [(usize, f64); 2] {
+            let (k1, k2) = [(1, 2), (0, 2), (0, 1)][r];
+            [(k1, a[(r, k1)]), (k2, a[(r, k2)])]
+        };
+        let mut mp = [[0.0; N]; 3];
+        let mut mv = [[0.0; N]; 3];
+        let mut mth = [[0.0; N]; 3];
+        for r in 0..3 {
+            let pr = col(P + r);
+            for j in 0..N {
+                mp[r][j] = pr[j] + rv[r][j] * dt;
+            }
+            let [(k1, a1), (k2, a2)] = a_row(r);
+            let (b0, b1, b2) = (b[(r, 0)], b[(r, 1)], b[(r, 2)]);
+            for j in V..N {
+                let ath = a1 * rth[k1][j] + a2 * rth[k2][j];
+                let ba = b0 * ra[0][j] + b1 * ra[1][j] + b2 * ra[2][j];
+                mv[r][j] = rv[r][j] + ath + ba;
+            }
+            for j in TH..N {
+                let bg = b0 * rg[0][j] + b1 * rg[1][j] + b2 * rg[2][j];
+                mth[r][j] = rth[r][j] + bg;
+            }
+        }
+        // (X Aᵀ)_ic = Σ_k X_ik A_ck and (X Bᵀ)_ic = Σ_k X_ik B_ck, X = a row's block at `off`.
+        let at = |row: &[f64; N], off: usize, c: usize| -> f64 {
+            let [(k1, a1), (k2, a2)] = a_row(c);
+            row[off + k1] * a1 + row[off + k2] * a2
+        };
+        let bt = |row: &[f64; N], off: usize, c: usize| -> f64 {
+            row[off] * b[(c, 0)] + row[off + 1] * b[(c, 1)] + row[off + 2] * b[(c, 2)]
+        };
+        // The upper triangle of P' = M Φᵀ, mirrored; (a,a), (a,g) and (g,g) are unchanged.
+        let mut put = |i: usize, j: usize, x: f64| {
+            p[j * N + i] = x;
+            p[i * N + j] = x;
+        };
+        let pp: [[f64; 3]; 3] =
+            std::array::from_fn(|i| std::array::from_fn(|c| mp[i][P + c] + mp[i][V + c] * dt));
+        let vv: [[f64; 3]; 3] = std::array::from_fn(|i| {
+            std::array::from_fn(|c| mv[i][V + c] + at(&mv[i], TH, c) + bt(&mv[i], BA, c))
+        });
+        let thth: [[f64; 3]; 3] =
+            std::array::from_fn(|i| std::array::from_fn(|c| mth[i][TH + c] + bt(&mth[i], BG, c)));
+        // Diagonal blocks are symmetric in exact arithmetic and averaged with their transpose
+        // so that round-off cannot make them otherwise (entries (i, c) and (c, i) are read
+        // together, hence the indices).
+        #[allow(clippy::needless_range_loop)]
+        for (blk, m, noise) in [(P, pp, 0.0), (V, vv, q.vel * dt), (TH, thth, q.att * dt)] {
+            for i in 0..3 {
+                for c in 0..3 {
+                    let mut x = (m[i][c] + m[c][i]) * 0.5;
+                    if i == c {
+                        x += noise;
+                    }
+                    put(blk + i, blk + c, x);
+                }
+            }
+        }
         for i in 0..3 {
-            p[(BA + i, BA + i)] += q.accel_bias * dt;
-            p[(BG + i, BG + i)] += q.gyro_bias * dt;
+            for c in 0..3 {
+                put(
+                    P + i,
+                    V + c,
+                    mp[i][V + c] + at(&mp[i], TH, c) + bt(&mp[i], BA, c),
+                );
+                put(P + i, TH + c, mp[i][TH + c] + bt(&mp[i], BG, c));
+                put(P + i, BA + c, mp[i][BA + c]);
+                put(P + i, BG + c, mp[i][BG + c]);
+                put(V + i, TH + c, mv[i][TH + c] + bt(&mv[i], BG, c));
+                put(V + i, BA + c, mv[i][BA + c]);
+                put(V + i, BG + c, mv[i][BG + c]);
+                put(TH + i, BA + c, mth[i][BA + c]);
+                put(TH + i, BG + c, mth[i][BG + c]);
+            }
+        }
+        for i in 0..3 {
+            p[(BA + i) * (N + 1)] += q.accel_bias * dt;
+            p[(BG + i) * (N + 1)] += q.gyro_bias * dt;
         }
     }
 
@@ -321,26 +390,10 @@ impl Ekf {
     }
 }
 
-/// Write the off-diagonal block `(i, j)` of a symmetric matrix and its mirror `(j, i)`.
-#[inline]
-fn put(p: &mut Cov, i: usize, j: usize, m: Matrix3<f64>) {
-    p.fixed_view_mut::<3, 3>(i, j).copy_from(&m);
-    p.fixed_view_mut::<3, 3>(j, i).copy_from(&m.transpose());
-}
-
-/// Write the diagonal block `(i, i)`: `m` made exactly symmetric, plus `noise` on its diagonal.
-#[inline]
-fn put_diagonal(p: &mut Cov, i: usize, m: Matrix3<f64>, noise: f64) {
-    let mut m = (m + m.transpose()) * 0.5;
-    for k in 0..3 {
-        m[(k, k)] += noise;
-    }
-    p.fixed_view_mut::<3, 3>(i, i).copy_from(&m);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix3;
     use proptest::prelude::*;
 
     /// The system matrix `F` written out densely, to check the structured products against.
@@ -378,6 +431,75 @@ mod tests {
             };
         }
         p
+    }
+
+    /// The prediction as it was written first: 3×3 blocks copied out and multiplied with
+    /// nalgebra (the reference [`Ekf::predict`] must equal to the bit).
+    fn predict_by_blocks(ekf: &mut Ekf, terms: &StepTerms, dt: f64) {
+        use idx::*;
+        let a = -skew(&terms.f_n) * dt;
+        let b = -terms.c_nb * dt;
+        let at = a.transpose();
+        let bt = b.transpose();
+        let p = &mut ekf.p;
+        let blk = |p: &Cov, i: usize, j: usize| -> Matrix3<f64> {
+            p.fixed_view::<3, 3>(i, j).into_owned()
+        };
+        // Row blocks of M = Φ P that the upper triangle of P' reads.
+        let m_row_p = |p: &Cov, j: usize| blk(p, P, j) + blk(p, V, j) * dt;
+        let m_row_v = |p: &Cov, j: usize| blk(p, V, j) + a * blk(p, TH, j) + b * blk(p, BA, j);
+        let m_row_th = |p: &Cov, j: usize| blk(p, TH, j) + b * blk(p, BG, j);
+        let (m_pp, m_pv, m_pth, m_pa, m_pg) = (
+            m_row_p(p, P),
+            m_row_p(p, V),
+            m_row_p(p, TH),
+            m_row_p(p, BA),
+            m_row_p(p, BG),
+        );
+        let (m_vv, m_vth, m_va, m_vg) = (
+            m_row_v(p, V),
+            m_row_v(p, TH),
+            m_row_v(p, BA),
+            m_row_v(p, BG),
+        );
+        let (m_thth, m_tha, m_thg) = (m_row_th(p, TH), m_row_th(p, BA), m_row_th(p, BG));
+        // The upper triangle of P' = M Φᵀ, mirrored; (a,a), (a,g) and (g,g) are unchanged.
+        // Diagonal blocks are symmetric in exact arithmetic and averaged with their transpose
+        // so that round-off cannot make them otherwise.
+        let q = ekf.q;
+        put_diagonal(p, P, m_pp + m_pv * dt, 0.0);
+        put_diagonal(p, V, m_vv + m_vth * at + m_va * bt, q.vel * dt);
+        put_diagonal(p, TH, m_thth + m_thg * bt, q.att * dt);
+        put(p, P, V, m_pv + m_pth * at + m_pa * bt);
+        put(p, P, TH, m_pth + m_pg * bt);
+        put(p, P, BA, m_pa);
+        put(p, P, BG, m_pg);
+        put(p, V, TH, m_vth + m_vg * bt);
+        put(p, V, BA, m_va);
+        put(p, V, BG, m_vg);
+        put(p, TH, BA, m_tha);
+        put(p, TH, BG, m_thg);
+        for i in 0..3 {
+            p[(BA + i, BA + i)] += q.accel_bias * dt;
+            p[(BG + i, BG + i)] += q.gyro_bias * dt;
+        }
+    }
+
+    /// Write the off-diagonal block `(i, j)` of a symmetric matrix and its mirror `(j, i)`.
+    #[inline]
+    fn put(p: &mut Cov, i: usize, j: usize, m: Matrix3<f64>) {
+        p.fixed_view_mut::<3, 3>(i, j).copy_from(&m);
+        p.fixed_view_mut::<3, 3>(j, i).copy_from(&m.transpose());
+    }
+
+    /// Write the diagonal block `(i, i)`: `m` made exactly symmetric, plus `noise` on its diagonal.
+    #[inline]
+    fn put_diagonal(p: &mut Cov, i: usize, m: Matrix3<f64>, noise: f64) {
+        let mut m = (m + m.transpose()) * 0.5;
+        for k in 0..3 {
+            m[(k, k)] += noise;
+        }
+        p.fixed_view_mut::<3, 3>(i, i).copy_from(&m);
     }
 
     /// The structured product must equal the dense Φ P Φᵀ + Q dt.
@@ -468,6 +590,34 @@ mod tests {
     }
 
     proptest! {
+        /// The row-combination prediction equals the block form to the bit, on random
+        /// covariances and transitions, also when the (θ, θ) block is not exactly symmetric
+        /// (the clipped-gyro noise is added to it without mirroring).
+        #[test]
+        fn prediction_equals_the_block_form_to_the_bit(
+            l in proptest::collection::vec(-1.0..1.0f64, 225),
+            f in proptest::collection::vec(-30.0..30.0f64, 3),
+            e in proptest::collection::vec(-3.0..3.0f64, 3),
+            skew_th in proptest::collection::vec(-1e-9..1e-9f64, 3),
+            dt in 1e-4..0.05f64,
+        ) {
+            let mut p = random_cov(&l, 1e-6);
+            for (k, (i, j)) in [(0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+                p[(idx::TH + i, idx::TH + j)] += skew_th[k];
+            }
+            let terms = StepTerms {
+                f_n: Vector3::from_column_slice(&f),
+                c_nb: *nalgebra::Rotation3::from_euler_angles(e[0], e[1], e[2]).matrix(),
+            };
+            let mut fast = Ekf::new(p, noise(), 0.01);
+            let mut blocks = fast.clone();
+            fast.predict(&terms, dt);
+            predict_by_blocks(&mut blocks, &terms, dt);
+            for (x, y) in fast.p.iter().zip(blocks.p.iter()) {
+                prop_assert_eq!(x.to_bits(), y.to_bits());
+            }
+        }
+
         /// The three scalar updates in turn equal the textbook block update with a diagonal R
         /// (gain `K = P Hᵀ S⁻¹`, Joseph `P`), and the smoother's step back over them equals
         /// `Hᵀ S⁻¹ y + (I − K H)ᵀ λ`, on random states.
