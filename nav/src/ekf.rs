@@ -599,9 +599,13 @@ mod tests {
             f in proptest::collection::vec(-30.0..30.0f64, 3),
             e in proptest::collection::vec(-3.0..3.0f64, 3),
             skew_th in proptest::collection::vec(-1e-9..1e-9f64, 3),
-            dt in 1e-4..0.05f64,
+            dt in 1e-3..1.0f64,
         ) {
-            let mut p = random_cov(&l, 1e-6);
+            // Every block of order one and steps longer than a sample's, so that each product's
+            // last bit reaches the result: with a walk's scales (biases a thousandth, dt 5 ms)
+            // the small terms' rounding is lost in the sums and a changed order goes unseen.
+            let l = Cov::from_column_slice(&l);
+            let mut p = l * l.transpose() + Cov::identity() * 1e-6;
             for (k, (i, j)) in [(0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
                 p[(idx::TH + i, idx::TH + j)] += skew_th[k];
             }
