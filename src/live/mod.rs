@@ -87,8 +87,10 @@ pub struct Hub {
     pub node: Node,
     /// How long a lease of this node's lasts without a heartbeat.
     pub lease: Duration,
-    /// Itself, for the heartbeat tasks (which end when the hub is gone).
+    /// Itself, for the heartbeat task (which ends when the hub is gone).
     me: Weak<Hub>,
+    /// The heartbeat task has been started (at the first walk this node holds).
+    beating: std::sync::Once,
 }
 
 impl Hub {
@@ -112,6 +114,7 @@ impl Hub {
             node,
             lease,
             me: me.clone(),
+            beating: std::sync::Once::new(),
         })
     }
 
@@ -148,7 +151,8 @@ impl Hub {
             },
         );
         drop(map);
-        tokio::spawn(heartbeat(self.me.clone(), id.to_string(), epoch));
+        self.beating
+            .call_once(|| drop(tokio::spawn(heartbeat(self.me.clone()))));
         live
     }
 
@@ -230,10 +234,11 @@ impl Hub {
             .drain()
             .map(|(id, h)| (id, h.epoch))
             .collect();
-        for (id, epoch) in held {
-            if let Err(e) = self.ctx.store.renew_live(&id, epoch, Duration::ZERO).await {
-                tracing::warn!(session = %id, "releasing a live walk's lease: {e}");
-            }
+        if held.is_empty() {
+            return;
+        }
+        if let Err(e) = self.ctx.store.renew_lives(&held, Duration::ZERO).await {
+            tracing::warn!(walks = held.len(), "releasing live walks' leases: {e}");
         }
     }
 
@@ -248,9 +253,12 @@ impl api::LiveWalks for Hub {
     }
 }
 
-/// Renew the lease of walk `id` (epoch `epoch`) while this node holds it; when the store says
-/// another node has taken it over, let it go here ([`Hub::lost`]).
-async fn heartbeat(hub: Weak<Hub>, id: String, epoch: i64) {
+/// Renew the leases of every walk this node holds, all in one statement, `HEARTBEATS_PER_LEASE`
+/// times per lease, until the hub is gone; a walk whose lease the store says another node has
+/// taken over (its epoch is not the one held here) is let go here ([`Hub::lost`]). One
+/// statement per beat for the whole node, not one per walk: at 200 walks, one write every 5 s
+/// rather than 40 synced writes a second queued with the batches.
+async fn heartbeat(hub: Weak<Hub>) {
     let every = match hub.upgrade() {
         Some(h) => h.lease / HEARTBEATS_PER_LEASE,
         None => return,
@@ -261,15 +269,25 @@ async fn heartbeat(hub: Weak<Hub>, id: String, epoch: i64) {
     loop {
         tick.tick().await;
         let Some(hub) = hub.upgrade() else { return };
-        if hub.held(&id).is_none_or(|h| h.epoch != epoch) {
-            return;
+        let held: Vec<(String, i64)> = hub
+            .lock_live()
+            .iter()
+            .map(|(id, h)| (id.clone(), h.epoch))
+            .collect();
+        if held.is_empty() {
+            continue;
         }
-        match hub.ctx.store.renew_live(&id, epoch, hub.lease).await {
-            Ok(true) => {}
-            Ok(false) => return hub.lost(&id, epoch).await,
-            // Tried again at the next beat; if the database stays away the lease runs out,
+        match hub.ctx.store.renew_lives(&held, hub.lease).await {
+            Ok(renewed) => {
+                for ((id, epoch), kept) in held.iter().zip(renewed) {
+                    if !kept {
+                        hub.lost(id, *epoch).await;
+                    }
+                }
+            }
+            // Tried again at the next beat; if the database stays away the leases run out,
             // and the fence keeps this node from storing what another has taken.
-            Err(e) => tracing::warn!(session = %id, "renewing a live walk's lease: {e}"),
+            Err(e) => tracing::warn!(walks = held.len(), "renewing live walks' leases: {e}"),
         }
     }
 }

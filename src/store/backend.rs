@@ -132,6 +132,11 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
     /// Extend epoch `epoch`'s lease of walk `id` to `lease` from now: false if the walk's
     /// lease is no longer that epoch's (another node took it over, or it ended).
     fn renew_live<'a>(&'a self, id: &'a str, epoch: i64, lease: Duration) -> Fut<'a, bool>;
+    /// [`Backend::renew_live`] for many walks at once (a node's heartbeat renews all it
+    /// holds in one statement, not one synced write per walk): each `(id, epoch)` of `held`
+    /// extended to `lease` from now if its walk's lease is still that epoch's; the answer
+    /// holds, in `held`'s order, whether it was.
+    fn renew_lives<'a>(&'a self, held: &'a [(String, i64)], lease: Duration) -> Fut<'a, Vec<bool>>;
     /// Who holds live walk `id`, if anyone does (expired leases included: see
     /// [`LiveLease::live_at`]).
     fn live_lease<'a>(&'a self, id: &'a str) -> Fut<'a, Option<LiveLease>>;

@@ -74,10 +74,13 @@ async fn release(tx: &mut sqlx::Transaction<'_, Postgres>, id: &str, epoch: i64)
 }
 
 /// The insert of a group of batches, each only if its lease epoch is its walk's: the batches
-/// as a `VALUES` list joined with the leases, whose rows the join locks (`FOR SHARE`) until
-/// the commit. A takeover (`take_live`, which updates the row) waits for this commit and so
-/// reads every batch stored under the epoch before; an insert that comes after a takeover
-/// has begun waits for it and then, the epoch changed, stores nothing.
+/// as a `VALUES` list joined with the leases, whose rows the join locks (`FOR KEY SHARE`)
+/// until the commit. A takeover (`take_live`, which locks the row `FOR UPDATE`) waits for
+/// this commit and so reads every batch stored under the epoch before; an insert that comes
+/// after a takeover has begun waits for it and then, the epoch changed, stores nothing. The
+/// weakest lock that does this: a heartbeat (`renew_lives`, which updates only `expires_at`)
+/// neither waits for it nor holds it up, so a node's heartbeat over all its leases cannot
+/// deadlock with its batch writer, which locks the same rows in another order.
 fn fenced_insert(batches: &[NewBatch]) -> QueryBuilder<Postgres> {
     let mut q = QueryBuilder::<Postgres>::new("WITH v (session_id, seq, samples, epoch) AS (");
     q.push_values(batches, |mut row, b| {
@@ -89,7 +92,7 @@ fn fenced_insert(batches: &[NewBatch]) -> QueryBuilder<Postgres> {
     q.push(
         ") INSERT INTO live_batches (session_id, seq, samples) \
          SELECT v.session_id, v.seq, v.samples FROM v JOIN live_leases l \
-         ON l.session_id = v.session_id AND l.epoch = v.epoch FOR SHARE OF l \
+         ON l.session_id = v.session_id AND l.epoch = v.epoch FOR KEY SHARE OF l \
          RETURNING session_id, seq",
     );
     q
@@ -805,7 +808,7 @@ impl Backend for PgStore {
             if under_way.is_none() {
                 return Err(StoreError::NotFound);
             }
-            // The lease's row, locked: a batch insert holding it (`FOR SHARE`) is waited for.
+            // The lease's row, locked: a batch insert holding it (`FOR KEY SHARE`) is waited for.
             let before: Option<(String, String, i64, i64)> = sqlx::query_as(
                 "SELECT node, url, epoch, expires_at FROM live_leases WHERE session_id = $1 \
                  FOR UPDATE",
@@ -851,6 +854,38 @@ impl Backend for PgStore {
             .execute(&self.pool)
             .await?;
             Ok(done.rows_affected() == 1)
+        })
+    }
+
+    fn renew_lives<'a>(&'a self, held: &'a [(String, i64)], lease: Duration) -> Fut<'a, Vec<bool>> {
+        Box::pin(async move {
+            if held.is_empty() {
+                return Ok(Vec::new());
+            }
+            let until = self.clock.now_ms().saturating_add(jobs::ms(lease));
+            let (ids, epochs): (Vec<&str>, Vec<i64>) =
+                held.iter().map(|(id, e)| (id.as_str(), *e)).unzip();
+            // The rows locked in the order of their ids, as every heartbeat (of any node)
+            // locks them: two never wait for each other in a circle.
+            let renewed: Vec<(String, i64)> = sqlx::query_as(
+                "WITH held AS (SELECT l.session_id FROM live_leases l \
+                 JOIN unnest($2::text[], $3::int8[]) AS h (session_id, epoch) \
+                 ON l.session_id = h.session_id AND l.epoch = h.epoch \
+                 ORDER BY l.session_id FOR NO KEY UPDATE OF l) \
+                 UPDATE live_leases SET expires_at = $1 FROM held \
+                 WHERE live_leases.session_id = held.session_id \
+                 RETURNING live_leases.session_id, live_leases.epoch",
+            )
+            .bind(until)
+            .bind(&ids)
+            .bind(&epochs)
+            .fetch_all(&self.pool)
+            .await?;
+            let renewed: std::collections::HashSet<(String, i64)> = renewed.into_iter().collect();
+            Ok(held
+                .iter()
+                .map(|(id, epoch)| renewed.contains(&(id.clone(), *epoch)))
+                .collect())
         })
     }
 

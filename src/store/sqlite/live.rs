@@ -13,6 +13,10 @@ use std::future::Future;
 use std::pin::Pin;
 use std::time::Duration;
 
+/// Leases renewed in one statement at most (two bind parameters each, well under SQLite's
+/// 32,766).
+const RENEW_GROUP: usize = 4096;
+
 /// WAL frames (pages, 4 KiB by default: 8 MiB) past which `checkpoint` starts the WAL over.
 const WAL_FRAMES: i64 = 2048;
 /// WAL frames past which a WAL copied whole is started over: after a load, it shrinks.
@@ -120,6 +124,38 @@ impl SqliteStore {
                 .execute(&self.pool)
                 .await?;
         Ok(done.rows_affected() == 1)
+    }
+
+    /// Extend every `(id, epoch)` lease of `held` still of that epoch, a group of walks per
+    /// statement (one write, one sync); which were (see `Backend::renew_lives`).
+    pub async fn renew_lives(&self, held: &[(String, i64)], lease: Duration) -> Result<Vec<bool>> {
+        let until = self.clock.now_ms().saturating_add(ms(lease));
+        let mut renewed = std::collections::HashSet::new();
+        if !held.is_empty() {
+            let _write = self.writing().await;
+            let mut tx = self.pool.begin().await?;
+            for group in held.chunks(RENEW_GROUP) {
+                let mut q = QueryBuilder::<Sqlite>::new("UPDATE live_leases SET expires_at = ");
+                q.push_bind(until)
+                    .push(" WHERE (session_id, epoch) IN (VALUES ");
+                let mut rows = q.separated(", ");
+                for (id, epoch) in group {
+                    rows.push("(")
+                        .push_bind_unseparated(id.as_str())
+                        .push_unseparated(", ")
+                        .push_bind_unseparated(*epoch)
+                        .push_unseparated(")");
+                }
+                q.push(") RETURNING session_id, epoch");
+                let got: Vec<(String, i64)> = q.build_query_as().fetch_all(&mut *tx).await?;
+                renewed.extend(got);
+            }
+            tx.commit().await?;
+        }
+        Ok(held
+            .iter()
+            .map(|(id, epoch)| renewed.contains(&(id.clone(), *epoch)))
+            .collect())
     }
 
     /// Who holds walk `id`, if anyone.

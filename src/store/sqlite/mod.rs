@@ -361,6 +361,9 @@ impl Backend for SqliteStore {
     fn renew_live<'a>(&'a self, id: &'a str, epoch: i64, lease: Duration) -> Fut<'a, bool> {
         Box::pin(SqliteStore::renew_live(self, id, epoch, lease))
     }
+    fn renew_lives<'a>(&'a self, held: &'a [(String, i64)], lease: Duration) -> Fut<'a, Vec<bool>> {
+        Box::pin(SqliteStore::renew_lives(self, held, lease))
+    }
     fn live_lease<'a>(&'a self, id: &'a str) -> Fut<'a, Option<crate::store::LiveLease>> {
         Box::pin(SqliteStore::live_lease(self, id))
     }

@@ -796,6 +796,87 @@ pub async fn live_leases(store: Store) {
     );
 }
 
+/// A node's heartbeat: every lease it names renewed in one call, each only under its own
+/// epoch. A walk another node took over, one that ended and one never held answer false and
+/// are left as they are; the others run from the clock's time again, and a lease of zero
+/// (the node stopping) lets them all go at once.
+pub async fn live_leases_renewed_together(store: Store) {
+    let me = owner(&store).await;
+    let walks = [
+        live_walk(&store, me, "a").await,
+        live_walk(&store, me, "a").await,
+        live_walk(&store, me, "a").await,
+        live_walk(&store, me, "a").await,
+    ];
+    let first = store
+        .live_lease(&walks[0])
+        .await
+        .expect("lease")
+        .expect("held");
+    // Walk 1 is taken over by b (epoch 2); walk 2 ends.
+    let taken = store
+        .take_live(&walks[1], &node("b"), LIVE_LEASE)
+        .await
+        .expect("take over");
+    assert_eq!(taken.epoch, 2);
+    let b_before = store
+        .live_lease(&walks[1])
+        .await
+        .expect("lease")
+        .expect("held");
+    let mut sink = store.batch_sink().await.expect("sink");
+    let sample = pednav::store::encode_batch(&[[0.0; 7]]);
+    let ok = sink.append(&[batch(&walks[2], 1, sample, 1)]).await;
+    assert!(ok[0].is_ok(), "{ok:?}");
+    store.end_live(&walks[2], 1).await.expect("end");
+    clock(&store).advance(LIVE_LEASE);
+    let held: Vec<(String, i64)> = vec![
+        (walks[0].clone(), 1),
+        (walks[1].clone(), 1),
+        (walks[2].clone(), 1),
+        (walks[3].clone(), 1),
+        ("no-such-walk".into(), 1),
+    ];
+    let renewed = store.renew_lives(&held, LIVE_LEASE).await.expect("renew");
+    assert_eq!(renewed, [true, false, false, true, false]);
+    let now = store.clock().now_ms();
+    for id in [&walks[0], &walks[3]] {
+        let l = store.live_lease(id).await.expect("lease").expect("held");
+        assert!(l.live_at(now), "{id} renewed");
+        assert!(l.expires_ms > first.expires_ms);
+        assert_eq!((l.node, l.epoch), (node("a"), 1));
+    }
+    // b's lease is b's still: a's renewal under epoch 1 did not touch it.
+    let b = store
+        .live_lease(&walks[1])
+        .await
+        .expect("lease")
+        .expect("held");
+    assert_eq!(b, b_before);
+    assert_eq!((b.node, b.epoch), (node("b"), 2));
+    assert!(store.live_lease(&walks[2]).await.expect("lease").is_none());
+    // Nothing to renew is no statement and no error.
+    assert!(
+        store
+            .renew_lives(&[], LIVE_LEASE)
+            .await
+            .expect("none")
+            .is_empty()
+    );
+    // Stopping: a lease of zero runs out now.
+    let renewed = store
+        .renew_lives(&held[..1], std::time::Duration::ZERO)
+        .await
+        .expect("release");
+    assert_eq!(renewed, [true]);
+    let l = store
+        .live_lease(&walks[0])
+        .await
+        .expect("lease")
+        .expect("held");
+    assert!(!l.live_at(store.clock().now_ms()));
+}
+
 /// Watch tickets: one use, an expiry on the store's clock, for the session they were made
 /// for, and at most `max` unused per owner (the owner's oldest go; another's stay).
 pub async fn live_tickets(store: Store) {

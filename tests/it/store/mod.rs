@@ -181,6 +181,7 @@ both!(
     delete_and_reprocess,
     live_walks,
     live_leases,
+    live_leases_renewed_together,
     live_tickets,
     batch_group_commit,
     blobs_in_chunks,
