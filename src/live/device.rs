@@ -302,7 +302,7 @@ impl Device {
 
     async fn text(&mut self, text: &str) -> Next {
         let read = Instant::now();
-        let msg: ClientMsg = match serde_json::from_str(text) {
+        let msg = match ClientMsg::parse(text) {
             Ok(m) => m,
             Err(e) => {
                 return self

@@ -69,6 +69,37 @@ pub enum ClientMsg {
     },
 }
 
+impl ClientMsg {
+    /// A device's text message. A `samples` message is read straight into its batch: the
+    /// derive for the tagged enum above first buffers the whole message as a tree of values
+    /// (each number boxed, each row a vector of its own) and reads that again, which was 13 %
+    /// of the server's CPU at 600 devices. Anything the direct read does not take (another
+    /// type, a bad batch) is read as before, so every message means and fails as it did.
+    pub fn parse(text: &str) -> Result<Self, serde_json::Error> {
+        if let Ok(SamplesMsg { seq, samples, .. }) = serde_json::from_str(text) {
+            return Ok(ClientMsg::Samples { seq, samples });
+        }
+        serde_json::from_str(text)
+    }
+}
+
+/// A `samples` message and nothing else, as [`ClientMsg::Samples`] reads it.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SamplesMsg {
+    #[serde(rename = "type")]
+    _kind: SamplesType,
+    seq: i64,
+    samples: Batch,
+}
+
+/// The only `type` a [`SamplesMsg`] has.
+#[derive(Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum SamplesType {
+    Samples,
+}
+
 /// A batch as a device sent it, decoded once (from JSON or a binary frame) into the rows the
 /// checks take, the store keeps and the job reads back.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -242,6 +273,35 @@ mod tests {
         match serde_json::from_str(text) {
             Ok(ClientMsg::Samples { samples, .. }) => samples,
             other => panic!("{text}: {other:?}"),
+        }
+    }
+
+    /// The direct read of a `samples` message gives what the tagged enum gives, and every
+    /// other message (or a bad one) is read by the enum itself: same value, same words.
+    #[test]
+    fn parse_reads_every_message_as_the_tagged_enum_does() {
+        for text in [
+            r#"{"type":"samples","seq":3,"samples":[[0,1,2,3,4,5,6],[0.005,1e-3,-2.5,3,4,5,6]]}"#,
+            r#"{"samples":[[0,1,2,3,4,5,6]],"seq":1,"type":"samples"}"#,
+            r#"{"type":"samples","seq":1,"samples":[[0,1,2,3,4,5,6],[7,8,9]]}"#,
+            r#"{"type":"samples","seq":1,"samples":[]}"#,
+            r#"{"type":"samples","seq":1,"seq":2,"samples":[]}"#,
+            r#"{"type":"samples","seq":1.5,"samples":[]}"#,
+            r#"{"type":"samples","seq":1,"samples":[],"extra":1}"#,
+            r#"{"type":"samples","samples":[]}"#,
+            r#"{"type":"samples","seq":1,"samples":[[1,2],[true]]}"#,
+            r#"{"type":"samples","seq":1,"samples":[[1,2]"#,
+            r#"{"type":"start","settings":{"accel_unit":"g"}}"#,
+            r#"{"type":"end"}"#,
+            r#"{"type":"end","x":1}"#,
+            r#"{"type":"resume","session_id":"s","after_t":1.5}"#,
+            r#"{"type":"nope"}"#,
+            r#"[1,2]"#,
+            "",
+        ] {
+            let direct = ClientMsg::parse(text).map_err(|e| e.to_string());
+            let tagged = serde_json::from_str::<ClientMsg>(text).map_err(|e| e.to_string());
+            assert_eq!(format!("{direct:?}"), format!("{tagged:?}"), "{text}");
         }
     }
 
