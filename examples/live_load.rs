@@ -68,6 +68,7 @@ async fn main() {
     let started_unix = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64());
+    let cpu0 = own_cpu_s();
     let mut tasks = Vec::new();
     for d in 0..devices {
         let (url, key, rows) = (url.clone(), key.clone(), rows.clone());
@@ -95,6 +96,7 @@ async fn main() {
         let _ = t.await;
     }
     let wall = started.elapsed().as_secs_f64();
+    let generator_cpu = own_cpu_s().zip(cpu0).map(|(b, a)| (b - a) / wall);
     let all = latencies.lock().await.clone();
     // LIVE_LOAD_DUMP=FILE: every batch as `sent_s latency_ms device`, to see whether slow
     // acks come together (a stall) or alone.
@@ -141,6 +143,29 @@ async fn main() {
         lq(0.99) * 1e3,
         lag.last().copied().unwrap_or(f64::NAN) * 1e3
     );
+    if let Some(c) = generator_cpu {
+        println!(
+            "  load generator CPU: {:.0} % of one core (on the same cores)",
+            c * 100.0
+        );
+    }
+}
+
+/// The CPU time this process has used so far, user and system, from `/proc/self/stat` (in
+/// clock ticks of `CLK_TCK`, which the script passes; 100 on Linux unless set otherwise).
+fn own_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The fields after the command's closing parenthesis: utime and stime are 14 and 15 of
+    // the whole line, so 12 and 13 after it.
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = std::env::var("CLK_TCK")
+        .ok()
+        .and_then(|t| t.parse().ok())
+        .unwrap_or(100.0);
+    let user: f64 = f.get(11)?.parse().ok()?;
+    let system: f64 = f.get(12)?.parse().ok()?;
+    Some((user + system) / ticks)
 }
 
 /// A sample's time (its bits) → the seq of the batch it goes in.

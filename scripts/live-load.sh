@@ -3,12 +3,15 @@
 # real server on loopback, each at 200 Hz in batches of 20, in real time for SECONDS (default
 # 30): how many batches are acknowledged, the time from sending a batch to its ack (p50, p99,
 # max) and to each position it gave, the server's own ack and commit times from /metrics, and
-# its CPU use over the run, and the WAL's size each second during the run and 5 s after it. FLOOR=1 adds the same load against null endpoints (below).
+# its CPU use and memory over the run (and the load generator's CPU, which shares the cores),
+# the load average, and the WAL's size each second during the run and 5 s after it. FLOOR=1 adds the same load against null endpoints (below).
 # LIVE_LOAD_DUMP=FILE keeps every batch's figures; BINARY=1 sends binary frames, not JSON. Prints figures; asserts nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet --bin pednav --example live_load
 # PEDNAV_BIN: another server binary to load (to compare two builds in one sitting).
+# SERVE_ARGS: more flags for `serve` (e.g. `--live-lease-s 3`, to renew leases five times as
+# often).
 # Where cargo put the build (CARGO_TARGET_DIR, if set, else ./target).
 target=$(realpath "${CARGO_TARGET_DIR:-target}")
 bin=${PEDNAV_BIN:-$target/release/pednav}
@@ -17,7 +20,13 @@ dir=$(mktemp -d)
 port=${PORT:-18183}
 # A simulated 200 Hz walk, long enough for the run.
 "$bin" simulate --out "$dir/walk" --rounds 10 --scheme 2 >/dev/null
-"$bin" serve --db "$dir/p.db" --listen "127.0.0.1:$port" --workers 2 >"$dir/serve.log" 2>&1 &
+# One key streams every device, and 1,000 devices are more sockets than the defaults take
+# (256 a key, 960 connections): the limits are raised to the largest N, with room to spare.
+most=$(printf '%s\n' ${DEVICES:-50 100 200 300} | sort -n | tail -n 1)
+ulimit -n "$(ulimit -Hn)"
+"$bin" serve --db "$dir/p.db" --listen "127.0.0.1:$port" --workers 2 \
+  --max-sockets-per-key $((most + 64)) --max-connections $((most + 128)) ${SERVE_ARGS:-} \
+  >"$dir/serve.log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$dir"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done
@@ -95,10 +104,16 @@ for n in ${DEVICES:-50 100 200 300}; do
     "$load" "ws://127.0.0.1:$((port + 2))" none "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}" | sed -n 1p
   fi
   scrape >"$dir/m0"; c0=$(cpu); t0=$(date +%s.%N)
-  # The WAL's size each second, during the run and for 5 s after it.
+  # The WAL's size each second, during the run and for 5 s after it; the server's resident
+  # memory (kB) each second during the run, against what it held just before.
+  rss() { awk '/^VmRSS/ {print $2}' "/proc/$server/status"; }
+  rss0=$(rss)
   ( while :; do stat -c %s "$dir/p.db-wal" 2>/dev/null || echo 0; sleep 1; done ) >"$dir/wal" &
   wal=$!
-  "$load" "ws://127.0.0.1:$port" "$key" "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}"
+  ( while :; do rss; sleep 1; done ) >"$dir/rss" &
+  mem=$!
+  CLK_TCK=$ticks "$load" "ws://127.0.0.1:$port" "$key" "$dir/walk/imu.csv" "$n" "${SECONDS_PER_RUN:-30}"
+  kill $mem; wait $mem 2>/dev/null || true
   c1=$(cpu); t1=$(date +%s.%N); scrape >"$dir/m1"; server_view "$dir/m0" "$dir/m1"
   during=$(wc -l <"$dir/wal"); sleep 5; kill $wal; wait $wal 2>/dev/null || true
   python3 - "$dir/wal" "$during" <<'PY'
@@ -108,5 +123,14 @@ n = int(sys.argv[2])
 print(f"  WAL each second (MB): {' '.join(f'{x:.0f}' for x in mb[:n])}; peak {max(mb[:n] or [0]):.1f}; "
       f"5 s after: {mb[-1]:.1f}")
 PY
-  python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s')"
+  python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s, {($c1 - $c0) / $ticks / ($t1 - $t0) * 1e5 / $n:.0f} µs a second per device')"
+  python3 - "$dir/rss" "$rss0" "$n" <<'PY'
+import sys
+kb = [int(x) for x in open(sys.argv[1]).read().split()]
+before, n = int(sys.argv[2]), int(sys.argv[3])
+peak = max(kb or [before])
+print(f"  server memory: {before / 1024:.0f} MiB before, peak {peak / 1024:.0f} MiB during the run: "
+      f"{(peak - before) / n:.0f} kB per device")
+PY
+  echo "  load average: $(cut -d' ' -f1-3 /proc/loadavg)"
 done
