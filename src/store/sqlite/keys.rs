@@ -10,13 +10,15 @@ impl SqliteStore {
         let key = new_key()?;
         let created_at = rfc3339(self.clock.now_ms());
         let _write = self.writing().await;
-        let id: i64 = sqlx::query_scalar(
-            "INSERT INTO api_keys (name, key_hash, created_at) VALUES (?, ?, ?) RETURNING id",
-        )
-        .bind(name.to_string())
-        .bind(hash(&key))
-        .bind(created_at.clone())
-        .fetch_one(&self.pool)
+        let id: i64 = retry_busy(|| {
+            sqlx::query_scalar(
+                "INSERT INTO api_keys (name, key_hash, created_at) VALUES (?, ?, ?) RETURNING id",
+            )
+            .bind(name.to_string())
+            .bind(hash(&key))
+            .bind(created_at.clone())
+            .fetch_one(&self.pool)
+        })
         .await?;
         let record = ApiKey {
             id,
@@ -50,12 +52,17 @@ impl SqliteStore {
     pub async fn revoke_key(&self, id: i64) -> Result<()> {
         let changed = {
             let _write = self.writing().await;
-            sqlx::query("UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL")
-                .bind(rfc3339(self.clock.now_ms()))
+            let at = rfc3339(self.clock.now_ms());
+            retry_busy(|| {
+                sqlx::query(
+                    "UPDATE api_keys SET revoked_at = ? WHERE id = ? AND revoked_at IS NULL",
+                )
+                .bind(at.clone())
                 .bind(id)
                 .execute(&self.pool)
-                .await?
-                .rows_affected()
+            })
+            .await?
+            .rows_affected()
         };
         if changed == 1 {
             return Ok(());
@@ -102,5 +109,97 @@ impl SqliteStore {
                 .fetch_optional(&self.pool)
                 .await?,
         )
+    }
+}
+
+/// How long a key's write is tried again while SQLite answers "database is locked" [ms]: as
+/// long as the busy timeout the connection waits itself.
+const BUSY_RETRY_FOR_MS: u64 = super::BUSY_TIMEOUT.as_millis() as u64;
+
+/// Run a key's one-statement write, again while SQLite says busy. `pednav keys` runs in a
+/// process of its own beside a server, and in WAL mode SQLite answers `SQLITE_BUSY` at once,
+/// without its busy handler, in a few states (<https://www.sqlite.org/wal.html>, "Sometimes
+/// Queries Return SQLITE_BUSY In WAL Mode": a connection closing and cleaning up the WAL, a
+/// recovery): `keys create` against a server that had just started failed so, now and then.
+/// The statement is one autocommit write, so running it again is safe; anything else is the
+/// caller's at once.
+async fn retry_busy<T, F, Fut>(mut attempt: F) -> std::result::Result<T, sqlx::Error>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = std::result::Result<T, sqlx::Error>>,
+{
+    let deadline = std::time::Instant::now() + std::time::Duration::from_millis(BUSY_RETRY_FOR_MS);
+    let mut pause = std::time::Duration::from_millis(10);
+    loop {
+        match attempt().await {
+            Err(sqlx::Error::Database(d))
+                if is_busy(d.as_ref()) && std::time::Instant::now() + pause < deadline =>
+            {
+                tokio::time::sleep(pause).await;
+                pause = (pause * 2).min(std::time::Duration::from_millis(200));
+            }
+            other => return other,
+        }
+    }
+}
+
+/// SQLite's `SQLITE_BUSY` (5), plain or extended (its low byte is 5).
+fn is_busy(d: &dyn sqlx::error::DatabaseError) -> bool {
+    d.code()
+        .and_then(|c| c.parse::<i64>().ok())
+        .is_some_and(|c| c & 0xff == 5)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A write that finds the database locked by another connection (an `EXCLUSIVE`
+    /// transaction held for 300 ms, past the connection's own zero busy timeout) goes through
+    /// once the lock is let go, where it failed at once before.
+    #[tokio::test]
+    async fn a_write_that_finds_the_database_locked_is_tried_again() {
+        use sqlx::ConnectOptions;
+        use sqlx::sqlite::SqliteConnectOptions;
+        let dir = tempfile::tempdir().expect("temporary directory");
+        let path = dir.path().join("busy.db");
+        let options = SqliteConnectOptions::new()
+            .filename(&path)
+            .create_if_missing(true)
+            .busy_timeout(std::time::Duration::ZERO);
+        let mut holder = options.connect().await.expect("open");
+        sqlx::query("CREATE TABLE t (x INTEGER)")
+            .execute(&mut holder)
+            .await
+            .expect("create");
+        let mut writer = options.connect().await.expect("open");
+        sqlx::query("BEGIN EXCLUSIVE")
+            .execute(&mut holder)
+            .await
+            .expect("lock");
+        let once = sqlx::query("INSERT INTO t VALUES (1)")
+            .execute(&mut writer)
+            .await;
+        assert!(
+            matches!(&once, Err(sqlx::Error::Database(d)) if is_busy(d.as_ref())),
+            "{once:?}"
+        );
+        let release = async {
+            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+            sqlx::query("COMMIT")
+                .execute(&mut holder)
+                .await
+                .expect("unlock");
+        };
+        let writer = tokio::sync::Mutex::new(writer);
+        let w = &writer;
+        let retried = retry_busy(move || async move {
+            let mut conn = w.lock().await;
+            sqlx::query("INSERT INTO t VALUES (2)")
+                .execute(&mut *conn)
+                .await
+        });
+        let ((), r) = tokio::join!(release, retried);
+        assert_eq!(r.expect("retried").rows_affected(), 1);
     }
 }
