@@ -90,14 +90,19 @@ impl Default for DetectorConfig {
     /// OpenShoe's published scale (σ_a = 0.01 m/s², σ_g = 0.1 °/s), with a threshold in the
     /// middle of the gap between stance and swing that all three real walks show on that
     /// scale: stance minima 10^2.8–10^4.6, swing maxima near 10^7.5. Full ZUPT weight below
-    /// 10^3, the quietest stance cores: 3·10^2–2·10^3 give similar results (OpenShoe
-    /// 0.032–0.064 m, x-io 0.044–0.046 m, PyShoe 0.033–0.035 m).
+    /// 5·10^2, the quietest stance cores. On the first three walks 3·10^2–2·10^3 did alike;
+    /// on the development set's twenty, with the gait-raised threshold and the measured angle
+    /// random walk (issue 12; `pednav evaluate /work/shared/data`, OpenShoe mean return error,
+    /// VICON mean ARMSE): 2·10^2 0.26 %, 0.101 m; 3·10^2 0.19 %, 0.097 m; 4·10^2 0.19 %,
+    /// 0.096 m; 5·10^2 0.19 %, 0.097 m; 6·10^2 0.21 %, 0.099 m; 8·10^2 0.21 %, 0.103 m;
+    /// 10^3 0.23 %, 0.104 m; 2·10^3 0.27 %, 0.116 m. The middle of that basin; a ZUPT above
+    /// it is trusted less in proportion (the foot has begun to roll).
     fn default() -> Self {
         Self {
             kind: DetectorKind::Shoe,
             window_s: 0.025,
             threshold: 1.0e5,
-            full_weight_below: 1.0e3,
+            full_weight_below: 5.0e2,
             sigma_a: 0.01,
             sigma_g: f64::to_radians(0.1),
             gait_window_s: 1.2,
@@ -121,7 +126,7 @@ impl DetectorConfig {
         // The gait's reach was measured on SHOE's scale (ARED is its gyro term, on the same
         // scale); MV and MAG, which see the accelerometer alone, keep their fixed thresholds.
         let (threshold, full_weight_below, gait_max_raise, gait_peak_ratio) = match kind {
-            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 1.0e3, 10f64.powf(1.5), 150.0),
+            DetectorKind::Shoe | DetectorKind::Ared => (1.0e5, 5.0e2, 10f64.powf(1.5), 150.0),
             DetectorKind::Mv => (150.0, 150.0, 1.0, 0.0),
             DetectorKind::Mag => (100.0, 100.0, 1.0, 0.0),
         };

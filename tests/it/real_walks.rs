@@ -25,9 +25,9 @@ const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
 const XIO: &str = "xio/short_walk.csv";
 
 /// x-io's short walk, a closed loop of about 24 m. Issue target 0.08 m; x-io's own algorithm
-/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.053 m (0.071 m before the
-/// swing-peak threshold and the measured angle random walk, 0.046 m before issue 12's stance
-/// updates).
+/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.054 m (0.071 m before the
+/// swing-peak threshold, the measured angle random walk and the lower full ZUPT weight level,
+/// 0.046 m before issue 12's stance updates).
 #[test]
 fn xio_short_walk_closes_within_8_cm() {
     const TARGET_M: f64 = 0.08;
@@ -41,7 +41,7 @@ fn xio_short_walk_closes_within_8_cm() {
 }
 
 /// PyShoe's VICON trial: mean 2-D error against the VICON track after fitting the heading.
-/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.038 m smoothed, 0.040 m with the
+/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.035 m smoothed, 0.037 m with the
 /// forward filter alone (`--no-smoothing`, what live tracking gives). The reference leaves out
 /// the 77 rows where VICON lost the marker (tests/data/README.md).
 #[test]
@@ -61,8 +61,8 @@ fn pyshoe_vicon_mean_error_within_4_cm() {
 }
 
 /// OpenShoe's run 44, a closed loop of about 77 m (returned within ±1 cm). Issue target
-/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.054 m (0.087 m before the swing-peak
-/// threshold and the measured angle random walk, 0.043 m before issue 12, partly luck). The mean of a 1.8 s standstill carries
+/// 0.10 m; PyShoe reaches 0.16 m. Seen here: 0.082 m (0.087 m before the swing-peak
+/// threshold, the measured angle random walk and the lower full ZUPT weight level, 0.043 m before issue 12, partly luck). The mean of a 1.8 s standstill carries
 /// about ±0.015 °/s of vertical-bias error, worth about ±0.07 m on this loop, so 0.043 m
 /// means "comfortably under 0.10 m", no more.
 #[test]
@@ -127,7 +127,7 @@ fn a_walk_with_a_fifth_of_a_second_of_quiet_is_aligned() {
 /// Issue 12, gait: VICON trial 2017-12-15-18-03-05 is a run. At the fixed SHOE threshold of
 /// 10^5 a running stance, whose statistic bottoms out at 10^4.9–10^6, is mostly missed (main:
 /// metres of error on the running trials, up to 10.6 m). The threshold now follows the
-/// stride's floor, and the swing's peak: 27 footfalls, 0.202 m mean after the heading fit
+/// stride's floor, and the swing's peak: 27 footfalls, 0.189 m mean after the heading fit
 /// (issue: none above 0.40 m).
 #[test]
 fn a_running_trial_keeps_its_stances() {
@@ -194,7 +194,7 @@ fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile:
 /// 0.18 s, and the walk was refused. The same knock (three samples at 2.5 times the specific
 /// force) is put into the short walk's standstill: motion must now last 30 ms to end a
 /// standstill, so the walk aligns on its standstill and closes as without the knock
-/// (0.046 m; 0.053 m unknocked; x-io's own 0.082 m).
+/// (0.047 m; 0.054 m unknocked; x-io's own 0.082 m).
 #[test]
 fn a_knock_in_the_standstill_does_not_end_it() {
     let (_dir, path) = edited(XIO, "knocked.csv", |lines| {
