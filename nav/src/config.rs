@@ -59,7 +59,8 @@ pub struct FilterConfig {
     /// (0.05 °/√s, where the GX2 of OpenShoe shows 0.020, the GX3-25 of the VICON trials 0.029,
     /// the GX5-25 and x-io's NGIMU 0.008) lets each ZUPT turn the heading by what the
     /// correlations of a noisier gyro would allow, and the heading, which nothing else holds on
-    /// a fixed IMU, wanders by that much stride after stride. With the sensor's own: OpenShoe's
+    /// a fixed IMU, wanders by that much stride after stride. With the sensor's own (main
+    /// 4aaae7a's other defaults; full ZUPT weight was 10^3 then): OpenShoe's
     /// four loops 0.31 % mean, 0.68 % worst → 0.23 %, 0.35 %; x-io 0.28 → 0.23 %; VICON's mean
     /// 0.103 → 0.104 m, SensorConnect's footfall mean 0.424 → 0.432 m and walk 43's end
     /// 1.75 → 2.03 m. Half the

@@ -240,21 +240,55 @@ pub struct Decision {
 /// peaks 10^7–10^8.5), 150 (10^2.2) finds those two trials' stances (0.042 and 0.150 m) and
 /// keeps the walks' own: OpenShoe's, x-io's and the walking trials' figures move by under
 /// 0.01 m; 30 adds false stances to OpenShoe's walks (return error 0.31 → 0.52 %), 300
-/// finds fewer of the running ones. The window's minimum and maximum are kept with monotonic
-/// queues: constant memory, O(1) per sample.
+/// finds fewer of the running ones (figures with main 196a9b7's other defaults). The
+/// window's minimum and maximum are kept with monotonic queues ([`Extreme`]).
 #[derive(Debug, Clone)]
 struct GaitLevel {
-    window: u64,
     ratio: f64,
     base: f64,
     max: f64,
-    /// (sample counter, statistic), statistics increasing from front to back.
-    mins: VecDeque<(u64, f64)>,
+    floor: Extreme,
     /// The peak's divisor, 0 for none.
     peak_ratio: f64,
-    /// (sample counter, statistic), statistics decreasing from front to back.
-    maxs: VecDeque<(u64, f64)>,
+    peak: Extreme,
     count: u64,
+}
+
+/// The least (or the greatest) of the last `window` values pushed: a monotonic queue of
+/// (counter, value), each value kept only while no later one beats it, so the front is the
+/// answer. Constant memory for a bounded window, O(1) per value on average.
+#[derive(Debug, Clone)]
+struct Extreme {
+    window: u64,
+    greatest: bool,
+    queue: VecDeque<(u64, f64)>,
+}
+
+impl Extreme {
+    fn new(window: u64, greatest: bool) -> Self {
+        Self {
+            window,
+            greatest,
+            queue: VecDeque::new(),
+        }
+    }
+
+    /// Take value `v`, the `k`-th (counters increasing); returns the extreme of the window.
+    fn push(&mut self, k: u64, v: f64) -> f64 {
+        let beaten = |w: f64| if self.greatest { w <= v } else { w >= v };
+        while self.queue.back().is_some_and(|&(_, w)| beaten(w)) {
+            self.queue.pop_back();
+        }
+        self.queue.push_back((k, v));
+        while self
+            .queue
+            .front()
+            .is_some_and(|&(i, _)| i + self.window <= k)
+        {
+            self.queue.pop_front();
+        }
+        self.queue.front().map_or(v, |&(_, w)| w)
+    }
 }
 
 impl GaitLevel {
@@ -266,13 +300,12 @@ impl GaitLevel {
             1
         };
         Self {
-            window,
             ratio: cfg.gait_ratio,
             base: cfg.threshold,
             max: cfg.threshold * cfg.gait_max_raise,
-            mins: VecDeque::new(),
+            floor: Extreme::new(window, false),
             peak_ratio: cfg.gait_peak_ratio,
-            maxs: VecDeque::new(),
+            peak: Extreme::new(window, true),
             count: 0,
         }
     }
@@ -281,33 +314,9 @@ impl GaitLevel {
     fn push(&mut self, statistic: f64) -> f64 {
         let k = self.count;
         self.count += 1;
-        while self.mins.back().is_some_and(|&(_, v)| v >= statistic) {
-            self.mins.pop_back();
-        }
-        self.mins.push_back((k, statistic));
-        while self
-            .mins
-            .front()
-            .is_some_and(|&(i, _)| i + self.window <= k)
-        {
-            self.mins.pop_front();
-        }
-        let floor = self.mins.front().map_or(statistic, |&(_, v)| v);
-        let mut level = self.ratio * floor;
+        let mut level = self.ratio * self.floor.push(k, statistic);
         if self.peak_ratio > 0.0 {
-            while self.maxs.back().is_some_and(|&(_, v)| v <= statistic) {
-                self.maxs.pop_back();
-            }
-            self.maxs.push_back((k, statistic));
-            while self
-                .maxs
-                .front()
-                .is_some_and(|&(i, _)| i + self.window <= k)
-            {
-                self.maxs.pop_front();
-            }
-            let peak = self.maxs.front().map_or(statistic, |&(_, v)| v);
-            level = level.max(peak / self.peak_ratio);
+            level = level.max(self.peak.push(k, statistic) / self.peak_ratio);
         }
         level.clamp(self.base, self.max) / self.base
     }

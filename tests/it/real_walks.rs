@@ -143,7 +143,8 @@ fn a_running_trial_keeps_its_stances() {
 /// Issue 12, gait: VICON trial 2017-11-27-11-13-41 is a run whose first strides come before
 /// the stride floor has left the quiet start behind. With the threshold following the floor
 /// alone (main at 196a9b7) it found 16 strides and scored 0.228 m after the heading fit; with
-/// the swing's peak raising it too, 18 strides and 0.150 m. The bound sits between the two.
+/// the swing's peak raising it too, 18 strides and 0.150 m (0.143 m with the full ZUPT weight
+/// below 5·10^2). The bound sits between the two.
 #[test]
 fn a_run_is_followed_from_its_first_strides() {
     let path = data("pyshoe-vicon/2017-11-27-11-13-41.csv");

@@ -112,23 +112,19 @@ impl SqliteStore {
     }
 }
 
-/// How long a key's write is tried again while SQLite answers "database is locked" [ms]: as
-/// long as the busy timeout the connection waits itself.
-const BUSY_RETRY_FOR_MS: u64 = super::BUSY_TIMEOUT.as_millis() as u64;
-
 /// Run a key's one-statement write, again while SQLite says busy. `pednav keys` runs in a
 /// process of its own beside a server, and in WAL mode SQLite answers `SQLITE_BUSY` at once,
 /// without its busy handler, in a few states (<https://www.sqlite.org/wal.html>, "Sometimes
 /// Queries Return SQLITE_BUSY In WAL Mode": a connection closing and cleaning up the WAL, a
 /// recovery): `keys create` against a server that had just started failed so, now and then.
-/// The statement is one autocommit write, so running it again is safe; anything else is the
-/// caller's at once.
+/// The statement is one autocommit write, so running it again is safe, for as long as the
+/// connection's own busy timeout; anything else is the caller's at once.
 async fn retry_busy<T, F, Fut>(mut attempt: F) -> std::result::Result<T, sqlx::Error>
 where
     F: FnMut() -> Fut,
     Fut: std::future::Future<Output = std::result::Result<T, sqlx::Error>>,
 {
-    let deadline = std::time::Instant::now() + std::time::Duration::from_millis(BUSY_RETRY_FOR_MS);
+    let deadline = std::time::Instant::now() + super::BUSY_TIMEOUT;
     let mut pause = std::time::Duration::from_millis(10);
     loop {
         match attempt().await {
