@@ -123,7 +123,7 @@ n = int(sys.argv[2])
 print(f"  WAL each second (MB): {' '.join(f'{x:.0f}' for x in mb[:n])}; peak {max(mb[:n] or [0]):.1f}; "
       f"5 s after: {mb[-1]:.1f}")
 PY
-  python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s, {($c1 - $c0) / $ticks / ($t1 - $t0) * 1e5 / $n:.0f} µs a second per device')"
+  python3 -c "print(f'  server CPU: {($c1 - $c0) / $ticks / ($t1 - $t0) * 100:.0f} % of one core over {$t1 - $t0:.1f} s, {($c1 - $c0) / $ticks / ($t1 - $t0) * 1e3 / $n:.2f} ms of CPU a second per device')"
   python3 - "$dir/rss" "$rss0" "$n" <<'PY'
 import sys
 kb = [int(x) for x in open(sys.argv[1]).read().split()]
