@@ -114,6 +114,17 @@ pub struct FilterConfig {
     pub clipped_rate_error: f64,
     /// 1σ of a zero-velocity measurement [m/s].
     pub zupt_sigma: f64,
+    /// A stance's first ZUPT waits until the velocity it would zero is within this many
+    /// standard deviations of zero (a χ² gate, 3 degrees of freedom, `S = P_vv + R`), or the
+    /// stance has lasted `Config::min_stance_s` (see `pipeline::Runner::admit`); 0 turns the
+    /// gate off. It keeps a dip of the statistic in a fast swing from zeroing a foot that
+    /// moves at metres a second: SensorConnect 43's strides came out up to 0.9 m short, 91.8 m
+    /// for 99.9 m, and 97.1 m with it. On the development set (with the saturation watch of
+    /// `pipeline::ClipWatch`): 4 and 6 lose SensorConnect 35's short stances of a fast stride
+    /// (23 and 26 of its 28 strides), 8 to 12 keep every count and give the SensorConnect
+    /// figures below, 20 lets one dip of 43 through again (61 of 60 strides); OpenShoe and
+    /// x-io do not change from 4 to 20, VICON's mean ARMSE is 0.097–0.099 m from 6 to 20.
+    pub zupt_gate: f64,
     /// Initial attitude 1σ, roll/pitch [rad].
     pub tilt_prior: f64,
     /// Initial heading 1σ [rad]. Heading is a convention at the start, so small.
@@ -139,6 +150,7 @@ impl Default for FilterConfig {
             stance_rate_gate: 3.0,
             clipped_rate_error: 0.3,
             zupt_sigma: 0.01,
+            zupt_gate: 8.0,
             tilt_prior: f64::to_radians(1.0),
             heading_prior: f64::to_radians(0.1),
         }
@@ -169,7 +181,7 @@ pub struct Config {
     pub max_alignment_s: f64,
     /// A stance shorter than this does not count as a footfall [s]. A fast walk's stance is
     /// 40–50 ms long as the detector sees it (SensorConnect walk 35 has five such among its
-    /// 28 strides); flicker at a stance's edges is merged by the 0.1 s minimum swing instead.
+    /// 28 strides); flicker at a stance's edges is merged by the 0.2 s minimum swing instead (`pipeline::MIN_SWING_S`).
     pub min_stance_s: f64,
     /// Smooth each stride once its stance is over ([`crate::smoother`]): estimates then come
     /// out one stride late, and better. Off by default, and off for live tracking, whose
@@ -268,6 +280,7 @@ impl Config {
             ("tilt_prior", f.tilt_prior),
             ("heading_prior", f.heading_prior),
             ("clipped_rate_error", f.clipped_rate_error),
+            ("zupt_gate", f.zupt_gate),
         ] {
             check(
                 name,

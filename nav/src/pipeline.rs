@@ -158,31 +158,126 @@ impl RateWatch {
 /// axis, for up to 150 ms of a fast stride. The attitude then lags the foot by what the clipped
 /// part would have added (several degrees a stride), and the next ZUPT, which sees it as tilt,
 /// would charge it to the gyro bias: SensorConnect 35's y bias ran to −5 °/s. A clipped sample
-/// is one at the ceiling the axis keeps hitting and holding: within 4 % of the largest rate
-/// seen on that axis, once at least `CLIP_HITS` samples have stayed within `CLIP_BAND` of it
-/// for `CLIP_HOLD_S` (a smooth swing peak is a point; OpenShoe's GX2 and the x-io NGIMU, which
-/// do not clip, never hold theirs, SensorConnect 35's GX5-25 does 500 times in its walk). Such a sample adds attitude noise for the rate it may have
-/// missed, so the ZUPT corrects the attitude instead.
-#[derive(Debug, Clone)]
+/// is one within 4 % (`CLIP_FLAG`) of the ceiling the axis keeps hitting and holding (see
+/// [`Plateaus`]). Such a sample adds attitude noise for the rate it may have missed, so the
+/// ZUPT corrects the attitude instead.
+#[derive(Debug, Clone, Default)]
 struct ClipWatch {
-    /// Largest |ω| seen on each axis [rad/s], and the samples within `CLIP_BAND` of it since
-    /// it last rose by more.
-    ceiling: Vector3<f64>,
-    hits: [u32; 3],
-    /// How long each axis has stayed within `CLIP_BAND` of its ceiling [s].
-    held: Vector3<f64>,
+    /// Per axis: the plateaus seen (see [`Plateaus`]).
+    axes: [Plateaus; 3],
     /// See `FilterConfig::clipped_rate_error`.
     error: f64,
 }
 
-/// Samples at a ceiling that make it a saturation (see [`ClipWatch`]) …
+/// Where one gyro axis has held its output flat at a high rate, and so the ceiling it clips
+/// at. A run of samples within `CLIP_BAND` of its first one for `CLIP_HOLD_S` is a plateau (a
+/// smooth swing peak is a point); its samples are counted at their level, among up to
+/// `CLIP_LEVELS` levels. The ceiling is the highest level that
+/// - has `CLIP_HITS` held samples;
+/// - no sample has passed by more than `CLIP_OVER`: a clipped output cannot go far beyond its
+///   range. A gyro that does not clip (OpenShoe's GX2 at 250 Hz) is flat for 3–5 samples at
+///   the top of many of its swings, at levels from 4.5 to 6.7 rad/s about x, and goes past
+///   them to 7.5 in other strides;
+/// - is held whenever it is reached: at least one in `CLIP_NEAR_SHARE` of the samples from
+///   `CLIP_FLAG` of it up is held. The simulator's strides, all alike, reach the same peak in
+///   every stride, but hold it (two samples astride it) in one of forty, about one in
+///   forty-five of the samples near it.
+///
+/// Not simply the largest rate seen (as this watch had it before): a sensor's compensated
+/// output (the GX5-25's `estAngularRate`, SensorConnect 43) mixes the axes after the clip, so
+/// it holds its ceiling at 8.75–8.78 rad/s about y and passes it by up to 1.3 % in a few
+/// single samples, a maximum its plateaus never reach, and its clipping went unseen.
+#[derive(Debug, Clone, Copy, Default)]
+struct Plateaus {
+    /// The current run: its first rate [rad/s] and how long the output has stayed within
+    /// `CLIP_BAND` of it [s].
+    run: f64,
+    held: f64,
+    /// The largest |ω| seen [rad/s].
+    max: f64,
+    /// The levels seen; a new one replaces the least held.
+    levels: [Level; CLIP_LEVELS],
+}
+
+/// A plateau level [rad/s], with its held samples and the samples from `CLIP_FLAG` of it up
+/// (held or not).
+#[derive(Debug, Clone, Copy, Default)]
+struct Level {
+    rate: f64,
+    held: u32,
+    near: u32,
+}
+
+impl Plateaus {
+    /// Take one sample's |ω| [rad/s]; returns the ceiling, once there is one.
+    fn push(&mut self, r: f64, dt: f64) -> Option<f64> {
+        if (r - self.run).abs() <= CLIP_BAND * self.run {
+            self.held += dt;
+        } else {
+            self.run = r;
+            self.held = 0.0;
+        }
+        self.max = self.max.max(r);
+        for l in &mut self.levels {
+            if r >= CLIP_FLAG * l.rate {
+                l.near += 1;
+            }
+        }
+        if self.held >= CLIP_HOLD_S && r > CLIP_MIN_RATE {
+            match self
+                .levels
+                .iter_mut()
+                .find(|l| (r - l.rate).abs() <= CLIP_LEVEL_BAND * l.rate)
+            {
+                Some(l) => l.held += 1,
+                None => {
+                    let least = self
+                        .levels
+                        .iter_mut()
+                        .min_by_key(|l| l.held)
+                        .expect("CLIP_LEVELS > 0");
+                    *least = Level {
+                        rate: r,
+                        held: 1,
+                        near: 1,
+                    };
+                }
+            }
+        }
+        let max = self.max;
+        self.levels
+            .iter()
+            .filter(|l| {
+                l.held >= CLIP_HITS
+                    && (1.0 + CLIP_OVER) * l.rate >= max
+                    && l.held * CLIP_NEAR_SHARE >= l.near
+            })
+            .map(|l| l.rate)
+            .reduce(f64::max)
+    }
+}
+
+/// How far above its ceiling a clipped output may still read (the GX5-25's compensated
+/// output: 1.3 %).
+const CLIP_OVER: f64 = 0.02;
+/// A ceiling is held in at least one in this many of the samples near it.
+const CLIP_NEAR_SHARE: u32 = 4;
+/// A held sample counts at a level this close to it: one plateau drifts by 0.3–0.5 % (the
+/// GX5-25's scaled output, SensorConnect 35, from 8.70 to 8.73 rad/s and back), and its
+/// samples are one level's.
+const CLIP_LEVEL_BAND: f64 = 0.01;
+
+/// Plateau levels kept per axis (see [`Plateaus`]): the ceiling and a few outliers.
+const CLIP_LEVELS: usize = 4;
+
+/// Held samples that make a level a ceiling (see [`Plateaus`]) …
 const CLIP_HITS: u32 = 10;
-/// … within this share of it (a clipped output holds its value to 0.1–0.2 %) …
+/// … a plateau staying within this share of its first sample (a clipped output holds its
+/// value to 0.1–0.2 %) …
 const CLIP_BAND: f64 = 0.003;
-/// … held for at least this long [s] (two samples at 200–250 Hz, three at 400 Hz): a clipped
-/// output stays flat for tens of milliseconds, while a smooth peak leaves the band at once (the
-/// simulated walks repeat the same stride and so reach the same peak every time, but never
-/// hold it; 15 ms misses most of the VICON trials' clipping).
+/// … for at least this long [s] (two samples at 200–250 Hz, three at 400 Hz): a clipped
+/// output stays flat for tens of milliseconds, while a smooth peak leaves the band at once
+/// (15 ms misses most of the VICON trials' clipping).
 const CLIP_HOLD_S: f64 = 0.0075;
 /// … and a sample this close to the ceiling is taken as clipped: the output's last few
 /// samples before it flattens are already short of the true rate (0.96: 0.98–0.92 give the
@@ -200,21 +295,8 @@ impl ClipWatch {
         let mut q = Vector3::zeros();
         for i in 0..3 {
             let r = gyro[i].abs();
-            if r > (1.0 + CLIP_BAND) * self.ceiling[i] {
-                self.hits[i] = 0;
-            }
-            self.ceiling[i] = self.ceiling[i].max(r);
-            if r >= (1.0 - CLIP_BAND) * self.ceiling[i] {
-                self.held[i] += dt;
-                if self.held[i] >= CLIP_HOLD_S {
-                    self.hits[i] += 1;
-                }
-            } else {
-                self.held[i] = 0.0;
-            }
-            if self.ceiling[i] > CLIP_MIN_RATE
-                && self.hits[i] >= CLIP_HITS
-                && r >= CLIP_FLAG * self.ceiling[i]
+            if let Some(ceiling) = self.axes[i].push(r, dt)
+                && r >= CLIP_FLAG * ceiling
             {
                 let e = self.error * w[i] * dt;
                 q[i] = e * e;
@@ -239,6 +321,14 @@ struct Runner {
     footfall_done: bool,
     steps: u64,
     min_stance_s: f64,
+    /// The ZUPT's noise variance at full weight [m²/s²] and its gate (see
+    /// `FilterConfig::zupt_gate`; 0 is off).
+    zupt_r: f64,
+    zupt_gate: f64,
+    /// The detector's current run of stance samples: when it began, and whether it has been
+    /// admitted (see [`Runner::admit`]).
+    run_start: Option<f64>,
+    run_admitted: bool,
     last_statistic: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
@@ -523,6 +613,10 @@ impl Runner {
             footfall_done: false,
             steps: 0,
             min_stance_s: cfg.min_stance_s,
+            zupt_r: f.zupt_sigma * f.zupt_sigma,
+            zupt_gate: f.zupt_gate,
+            run_start: None,
+            run_admitted: false,
             last_statistic: f64::NAN,
             smoother: cfg.smoothing.then(|| Smoother::new(q)),
             // A rotating IMU observes its vertical bias through the turn (paper §2.2), and its
@@ -537,10 +631,8 @@ impl Runner {
                 gate: f.stance_rate_gate,
             }),
             clip: (f.clipped_rate_error > 0.0).then(|| ClipWatch {
-                ceiling: Vector3::zeros(),
-                hits: [0; 3],
-                held: Vector3::zeros(),
                 error: f.clipped_rate_error,
+                ..ClipWatch::default()
             }),
             platform: (rotating && al.rotation_detected == Some(true)).then(|| PlatformWatch {
                 rate: al.platform_rate,
@@ -600,9 +692,10 @@ impl Runner {
             (self.nav, self.accel_bias, self.gyro_bias, p)
         });
         let mut updates = [None, None];
-        if d.stance {
-            // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
-            let scale = (d.statistic / d.full_weight_below).max(1.0);
+        // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
+        let scale = (d.statistic / d.full_weight_below).max(1.0);
+        let stance = self.admit(d.stance, scale, s.t);
+        if stance {
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
             self.correct(&u.dx);
             updates[0] = Some(u);
@@ -613,14 +706,14 @@ impl Runner {
             }
         }
         if let Some(z) = &mut self.zaru {
-            if d.stance && d.statistic < d.full_weight_below {
+            if stance && d.statistic < d.full_weight_below {
                 // A still foot turns with the Earth: that is not bias.
                 let w_ie_b = self.nav.q.inverse() * self.mech.w_ie_n;
                 z.sum += s.gyro - self.gyro_bias - w_ie_b;
                 z.n += 1;
             }
             // A measurement at the end of each stance, and every `chunk` samples of a long one.
-            if (!d.stance || z.n >= z.chunk)
+            if (!stance || z.n >= z.chunk)
                 && let Some((y, r)) = z.take()
             {
                 // Gate: the innovation's Mahalanobis distance, S = P_bg + R.
@@ -659,7 +752,7 @@ impl Runner {
         // Stance bookkeeping: a footfall once a stance has lasted long enough; flicker at the
         // edges of a stance does not start a new step.
         let mut segment_end = false;
-        match (self.in_stance, d.stance) {
+        match (self.in_stance, stance) {
             (false, true) => {
                 self.in_stance = true;
                 if s.t - self.last_stance_end > MIN_SWING_S
@@ -696,7 +789,7 @@ impl Runner {
             });
         }
         self.last_statistic = d.statistic;
-        let est = self.estimate(s.t, d.stance, d.statistic);
+        let est = self.estimate(s.t, stance, d.statistic);
         match (&mut self.smoother, prior) {
             (Some(sm), Some((nav, accel_bias, gyro_bias, p_prior))) => {
                 sm.push(Record {
@@ -718,6 +811,36 @@ impl Runner {
             _ => sink.estimate(&est),
         }
         Ok(())
+    }
+
+    /// Whether a sample the detector calls a stance gets its ZUPT. A run of stance samples is
+    /// admitted at its first sample whose velocity is a plausible zero: the innovation's
+    /// Mahalanobis distance `vᵀ S⁻¹ v`, `S = P_vv + R` (with the ZUPT's weighting), within
+    /// `zupt_gate` standard deviations (a χ² gate, 3 degrees of freedom), or once the run has
+    /// lasted `min_stance_s`, as long as a footfall needs, whatever the velocity says (a foot
+    /// that rests that long is at rest, and a velocity that has drifted beyond its covariance
+    /// must still be brought back). Once admitted, the rest of the run is. Before that, its
+    /// samples are swing: a dip of the statistic in mid-swing, where the foot turns over at
+    /// metres a second with little rotation, lasts 20–30 ms (SensorConnect 43's fast strides,
+    /// at 1.8 m/s), and a ZUPT there takes a third of the stride away.
+    fn admit(&mut self, stance: bool, scale: f64, t: f64) -> bool {
+        if !stance {
+            self.run_start = None;
+            self.run_admitted = false;
+            return false;
+        }
+        let start = *self.run_start.get_or_insert(t);
+        if self.run_admitted || self.zupt_gate <= 0.0 || t - start >= self.min_stance_s {
+            self.run_admitted = true;
+            return true;
+        }
+        let s = self.ekf.p.fixed_view::<3, 3>(idx::V, idx::V)
+            + Matrix3::from_diagonal_element(self.zupt_r * scale);
+        let d2 = s
+            .cholesky()
+            .map_or(f64::INFINITY, |c| self.nav.v.dot(&c.solve(&self.nav.v)));
+        self.run_admitted = d2 <= self.zupt_gate * self.zupt_gate;
+        self.run_admitted
     }
 
     /// Feed the error estimate back into the nominal state (the "reset" of the error-state
@@ -791,10 +914,8 @@ mod tests {
         let dt = 0.005;
         let run = |range: f64, peak_jitter: bool| {
             let mut c = ClipWatch {
-                ceiling: Vector3::zeros(),
-                hits: [0; 3],
-                held: Vector3::zeros(),
                 error: 0.3,
+                ..ClipWatch::default()
             };
             let mut flagged = 0;
             for stride in 0..20 {
@@ -823,6 +944,55 @@ mod tests {
         assert!(clipped > 100, "clipped: {clipped}");
         let smooth = run(20.0, true);
         assert_eq!(smooth, 0);
+        // Every stride alike, as the simulator's: the same peak each time is no ceiling.
+        assert_eq!(run(20.0, false), 0);
+    }
+
+    /// Flagged samples of a walk of 20 strides whose rate about y is `stride(i, t)`.
+    fn clipped_samples(dt: f64, stride: impl Fn(usize, f64) -> f64) -> usize {
+        let mut c = ClipWatch {
+            error: 0.3,
+            ..ClipWatch::default()
+        };
+        let mut flagged = 0;
+        for i in 0..20 {
+            for k in 0..(1.0 / dt) as usize {
+                let g = Vector3::new(0.0, stride(i, k as f64 * dt), 0.1);
+                if c.noise(&g, &g, dt).y > 0.0 {
+                    flagged += 1;
+                }
+            }
+        }
+        flagged
+    }
+
+    /// SensorConnect 43's compensated output: clipped at 8.77 rad/s, where it holds within
+    /// 0.1 %, and read 1 % above that in a single sample of some strides (the axes mixed after
+    /// the clip). The largest rate seen is no ceiling the output holds; the plateau is.
+    #[test]
+    fn a_compensated_output_that_passes_its_ceiling_still_clips() {
+        let flagged = clipped_samples(0.004, |i, t| {
+            let w = (12.0 * (std::f64::consts::PI * t / 0.2).sin().max(0.0)).min(8.77);
+            let spike = i % 3 == 0 && (0.06..0.064).contains(&t);
+            if spike {
+                8.86
+            } else {
+                w - 0.001 * (t * 1e3).sin()
+            }
+        });
+        assert!(flagged > 100, "flagged {flagged}");
+    }
+
+    /// OpenShoe's GX2, which does not clip: its swings top out flat for a few samples at
+    /// levels from 5.4 to 6.7 rad/s (a 0.4 s half-sine stays within `CLIP_BAND` of its peak
+    /// for 20 ms), and some strides go on to 7.5. None is a ceiling.
+    #[test]
+    fn flat_swing_tops_below_the_largest_rate_are_not_clipping() {
+        let flagged = clipped_samples(0.004, |i, t| {
+            let peak = [5.4, 5.45, 6.7, 5.42, 7.5][i % 5];
+            peak * (std::f64::consts::PI * t / 0.4).sin().max(0.0)
+        });
+        assert_eq!(flagged, 0);
     }
 
     #[test]

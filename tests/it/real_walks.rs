@@ -41,7 +41,7 @@ fn xio_short_walk_closes_within_8_cm() {
 }
 
 /// PyShoe's VICON trial: mean 2-D error against the VICON track after fitting the heading.
-/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.035 m smoothed, 0.037 m with the
+/// Issue target 0.040 m; PyShoe reaches 0.042 m. Seen here: 0.034 m smoothed, 0.035 m with the
 /// forward filter alone (`--no-smoothing`, what live tracking gives). The reference leaves out
 /// the 77 rows where VICON lost the marker (tests/data/README.md).
 #[test]
@@ -179,6 +179,52 @@ fn a_stance_broken_by_a_roll_is_one_step() {
     assert!(num(&s["control_points"], "footfall_error_m") <= 0.4, "{s}");
 }
 
+/// Issue 12, a fast walk (SensorConnect 43: 60 strides of 1.3–2.2 m, 99.9 m between its
+/// control points). In some swings the foot turns over at about 1.8 m/s with little rotation
+/// and the statistic dips for 20–30 ms below the threshold; main at a2a71ee took each dip for a
+/// stance and zeroed the velocity there (strides up to 0.9 m short, 91.8 m, and one dip
+/// counted as a step: 61 strides, the control points then compared with the nearest track
+/// point, 0.86 m; the end 2.0 m off). A stance's first ZUPT now waits for a velocity its
+/// covariance makes plausible. The sensor's compensated gyro output also passes its clipping
+/// ceiling in single samples, which hid the clipping from the saturation watch; with both,
+/// every stride is counted and paired (0.58 m), the walk is 97.1 m long and ends 0.33 m off
+/// (issue 12's target for the median end error of such walks is 0.6 m).
+#[test]
+fn a_dip_in_a_fast_swing_is_no_stance() {
+    let path = data("sensorconnect/SensorConnectData_43.csv");
+    let gcp = data("sensorconnect/SensorConnectData_43.gcp.csv");
+    let pair = format!("{}={}", path.display(), gcp.display());
+    let v = crate::common::json(&crate::common::pednav(&[
+        "evaluate", "--gcp", &pair, "--json",
+    ]));
+    let s = &v["walks"][0]["scores"];
+    assert_eq!(num(s, "strides"), 60.0, "{s}");
+    assert_eq!(s["control_points"]["pairing"], "matched", "{s}");
+    // The control points' path, stride to stride.
+    let points: Vec<(f64, f64)> = std::fs::read_to_string(&gcp)
+        .expect("control points")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().expect("a number")).collect();
+            (f[1], f[2])
+        })
+        .collect();
+    let truth: f64 = points
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+        .sum();
+    // Within 5 % of the footprints' path (the track's footfalls are 2.8 % short of it: the
+    // control points are footprint centres, the track the sensor's).
+    let distance = num(s, "distance_m");
+    assert!(
+        (distance / truth - 1.0).abs() <= 0.05,
+        "{distance} m for {truth} m: {s}"
+    );
+    assert!(num(s, "end_error_m") <= 0.6, "{s}");
+    assert!(num(&s["control_points"], "footfall_error_m") <= 0.7, "{s}");
+}
+
 /// A copy of a walk file with some of its rows changed, in the test's own temporary folder.
 fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile::TempDir, PathBuf) {
     let text = std::fs::read_to_string(data(file)).expect("test data");
@@ -222,8 +268,8 @@ const SC35: &str = "sensorconnect/SensorConnectData_35.csv";
 /// fast strides clip the lateral gyro at 500 °/s, which main charged to the gyro bias (−5 °/s
 /// about y by the end): it ended 5.98 m from the last control point. Now the platform must
 /// turn steadily to be one, and a clipped sample is attitude noise, not bias evidence: the y
-/// bias −0.19 °/s, the end 0.75 m off (1.3 % of the walk's 55 m; issue 12 asks for a median
-/// of 0.6 m and none beyond 10 %). Of its 28 strides 27 are counted, within one as the issue
+/// bias −0.19 °/s, the end 0.47 m off (0.72 m before a stance's first ZUPT waited for a
+/// plausible velocity; issue 12 asks for a median of 0.6 m and none beyond 10 %). Of its 28 strides 27 are counted, within one as the issue
 /// asks: the first, a 0.9 m step off the standstill whose stance stays above 10^5, is missed,
 /// and a 0.06 s dip in a swing 0.15 s after a stance is no longer a step of its own (28 were
 /// counted while it was, with the footfalls then paired one to one but one stride apart:
