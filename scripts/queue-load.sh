@@ -2,7 +2,8 @@
 # Issue 17's queue figure: `serve` given a queue of N ten-minute 200 Hz uploads (N=200 unless
 # set; about 120,000 samples each) by CLIENTS concurrent uploaders as fast as it takes them.
 # Prints uploads per second (202s), jobs done per second, the time from the first 202 to the
-# last done, and the server's CPU (cores busy on average) and peak memory meanwhile.
+# last done, the server's CPU (cores busy on average) and peak memory meanwhile, and the
+# uploaders' and the whole machine's CPU (everything else running shows there too).
 # Asserts nothing: timings on a shared machine belong in a report. Stops by itself.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -37,6 +38,16 @@ def hwm_mib():
         if line.startswith("VmHWM:"):
             return int(line.split()[1]) / 1024
 
+def machine_busy_s():
+    # Every core's busy time (user, nice, system, irq, softirq, steal) from /proc/stat: what
+    # the server, the uploaders and anything else running took together.
+    f = [int(x) for x in open("/proc/stat").readline().split()[1:9]]
+    return (f[0] + f[1] + f[2] + f[5] + f[6] + f[7]) / tick
+
+def own_cpu_s():
+    t = os.times()
+    return t.user + t.system
+
 accepted, failed_uploads = [], []
 lock = threading.Lock()
 todo = iter(range(n))
@@ -67,7 +78,7 @@ def count(status):
         if not cursor:
             return total
 
-cpu0, t0 = cpu_s(), time.perf_counter()
+cpu0, busy0, own0, t0 = cpu_s(), machine_busy_s(), own_cpu_s(), time.perf_counter()
 threads = [threading.Thread(target=uploader) for _ in range(clients)]
 for t in threads:
     t.start()
@@ -81,6 +92,7 @@ while True:
     time.sleep(0.05)
 end = time.perf_counter()
 cpu = cpu_s() - cpu0
+busy, own = machine_busy_s() - busy0, own_cpu_s() - own0
 first = min(accepted) if accepted else t0
 print(f"{len(accepted)} of {n} uploads accepted ({len(failed_uploads)} refused), {clients} clients, "
       f"{len(body) / 1e6:.1f} MB each")
@@ -89,6 +101,9 @@ print(f"jobs: {done} done, {failed} failed; first 202 to last done {end - first:
       f"{done / (end - first):.2f} done per second")
 print(f"server: {cpu:.1f} s of CPU in {end - t0:.1f} s wall = {cpu / (end - t0):.2f} cores busy on average; "
       f"peak memory {hwm_mib():.0f} MiB")
+print(f"uploaders (this script, on the same cores): {own / (end - t0):.2f} cores; the machine: "
+      f"{busy / (end - t0):.2f} of {os.cpu_count()} cores busy, load average "
+      f"{open('/proc/loadavg').read().split()[0]} at the end")
 if failed_uploads:
     print("first refusal:", failed_uploads[0])
 PY
