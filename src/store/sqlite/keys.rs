@@ -117,14 +117,14 @@ impl SqliteStore {
 /// without its busy handler, in a few states (<https://www.sqlite.org/wal.html>, "Sometimes
 /// Queries Return SQLITE_BUSY In WAL Mode": a connection closing and cleaning up the WAL, a
 /// recovery): `keys create` against a server that had just started failed so, now and then.
-/// The statement is one autocommit write, so running it again is safe, for as long as the
-/// connection's own busy timeout; anything else is the caller's at once.
+/// The statement is one autocommit write, so running it again is safe, for up to
+/// [`KEY_WRITE_PATIENCE`]; anything else is the caller's at once.
 async fn retry_busy<T, F, Fut>(mut attempt: F) -> std::result::Result<T, sqlx::Error>
 where
     F: FnMut() -> Fut,
     Fut: std::future::Future<Output = std::result::Result<T, sqlx::Error>>,
 {
-    let deadline = std::time::Instant::now() + super::BUSY_TIMEOUT;
+    let deadline = std::time::Instant::now() + KEY_WRITE_PATIENCE;
     let mut pause = std::time::Duration::from_millis(10);
     loop {
         match attempt().await {
@@ -138,6 +138,13 @@ where
         }
     }
 }
+
+/// How long a key's write keeps trying while SQLite says busy. Longer than the connection's
+/// busy timeout: an attempt may itself wait out that timeout (the server's writer holding the
+/// lock through it, seen once with the machine's two cores shared by three test runs at load
+/// average 8, `keys create` then failing after 5 s), and a user who makes a key from the
+/// command line beside a busy server would rather wait than be told to try again.
+const KEY_WRITE_PATIENCE: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// SQLite's `SQLITE_BUSY` (5), plain or extended (its low byte is 5).
 fn is_busy(d: &dyn sqlx::error::DatabaseError) -> bool {
