@@ -306,9 +306,14 @@ impl ClipWatch {
     }
 }
 
-/// Full-weight stance samples give one zero-velocity update each this long [s] (5 samples at
-/// 200 Hz), and one at the first sample after them (the stance's end, or a weighted sample,
-/// which has its own update as before).
+/// Full-weight stance samples may give one zero-velocity update each this long [s], and one at
+/// the first sample after them (the stance's end, or a weighted sample, which has its own
+/// update as before). 0, the setting: every sample its own update, as the filter had it. At
+/// 25 ms (5 samples at 200 Hz) the filter thread ran about 10 % fewer instructions again, and
+/// every scored figure of the development set and the simulated walks held to the last digit,
+/// but the simulated walks' height drifted ten times as far in ten minutes (0.024 m for 0.002
+/// m) and twice as far in an hour (0.32 m for 0.17 m; 0.47 m at 50 ms): a faster filter that
+/// is less accurate is not faster, so it is not used. Why the height suffers is not known.
 ///
 /// The model of a ZUPT is a foot at rest: the true velocity zero but for white noise of
 /// variance `r`. Over a batch with no update the nominal velocity then changes only as the
@@ -324,7 +329,7 @@ impl ClipWatch {
 /// change, `(A δθ + B δb_a)`, is left out: 0.05 mm/s for a tilt error of 1 mrad, against a
 /// ZUPT noise of 10 mm/s). An update costs twice a sample's covariance propagation and more:
 /// at one a stance sample they were two thirds of the filter's instructions.
-const ZUPT_EVERY_S: f64 = 0.025;
+const ZUPT_EVERY_S: f64 = 0.0;
 
 /// The full-weight stance samples since the last update (see [`ZUPT_EVERY_S`]).
 #[derive(Debug, Clone, Copy, Default)]
