@@ -3,7 +3,8 @@
 //! `synchronous_commit = on`); one commit per batch would cap the service at the disk's sync
 //! rate. So connections hand their batches to one writer task, which takes all that are
 //! waiting, stores them in one statement (one multi-row `INSERT`, one commit, on either
-//! backend) on a connection of its own, and answers each only after that commit.
+//! backend) on a connection of its own, on a thread of its own, and answers each only after
+//! that commit.
 
 use crate::store::{BatchSink, NewBatch, Store, StoreError};
 use crate::telemetry::Telemetry;
@@ -29,37 +30,45 @@ pub struct Writer {
 }
 
 impl Writer {
-    /// The writer task for `store`, with its connection; it ends when every `Writer` handle
-    /// is gone.
+    /// The writer for `store`, with its connection, on a thread of its own (below); it ends
+    /// when every `Writer` handle is gone.
     pub async fn start(store: &Store, telemetry: Arc<Telemetry>) -> Result<Self, StoreError> {
-        let mut sink: Box<dyn BatchSink> = store.batch_sink().await?;
-        let (tx, mut rx) = mpsc::channel::<Job>(QUEUE);
-        tokio::spawn(async move {
-            let mut jobs: Vec<Job> = Vec::with_capacity(GROUP);
-            let mut last = Instant::now();
-            while rx.recv_many(&mut jobs, GROUP).await > 0 {
-                // Commit at most once per PACE (the timer's tick, so 1-2 ms): each commit costs
-                // a sync and, on a VM, the exits that start its writes, whatever it holds. At
-                // 200 devices this cut commits from ~23,000 to ~9,000 in 20 s and the server's
-                // CPU by ~13 points of a core, for ~1.5 ms on the median ack.
-                if let Some(wait) = PACE.checked_sub(last.elapsed()) {
-                    tokio::time::sleep(wait).await;
-                    while jobs.len() < GROUP {
-                        match rx.try_recv() {
-                            Ok(job) => jobs.push(job),
-                            Err(_) => break,
+        let (tx, rx) = mpsc::channel::<Job>(QUEUE);
+        let (ready, started) = oneshot::channel::<Result<(), StoreError>>();
+        let of_thread = |e: std::io::Error| StoreError::Other(Box::new(e));
+        // Its own thread and runtime: on the server's runtime the writer was one task among a
+        // thousand connections' and runners', and each of its awaits in a commit (the
+        // statement sent to SQLite's thread, its rows back, the replies) waited for a turn
+        // behind them. Every ack waits for it, so it must be the first to run, not the last.
+        // The connection is opened on that runtime too (a Postgres socket belongs to the
+        // runtime it was made on).
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .map_err(of_thread)?;
+        let sink_store = store.clone();
+        std::thread::Builder::new()
+            .name("live-writer".into())
+            .spawn(move || {
+                runtime.block_on(async move {
+                    let sink = sink_store.batch_sink().await;
+                    // The writer holds its connection, not the store's pool.
+                    drop(sink_store);
+                    match sink {
+                        Ok(sink) => {
+                            let _ = ready.send(Ok(()));
+                            commit_loop(sink, rx, telemetry).await;
+                        }
+                        Err(e) => {
+                            let _ = ready.send(Err(e));
                         }
                     }
-                }
-                last = Instant::now();
-                let (batches, replies): (Vec<_>, Vec<_>) = jobs.drain(..).unzip();
-                let results = sink.append(&batches).await;
-                telemetry.live_commit(last.elapsed());
-                for (reply, result) in replies.into_iter().zip(results) {
-                    let _ = reply.send(result);
-                }
-            }
-        });
+                });
+            })
+            .map_err(of_thread)?;
+        started
+            .await
+            .map_err(|_| StoreError::Other("the batch writer's thread stopped".into()))??;
         // The writer's commits do not checkpoint (SQLite's `batch_sink`): this does, once a
         // second, off the path of the acks, until the writer is gone (a no-op on Postgres).
         let weak = tx.downgrade();
@@ -103,5 +112,38 @@ impl Writer {
         answer
             .await
             .map_err(|_| StoreError::Other("the batch writer has stopped".into()))?
+    }
+}
+
+/// The writer's loop: take every batch waiting (up to `GROUP`), store them in one commit and
+/// answer each, until every `Writer` handle is gone.
+async fn commit_loop(
+    mut sink: Box<dyn BatchSink>,
+    mut rx: mpsc::Receiver<Job>,
+    telemetry: Arc<Telemetry>,
+) {
+    let mut jobs: Vec<Job> = Vec::with_capacity(GROUP);
+    let mut last = Instant::now();
+    while rx.recv_many(&mut jobs, GROUP).await > 0 {
+        // Commit at most once per PACE (the timer's tick, so 1-2 ms): each commit costs
+        // a sync and, on a VM, the exits that start its writes, whatever it holds. At
+        // 200 devices this cut commits from ~23,000 to ~9,000 in 20 s and the server's
+        // CPU by ~13 points of a core, for ~1.5 ms on the median ack.
+        if let Some(wait) = PACE.checked_sub(last.elapsed()) {
+            tokio::time::sleep(wait).await;
+            while jobs.len() < GROUP {
+                match rx.try_recv() {
+                    Ok(job) => jobs.push(job),
+                    Err(_) => break,
+                }
+            }
+        }
+        last = Instant::now();
+        let (batches, replies): (Vec<_>, Vec<_>) = jobs.drain(..).unzip();
+        let results = sink.append(&batches).await;
+        telemetry.live_commit(last.elapsed());
+        for (reply, result) in replies.into_iter().zip(results) {
+            let _ = reply.send(result);
+        }
     }
 }

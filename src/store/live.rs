@@ -54,15 +54,15 @@ pub struct NewBatch {
 pub const NOT_HELD: &str = "this node no longer holds the live walk (another took it over)";
 
 /// A live walk's batches that a fenced insert did not store: each gets its own result, in
-/// order, `stored` holding the (session, seq) that went in.
+/// order, `stored` holding the (session, seq) that went in. A set, not a search of `stored`
+/// for each batch: a group of 500 batches was 250,000 comparisons of ids.
 pub(super) fn fenced_results(batches: &[NewBatch], stored: &[(String, i64)]) -> Vec<Result<()>> {
+    let stored: std::collections::HashSet<(&str, i64)> =
+        stored.iter().map(|(id, seq)| (id.as_str(), *seq)).collect();
     batches
         .iter()
         .map(|b| {
-            if stored
-                .iter()
-                .any(|(id, seq)| *id == b.session_id && *seq == b.seq)
-            {
+            if stored.contains(&(b.session_id.as_str(), b.seq)) {
                 Ok(())
             } else {
                 Err(StoreError::Conflict(NOT_HELD.into()))

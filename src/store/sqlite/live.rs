@@ -17,10 +17,16 @@ use std::time::Duration;
 /// 32,766).
 const RENEW_GROUP: usize = 4096;
 
+/// The batch writer's page cache, 32 MiB (negative: KiB): the index pages of a few thousand
+/// walks under way (one 4 KiB leaf each, and the table's last pages), with room to spare.
+const SINK_CACHE: &str = "PRAGMA cache_size = -32768";
+
 /// WAL frames (pages, 4 KiB by default: 8 MiB) past which `checkpoint` starts the WAL over.
 const WAL_FRAMES: i64 = 2048;
 /// WAL frames past which a WAL copied whole is started over: after a load, it shrinks.
 const WAL_FRAMES_IDLE: i64 = 256;
+/// `PASSIVE` passes at most in one `checkpoint` before the WAL is started over.
+const CHECKPOINT_PASSES: u32 = 4;
 /// How long the WAL's restart waits for readers of the old WAL.
 const CHECKPOINT_BUSY: std::time::Duration = std::time::Duration::from_millis(200);
 
@@ -347,13 +353,16 @@ pub struct SqliteSink {
 impl SqliteStore {
     /// A connection of its own for storing live batches.
     pub async fn batch_sink(&self) -> Result<SqliteSink> {
+        // Its commits never checkpoint (no connection's do, `wal_autocheckpoint = 0`): a
+        // checkpoint copies the WAL into the database and syncs that, tens of milliseconds
+        // that every waiting ack would wait for too. The server checkpoints from another
+        // connection instead (`SqliteStore::checkpoint`).
         let mut conn = self.options.connect().await?;
-        // Its commits never checkpoint: a checkpoint copies the WAL into the database and
-        // syncs that, tens of milliseconds that every waiting ack would wait for too. The
-        // server checkpoints from another connection instead (`SqliteStore::checkpoint`).
-        sqlx::query("PRAGMA wal_autocheckpoint = 0")
-            .execute(&mut conn)
-            .await?;
+        // Every batch inserts into the (session_id, seq) index at its walk's place, so a
+        // group touches one index page per walk; with SQLite's default 2 MB of cache, 1,000
+        // walks' pages did not stay, and each insert read its page again (10,000 reads in
+        // 5 s at 1,000 devices).
+        sqlx::query(SINK_CACHE).execute(&mut conn).await?;
         Ok(SqliteSink {
             conn,
             write: self.write.clone(),
@@ -371,10 +380,21 @@ impl SqliteStore {
     /// reader that holds the old WAL makes it give up after `CHECKPOINT_BUSY`; it is tried
     /// again at the next call.
     pub async fn checkpoint(&self) -> Result<()> {
-        let (_busy, log, copied): (i64, i64, i64) =
-            sqlx::query_as("PRAGMA wal_checkpoint(PASSIVE)")
-                .fetch_one(&self.pool)
-                .await?;
+        // PASSIVE passes until little is left to copy (or `CHECKPOINT_PASSES`): what one pass
+        // leaves is what the writer added while it copied (the WAL grew 20-40 MB a second at
+        // 1,000 devices), and the `TRUNCATE` below copies that with the write lock held,
+        // every ack waiting.
+        let mut passes = 0;
+        let (log, copied) = loop {
+            let (_busy, log, copied): (i64, i64, i64) =
+                sqlx::query_as("PRAGMA wal_checkpoint(PASSIVE)")
+                    .fetch_one(&self.pool)
+                    .await?;
+            passes += 1;
+            if log - copied <= WAL_FRAMES_IDLE || passes >= CHECKPOINT_PASSES {
+                break (log, copied);
+            }
+        };
         if !(log > WAL_FRAMES || (log > WAL_FRAMES_IDLE && copied == log)) {
             return Ok(());
         }

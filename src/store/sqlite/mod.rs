@@ -113,6 +113,15 @@ impl SqliteStore {
             // What a WAL that has been checkpointed whole is cut back to when it starts over;
             // unset, it kept its largest size for ever.
             .pragma("journal_size_limit", JOURNAL_SIZE_LIMIT.to_string())
+            // No connection checkpoints in its own commits: SQLite's automatic checkpoint
+            // (at 1,000 pages of WAL) runs inside the commit that crosses it, while that
+            // writer holds the store's write lock, so the live batch writer and every ack
+            // waited for a copy of up to a second's WAL (tens of MB at 1,000 devices; 3.4 %
+            // of the server's samples in `perf` at 600, from the lease heartbeat's commits).
+            // The server checkpoints on its own, once a second (`checkpoint`); another
+            // process (`pednav keys`) writes a few rows, and SQLite checkpoints when the last
+            // connection to the database closes.
+            .pragma("wal_autocheckpoint", "0")
             .foreign_keys(true);
         if let Some(max) = max_bytes {
             options = options.pragma("max_page_count", (max / PAGE_SIZE).max(1).to_string());
