@@ -231,6 +231,10 @@ async fn device(
         while let Some(Ok(msg)) = rx.next().await {
             // Read the clock first, before any parsing.
             let now = Instant::now();
+            // The server's close, with its code and reason: why a device failed.
+            if let Message::Close(frame) = &msg {
+                return Err(format!("closed by the server: {frame:?}"));
+            }
             let Message::Text(t) = msg else { continue };
             let m: Reply = serde_json::from_str(&t).map_err(|e| e.to_string())?;
             let sent_at = |seq: usize| {
@@ -286,7 +290,13 @@ async fn device(
         if let Ok(mut s) = sent.lock() {
             s[b + 1] = Some(Instant::now());
         }
-        tx.send(msg).await.map_err(|e| e.to_string())?;
+        if let Err(e) = tx.send(msg).await {
+            // The reader saw why (the server's close frame), if the server said.
+            return Err(match reader.await {
+                Ok(Err(why)) => format!("{e}; {why}"),
+                _ => e.to_string(),
+            });
+        }
     }
     tx.send(Message::Text(json!({"type": "end"}).to_string().into()))
         .await

@@ -218,8 +218,20 @@ impl Device {
                             closing::answer(&mut self.socket).await;
                             break;
                         }
-                        Some(Ok(Message::Text(t))) => self.text(t.as_str()).await,
-                        Some(Ok(Message::Binary(b))) => self.binary(&b).await,
+                        Some(Ok(Message::Text(t))) => {
+                            let next = self.text(t.as_str()).await;
+                            // Silence is counted from when this connection can read again:
+                            // while a batch waits for its commit (or its walk's filter), what
+                            // the device sent waits unread, and at 1,000 devices on a loaded
+                            // machine that wait closed ~100 sending devices as idle (4010).
+                            heard = Instant::now();
+                            next
+                        }
+                        Some(Ok(Message::Binary(b))) => {
+                            let next = self.binary(&b).await;
+                            heard = Instant::now();
+                            next
+                        }
                         Some(Ok(_)) => Next::Go,
                     }
                 }
