@@ -21,14 +21,12 @@
 //! Cost per sample is constant; the products below exploit the block structure of `F` and
 //! `H` and the symmetry of `P` (only its upper triangle is computed, then mirrored), so a
 //! prediction is about 600 multiplications (nine 15-long row combinations and the 3×3
-//! products of the upper triangle) instead of two dense 15×15 products (~6,700). The
-//! pipeline does not predict every sample: it defers the covariance propagation over several
-//! samples and makes it once with their product (see [`Ekf::defer`]).
+//! products of the upper triangle) instead of two dense 15×15 products (~6,700).
 
 use crate::attitude::skew;
 use crate::error::Error;
 use crate::mechanization::StepTerms;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
 use std::ops::AddAssign;
 
 /// Named index ranges of the state blocks.
@@ -71,114 +69,12 @@ pub struct ProcessNoise {
     pub gyro_bias: f64,
 }
 
-/// The process noise one covariance propagation adds (see [`Ekf::defer`]): of the steps `k`
-/// since the previous one, `Σ_k Φ_{e←k} Q_k Φ_{e←k}ᵀ` (`Φ_{e←k}` the transitions after step
-/// `k`, `Q_k` that step's noise), in the blocks kept; the others are dropped.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Noise {
-    /// The (p,p), (p,v) and (v,v) blocks, multiples of the identity: the velocity noise.
-    pub pp: f64,
-    pub pv: f64,
-    pub vv: f64,
-    /// The (θ,θ) block, symmetric (its upper triangle is the one read).
-    pub th: Matrix3<f64>,
-    /// The (b_a,b_a) and (b_g,b_g) blocks, multiples of the identity.
-    pub aa: f64,
-    pub gg: f64,
-}
-
-impl Noise {
-    /// `Q x` for this noise (the smoother's forward carry).
-    pub fn times(&self, x: &State) -> State {
-        use idx::*;
-        let xp = x.fixed_rows::<3>(P);
-        let xv = x.fixed_rows::<3>(V);
-        let xth = x.fixed_rows::<3>(TH);
-        let th = self.symmetric_th();
-        let mut out = State::zeros();
-        out.fixed_rows_mut::<3>(P)
-            .copy_from(&(xp * self.pp + xv * self.pv));
-        out.fixed_rows_mut::<3>(V)
-            .copy_from(&(xp * self.pv + xv * self.vv));
-        out.fixed_rows_mut::<3>(TH).copy_from(&(th * xth));
-        out.fixed_rows_mut::<3>(BA)
-            .copy_from(&(x.fixed_rows::<3>(BA) * self.aa));
-        out.fixed_rows_mut::<3>(BG)
-            .copy_from(&(x.fixed_rows::<3>(BG) * self.gg));
-        out
-    }
-
-    /// The (θ,θ) block as added to `P`: its upper triangle, mirrored.
-    fn symmetric_th(&self) -> Matrix3<f64> {
-        Matrix3::from_fn(|i, j| self.th[(i.min(j), i.max(j))])
-    }
-
-    /// The noise as a dense matrix (for checks).
-    pub fn to_cov(&self) -> Cov {
-        use idx::*;
-        let mut q = Cov::zeros();
-        for i in 0..3 {
-            q[(P + i, P + i)] = self.pp;
-            q[(P + i, V + i)] = self.pv;
-            q[(V + i, P + i)] = self.pv;
-            q[(V + i, V + i)] = self.vv;
-            q[(BA + i, BA + i)] = self.aa;
-            q[(BG + i, BG + i)] = self.gg;
-        }
-        q.fixed_view_mut::<3, 3>(TH, TH)
-            .copy_from(&self.symmetric_th());
-        q
-    }
-}
-
-/// The covariance propagation not made yet: the product of the steps' transitions since the
-/// last one, and the noise they add (see [`Ekf::defer`]).
-#[derive(Debug, Clone, Copy)]
-struct Pending {
-    steps: u32,
-    /// Σ dt of the steps.
-    time: f64,
-    /// Rows p, v and θ of `Φ_acc = Φ_n ⋯ Φ_1` (rows b_a and b_g are the identity's). Each
-    /// `Φ_k` is block upper-triangular with identity diagonal blocks, and so is the product:
-    /// row block p is `[I, t I, X_pθ, X_pa, X_pg]`, v is `[0, I, X_vθ, X_va, X_vg]`, θ is
-    /// `[0, 0, I, 0, X_θg]`; the entries outside those blocks stay zero.
-    phi: [[f64; idx::N]; 9],
-    noise: Noise,
-    /// The only step, while there is one: propagated by [`Ekf::predict`] itself.
-    single: Option<(StepTerms, f64)>,
-}
-
-impl Pending {
-    fn new() -> Self {
-        let mut phi = [[0.0; idx::N]; 9];
-        for (i, row) in phi.iter_mut().enumerate() {
-            row[i] = 1.0;
-        }
-        Self {
-            steps: 0,
-            time: 0.0,
-            phi,
-            noise: Noise::default(),
-            single: None,
-        }
-    }
-}
-
-/// The covariance is propagated at least this often while no update asks for it [s]. The
-/// noise terms [`Ekf::defer`] drops grow with the square of the time deferred; at 0.1 s they
-/// are below 10⁻³ of the terms kept (see there). A foot's swing lasts 0.3–0.7 s, so this is a few
-/// propagations a swing instead of one a sample.
-pub const PROPAGATE_EVERY_S: f64 = 0.1;
-
 #[derive(Debug, Clone)]
 pub struct Ekf {
-    /// The error covariance `P`, as of the last propagation (see [`Ekf::defer`]).
+    /// The error covariance `P`.
     pub p: Cov,
     q: ProcessNoise,
     r: f64,
-    pending: Pending,
-    /// The noise the last [`Ekf::propagate`] added, until [`Ekf::take_applied`] takes it.
-    applied: Option<Noise>,
 }
 
 impl Ekf {
@@ -187,186 +83,7 @@ impl Ekf {
             p: p0,
             q,
             r: zupt_sigma * zupt_sigma,
-            pending: Pending::new(),
-            applied: None,
         }
-    }
-
-    /// Defer the covariance propagation of one mechanization step, as inertial navigation
-    /// systems do (Groves, *Principles of GNSS, Inertial, and Multisensor Integrated
-    /// Navigation Systems*, 2nd ed., §14.2.4; Titterton & Weston, *Strapdown Inertial
-    /// Navigation Technology*, §12.3): the step's transition `Φ_k = I + F_k dt` is multiplied
-    /// into the product of the steps since the last propagation, and `P ← Φ_acc P Φ_accᵀ +
-    /// Q_acc` is made once, when an update needs `P` (every update propagates first), at a
-    /// step with `extra_att`, or [`PROPAGATE_EVERY_S`] after the last one. The products of the
-    /// `Φ_k` are exact; a step costs about 50 multiplications instead of the ~500 of
-    /// [`Ekf::predict`], and a propagation about 1,300.
-    ///
-    /// `Q_acc` is the noise of the steps carried by the transitions after them,
-    /// `Σ_k Φ_{e←k} Q_k Φ_{e←k}ᵀ`, split by source, each part positive semi-definite so that
-    /// `P` stays so:
-    /// - the velocity noise exactly: it reaches only p, through `(p,v) = τ I` (`τ` the time
-    ///   from the step to the propagation), so its (p,p), (p,v), (v,v) blocks are
-    ///   `q_v Σ dt (τ², τ, 1) I`, kept as each step comes in
-    ///   (`pp ← pp + 2 dt pv + dt² vv`, `pv ← pv + dt vv`, `vv ← vv + q_v dt`);
-    /// - the attitude noise's (θ,θ) block, `Σ q_θ dt I` plus `extra_att` (NED, symmetric: a
-    ///   clipped gyro's, see the pipeline); the (p,θ), (v,θ), (p,v), (v,v) terms that it would
-    ///   give through `A = −[f_n×] dt` within the batch are dropped. The largest, (v,θ), is
-    ///   about `q_θ |f_n| h² / 2` for a batch of length `h`: with `|f_n| ≈ 10 m/s²` and the
-    ///   default densities (gyro 0.05 °/s/√Hz, accelerometer 0.03 m/s²/√Hz) it is below 10⁻³
-    ///   of the velocity noise `q_v h` at `h = 0.1 s`. A clipped gyro's noise is larger by
-    ///   orders, so a step that has it ends the batch: it enters as the step-by-step filter
-    ///   enters it. After the batch, the exact transitions carry all of it;
-    /// - the bias random walks' diagonal, `Σ q dt I` (their cross terms with v and θ, of order
-    ///   `q_a h²`, are dropped: the bias walks are 10⁻⁵ of the velocity noise and less).
-    pub fn defer(&mut self, terms: &StepTerms, dt: f64, extra_att: Option<&Matrix3<f64>>) {
-        use idx::*;
-        let pd = &mut self.pending;
-        pd.single = (pd.steps == 0 && extra_att.is_none()).then_some((*terms, dt));
-        let a = -skew(&terms.f_n) * dt;
-        let b = -terms.c_nb * dt;
-        // The velocity noise so far, carried over this step, then this step's own.
-        let n = &mut pd.noise;
-        n.pp += 2.0 * dt * n.pv + dt * dt * n.vv;
-        n.pv += dt * n.vv;
-        n.vv += self.q.vel * dt;
-        for i in 0..3 {
-            n.th[(i, i)] += self.q.att * dt;
-        }
-        if let Some(m) = extra_att {
-            n.th += m;
-        }
-        n.aa += self.q.accel_bias * dt;
-        n.gg += self.q.gyro_bias * dt;
-        // Φ ← Φ_k Φ: row p += dt · row v (the old one), row v += A · row θ + B · row a,
-        // row θ += B · row g (rows a and g are unit rows).
-        let phi = &mut pd.phi;
-        for r in 0..3 {
-            let v_row = phi[V + r];
-            phi[P + r][V + r] += dt;
-            for x in TH..N {
-                phi[P + r][x] += dt * v_row[x];
-            }
-        }
-        for r in 0..3 {
-            for c in 0..3 {
-                phi[V + r][TH + c] += a[(r, c)];
-                phi[V + r][BA + c] += b[(r, c)];
-                let mut ag = 0.0;
-                for k in 0..3 {
-                    ag += a[(r, k)] * phi[TH + k][BG + c];
-                }
-                phi[V + r][BG + c] += ag;
-            }
-        }
-        for r in 0..3 {
-            for c in 0..3 {
-                phi[TH + r][BG + c] += b[(r, c)];
-            }
-        }
-        pd.steps += 1;
-        pd.time += dt;
-        if pd.time >= PROPAGATE_EVERY_S || extra_att.is_some() {
-            self.propagate();
-        }
-    }
-
-    /// Make the deferred propagation (see [`Ekf::defer`]): `P ← Φ_acc P Φ_accᵀ + Q_acc`.
-    /// A single step is [`Ekf::predict`]'s. The noise added is kept for
-    /// [`Ekf::take_applied`]. Nothing to do when no step is pending.
-    pub fn propagate(&mut self) {
-        use idx::*;
-        let pd = std::mem::replace(&mut self.pending, Pending::new());
-        if pd.steps == 0 {
-            return;
-        }
-        self.applied = Some(pd.noise);
-        if let Some((terms, dt)) = pd.single {
-            self.predict(&terms, dt);
-            return;
-        }
-        let phi = &pd.phi;
-        let p: &mut [f64; N * N] = self
-            .p
-            .as_mut_slice()
-            .try_into()
-            .expect("a 15×15 matrix has 225 entries");
-        // M = Φ P, rows p, v, θ: row i of M is Σ_x Φ_ix (row x of P), and row x of the
-        // symmetric P is its column x, contiguous. Row block v of M is needed from column v
-        // on, θ from column θ on (the upper triangle of M Φᵀ reads no more).
-        let col = |x: usize| -> &[f64; N] {
-            p[x * N..x * N + N]
-                .try_into()
-                .expect("a column has 15 entries")
-        };
-        let mut m = [[0.0; N]; 9];
-        for (i, mi) in m.iter_mut().enumerate() {
-            let (lo, x0) = match i / 3 {
-                0 => (0, TH),
-                1 => (V, TH),
-                _ => (TH, BG),
-            };
-            mi[lo..].copy_from_slice(&col(i)[lo..]);
-            if i < 3 {
-                let t = phi[i][V + i];
-                let cv = col(V + i);
-                for j in lo..N {
-                    mi[j] += t * cv[j];
-                }
-            }
-            for (x, &c) in phi[i].iter().enumerate().skip(x0) {
-                let px = col(x);
-                for j in lo..N {
-                    mi[j] += c * px[j];
-                }
-            }
-        }
-        // P' = M Φᵀ, upper triangle, mirrored: entry (i, j) is Σ_x M_ix Φ_jx over row j's
-        // entries (j < 9), and M_ij for the columns b_a and b_g (unit rows of Φ).
-        for j in 0..9 {
-            let x0 = if j < TH { TH } else { BG };
-            for (i, mi) in m.iter().enumerate().take(j + 1) {
-                let mut x = mi[j];
-                if j < V {
-                    x += mi[V + j] * phi[j][V + j];
-                }
-                for k in x0..N {
-                    x += mi[k] * phi[j][k];
-                }
-                p[j * N + i] = x;
-                p[i * N + j] = x;
-            }
-        }
-        for (i, mi) in m.iter().enumerate() {
-            for j in BA..N {
-                p[j * N + i] = mi[j];
-                p[i * N + j] = mi[j];
-            }
-        }
-        let n = &pd.noise;
-        let th = n.symmetric_th();
-        for i in 0..3 {
-            p[(P + i) * (N + 1)] += n.pp;
-            p[(V + i) * N + P + i] += n.pv;
-            p[(P + i) * N + V + i] += n.pv;
-            p[(V + i) * (N + 1)] += n.vv;
-            p[(BA + i) * (N + 1)] += n.aa;
-            p[(BG + i) * (N + 1)] += n.gg;
-            for c in 0..3 {
-                p[(TH + c) * N + TH + i] += th[(i, c)];
-            }
-        }
-    }
-
-    /// The noise the last propagation added, once (what the smoother must apply at this
-    /// sample); `None` if none was made since the last call.
-    pub fn take_applied(&mut self) -> Option<Noise> {
-        self.applied.take()
-    }
-
-    /// Steps whose propagation is deferred.
-    pub fn pending_steps(&self) -> u32 {
-        self.pending.steps
     }
 
     /// Propagate `P` over one mechanization step: `P ← Φ P Φᵀ + Q dt` with `Φ = I + F dt`.
@@ -542,7 +259,6 @@ impl Ekf {
         t: f64,
     ) -> Result<Update, Error> {
         const N: usize = idx::N;
-        self.propagate();
         let a: &mut [f64; N * N] = self
             .p
             .as_mut_slice()
@@ -646,16 +362,31 @@ impl Ekf {
         out
     }
 
-    /// 1σ of a state block, from the diagonal of `P`. For the bias blocks it is the current
-    /// one: the transitions leave them unchanged, and the noise deferred is added; for the
-    /// others it is as of the last propagation.
+    /// The process noise densities [`Ekf::predict`] adds `dt` of.
+    pub fn process_noise(&self) -> ProcessNoise {
+        self.q
+    }
+
+    /// `Q dt x` for the diagonal process noise one [`Ekf::predict`] over `dt` adds.
+    pub fn noise_times(q: &ProcessNoise, dt: f64, x: &State) -> State {
+        use idx::*;
+        let mut out = State::zeros();
+        for i in 0..3 {
+            out[V + i] = q.vel * dt * x[V + i];
+            out[TH + i] = q.att * dt * x[TH + i];
+            out[BA + i] = q.accel_bias * dt * x[BA + i];
+            out[BG + i] = q.gyro_bias * dt * x[BG + i];
+        }
+        out
+    }
+
+    /// 1σ of a state block, from the diagonal of `P`.
     pub fn sigma(&self, block: usize) -> Vector3<f64> {
-        let add = match block {
-            idx::BA => self.pending.noise.aa,
-            idx::BG => self.pending.noise.gg,
-            _ => 0.0,
-        };
-        Vector3::from_fn(|i, _| (self.p[(block + i, block + i)] + add).max(0.0).sqrt())
+        Vector3::new(
+            self.p[(block, block)].max(0.0).sqrt(),
+            self.p[(block + 1, block + 1)].max(0.0).sqrt(),
+            self.p[(block + 2, block + 2)].max(0.0).sqrt(),
+        )
     }
 }
 
@@ -800,62 +531,6 @@ mod tests {
         );
     }
 
-    /// The noise terms a deferred propagation drops (see [`Ekf::defer`]) are below this share
-    /// of the noise it adds over `PROPAGATE_EVERY_S` with a walk's specific force (gravity and
-    /// a few m/s²): the largest, `q_θ |f| h² / 2` against `q_v h`, is 2·10⁻⁴ of it there.
-    const DROPPED_NOISE_REL: f64 = 1e-3;
-
-    proptest! {
-        /// A deferred propagation over several steps is the product of the steps' dense
-        /// transitions, `Φ_n ⋯ Φ_1 P (Φ_n ⋯ Φ_1)ᵀ`, plus noise that is `Σ Φ_{e←k} Q_k Φ_{e←k}ᵀ`
-        /// but for the terms it drops.
-        #[test]
-        fn deferred_propagation_is_the_product_of_the_steps(
-            l in proptest::collection::vec(-1.0..1.0f64, 225),
-            floor in 1e-6..1e-2f64,
-            steps in proptest::collection::vec((-3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64), 2..20),
-        ) {
-            use idx::*;
-            let p = random_cov(&l, floor);
-            // The pipeline's default densities (accelerometer 0.03, gyro 0.05 °/s per √Hz).
-            let q = ProcessNoise {
-                vel: 0.03f64.powi(2),
-                att: 0.05f64.to_radians().powi(2),
-                accel_bias: 1e-8,
-                gyro_bias: 5e-4f64.to_radians().powi(2),
-            };
-            let mut ekf = Ekf::new(p, q, 0.01);
-            let dt = 0.005;
-            let mut phi = Cov::identity();
-            let mut q_exact = Cov::zeros();
-            for (fx, fy, fz, r, pi, y) in steps {
-                let terms = StepTerms {
-                    f_n: Vector3::new(fx, fy, fz - 9.8),
-                    c_nb: *nalgebra::Rotation3::from_euler_angles(r, pi, y).matrix(),
-                };
-                ekf.defer(&terms, dt, None);
-                let phi_k = Cov::identity() + dense_f(&terms.f_n, &terms.c_nb) * dt;
-                phi = phi_k * phi;
-                q_exact = phi_k * q_exact * phi_k.transpose();
-                for i in 0..3 {
-                    q_exact[(V + i, V + i)] += q.vel * dt;
-                    q_exact[(TH + i, TH + i)] += q.att * dt;
-                    q_exact[(BA + i, BA + i)] += q.accel_bias * dt;
-                    q_exact[(BG + i, BG + i)] += q.gyro_bias * dt;
-                }
-            }
-            ekf.propagate();
-            let noise = ekf.take_applied().expect("a propagation was made").to_cov();
-            let want = phi * p * phi.transpose();
-            let off = (ekf.p - noise - want).norm();
-            prop_assert!(off < 1e-12 * want.norm(), "P off by {}", off);
-            let dropped = (noise - q_exact).norm();
-            prop_assert!(dropped < DROPPED_NOISE_REL * q_exact.norm(), "noise off by {} of {}", dropped, q_exact.norm());
-            prop_assert!((ekf.p - ekf.p.transpose()).norm() == 0.0);
-            prop_assert!(ekf.take_applied().is_none());
-        }
-    }
-
     /// The Joseph update must equal the textbook one for an optimal gain.
     #[test]
     fn joseph_update_matches_the_textbook_form() {
@@ -985,19 +660,15 @@ mod tests {
             prop_assert!((ekf.p - ekf.p.transpose()).norm() == 0.0);
         }
 
-        /// P stays symmetric positive semi-definite over random deferred steps (some with a
-        /// clipped gyro's attitude noise, as large as the pipeline gives) and updates.
+        /// P stays symmetric positive semi-definite over random predictions and updates.
         #[test]
         fn covariance_stays_symmetric_psd(
-            steps in proptest::collection::vec((-20.0..20.0f64, -20.0..20.0f64, -20.0..20.0f64, -3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64, 0u8..8), 1..200)
+            steps in proptest::collection::vec((-20.0..20.0f64, -20.0..20.0f64, -20.0..20.0f64, -3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64, any::<bool>()), 1..200)
         ) {
             let mut ekf = Ekf::new(p0(), noise(), 0.01);
-            for (fx, fy, fz, r, p, y, kind) in steps {
+            for (fx, fy, fz, r, p, y, update) in steps {
                 let c = *nalgebra::Rotation3::from_euler_angles(r, p, y).matrix();
-                // 0.3 of 10 rad/s over 5 ms, squared, about one sensor axis.
-                let clip = (kind == 7).then(|| c * Matrix3::from_diagonal(&Vector3::new(0.0, 2.3e-4, 0.0)) * c.transpose());
-                ekf.defer(&StepTerms { f_n: Vector3::new(fx, fy, fz), c_nb: c }, 0.005, clip.as_ref());
-                let update = kind % 3 == 0;
+                ekf.predict(&StepTerms { f_n: Vector3::new(fx, fy, fz), c_nb: c }, 0.005);
                 if update {
                     ekf.zupt(&(Vector3::new(fx, fy, fz) * 0.01), 0.0).unwrap();
                 }

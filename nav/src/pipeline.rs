@@ -15,7 +15,7 @@ pub use crate::estimate::{Estimate, Footfall, Sink, Stance};
 use crate::imu::ImuSample;
 use crate::mechanization::{Mechanization, NavState, rotation_increment};
 use crate::rotation::Rotation;
-use crate::smoother::{MAX_SEGMENT, Record, Smoother};
+use crate::smoother::{Record, Smoother};
 use crate::zupt::{Calibration, Decision, Detector};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -306,39 +306,6 @@ impl ClipWatch {
     }
 }
 
-/// Full-weight stance samples may give one zero-velocity update each this long [s], and one at
-/// the first sample after them (the stance's end, or a weighted sample, which has its own
-/// update as before). 0, the setting: every sample its own update, as the filter had it. At
-/// 25 ms (5 samples at 200 Hz) the filter thread ran about 10 % fewer instructions again, and
-/// every scored figure of the development set and the simulated walks held to the last digit,
-/// but the simulated walks' height drifted ten times as far in ten minutes (0.024 m for 0.002
-/// m) and twice as far in an hour (0.32 m for 0.17 m; 0.47 m at 50 ms): a faster filter that
-/// is less accurate is not faster, so it is not used. Why the height suffers is not known.
-///
-/// The model of a ZUPT is a foot at rest: the true velocity zero but for white noise of
-/// variance `r`. Over a batch with no update the nominal velocity then changes only as the
-/// velocity error does (`v̂_e − v̂_k = −(δv_e − δv_k)`, the true velocity being zero), so every
-/// sample `k` of the batch says the same of the error at its last sample `e`,
-/// `δv_e = −v̂_e` up to its own noise: `n` of them carry the information of one measurement of
-/// `−v̂_e` with variance `r / n`. That is the update made. (The batch's mean velocity would
-/// lag: it measures the error half a batch back, and with the error drifting through a
-/// stance, the simulated one-hour walk's height drifted 0.5 m more.) Weighted samples (the
-/// detector saw motion, see `DetectorConfig`) are not in a batch: their velocity is partly
-/// the foot's, not error, and the last of a batch would stand for all of it. An update at the
-/// sample after the batch uses the velocity of the batch's last (one step of the error's
-/// change, `(A δθ + B δb_a)`, is left out: 0.05 mm/s for a tilt error of 1 mrad, against a
-/// ZUPT noise of 10 mm/s). An update costs twice a sample's covariance propagation and more:
-/// at one a stance sample they were two thirds of the filter's instructions.
-const ZUPT_EVERY_S: f64 = 0.0;
-
-/// The full-weight stance samples since the last update (see [`ZUPT_EVERY_S`]).
-#[derive(Debug, Clone, Copy, Default)]
-struct ZuptBatch {
-    n: u32,
-    /// The velocity of the last.
-    v: Vector3<f64>,
-}
-
 #[derive(Debug, Clone)]
 struct Runner {
     mech: Mechanization,
@@ -365,12 +332,6 @@ struct Runner {
     last_statistic: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
-    /// Samples of the current segment (the smoother's: up to a stance's end, at most
-    /// `MAX_SEGMENT`), kept with or without a smoother.
-    segment_len: usize,
-    /// The stance samples not yet in an update, and how many make one.
-    zupts: ZuptBatch,
-    zupt_every: u32,
     zaru: Option<RateWatch>,
     clip: Option<ClipWatch>,
 }
@@ -657,10 +618,7 @@ impl Runner {
             run_start: None,
             run_admitted: false,
             last_statistic: f64::NAN,
-            smoother: cfg.smoothing.then(Smoother::new),
-            segment_len: 0,
-            zupts: ZuptBatch::default(),
-            zupt_every: ((ZUPT_EVERY_S / al.dt).round() as u32).max(1),
+            smoother: cfg.smoothing.then(|| Smoother::new(q)),
             // A rotating IMU observes its vertical bias through the turn (paper §2.2), and its
             // stances turn about y: no zero-angular-rate update there.
             zaru: (!rotating && f.stance_rate_sigma > 0.0).then(|| RateWatch {
@@ -702,6 +660,7 @@ impl Runner {
     fn process(&mut self, d: Decision, sink: &mut impl Sink) -> Result<(), Error> {
         let s = d.sample;
         let mut transition = None;
+        let mut extra_att = None;
         if let Some(prev) = self.prev {
             let dt = s.t - prev.t;
             let f = (prev.accel + s.accel) * 0.5 - self.accel_bias;
@@ -711,23 +670,18 @@ impl Runner {
                 dt,
             );
             let terms = self.mech.step(&mut self.nav, &f, &phi, dt);
-            let mut extra_att = None;
+            self.ekf.predict(&terms, dt);
             if let Some(clip) = &mut self.clip {
                 let w = (prev.gyro + s.gyro) * 0.5 - self.gyro_bias;
                 let q_b = clip.noise(&s.gyro, &w, dt);
                 if q_b != Vector3::zeros() {
-                    extra_att =
-                        Some(terms.c_nb * Matrix3::from_diagonal(&q_b) * terms.c_nb.transpose());
+                    let q_n = terms.c_nb * Matrix3::from_diagonal(&q_b) * terms.c_nb.transpose();
+                    let mut th = self.ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    th += q_n;
+                    extra_att = Some(q_n);
                 }
             }
-            // The covariance follows at the next update or within `PROPAGATE_EVERY_S`.
-            self.ekf.defer(&terms, dt, extra_att.as_ref());
             transition = Some((terms, dt));
-        }
-        // A segment's first sample has `P` propagated, whether or not a smoother is there to
-        // take it, so that smoothing leaves the forward filter as it is.
-        if self.segment_len == 0 {
-            self.ekf.propagate();
         }
         // What the smoother needs of the prior, before the update changes it (`P`, 225
         // numbers, only where the smoother asks for it: a segment's first sample).
@@ -737,31 +691,19 @@ impl Runner {
                 .then(|| Box::new(self.ekf.p));
             (self.nav, self.accel_bias, self.gyro_bias, p)
         });
-        let mut updates = [None, None, None];
+        let mut updates = [None, None];
         // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
         let scale = (d.statistic / d.full_weight_below).max(1.0);
         let stance = self.admit(d.stance, scale, s.t);
         if stance {
-            if scale > 1.0 {
-                // A weighted sample has its own update, after the full-weight ones before it.
-                updates[0] = self.gathered_zupt(s.t)?;
-                let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
-                self.correct(&u.dx);
-                updates[1] = Some(u);
-            } else {
-                self.zupts.n += 1;
-                self.zupts.v = self.nav.v;
-                if self.zupts.n >= self.zupt_every {
-                    updates[0] = self.gathered_zupt(s.t)?;
-                }
-            }
+            let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
+            self.correct(&u.dx);
+            updates[0] = Some(u);
             if let Some(w) = &mut self.platform
                 && d.statistic < d.full_weight_below
             {
                 w.core_sample(s.t, s.gyro.y);
             }
-        } else {
-            updates[0] = self.gathered_zupt(s.t)?;
         }
         if let Some(z) = &mut self.zaru {
             if stance && d.statistic < d.full_weight_below {
@@ -775,7 +717,6 @@ impl Runner {
                 && let Some((y, r)) = z.take()
             {
                 // Gate: the innovation's Mahalanobis distance, S = P_bg + R.
-                self.ekf.propagate();
                 let s_bg = self.ekf.p.fixed_view::<3, 3>(idx::BG, idx::BG) + r;
                 let d2 = s_bg
                     .try_inverse()
@@ -784,11 +725,10 @@ impl Runner {
                     // `take` gives an isotropic R: its diagonal is all of it.
                     let u = self.ekf.zaru(&y, &r.diagonal(), s.t)?;
                     self.correct(&u.dx);
-                    updates[2] = Some(u);
+                    updates[1] = Some(u);
                 }
             }
         }
-        let noise = self.ekf.take_applied();
         if !(self
             .nav
             .p
@@ -850,11 +790,6 @@ impl Runner {
         }
         self.last_statistic = d.statistic;
         let est = self.estimate(s.t, stance, d.statistic);
-        self.segment_len += 1;
-        let segment_done = segment_end || self.segment_len >= MAX_SEGMENT;
-        if segment_done {
-            self.segment_len = 0;
-        }
         match (&mut self.smoother, prior) {
             (Some(sm), Some((nav, accel_bias, gyro_bias, p_prior))) => {
                 sm.push(Record {
@@ -866,10 +801,10 @@ impl Runner {
                     gyro_bias,
                     p_prior,
                     transition,
-                    noise,
+                    extra_att,
                     updates,
                 });
-                if segment_done {
+                if segment_end || sm.is_full() {
                     sm.flush(|e| sink.estimate(e));
                 }
             }
@@ -899,8 +834,6 @@ impl Runner {
             self.run_admitted = true;
             return true;
         }
-        // The gate reads `P` as of this sample.
-        self.ekf.propagate();
         let s = self.ekf.p.fixed_view::<3, 3>(idx::V, idx::V)
             + Matrix3::from_diagonal_element(self.zupt_r * scale);
         let d2 = s
@@ -908,17 +841,6 @@ impl Runner {
             .map_or(f64::INFINITY, |c| self.nav.v.dot(&c.solve(&self.nav.v)));
         self.run_admitted = d2 <= self.zupt_gate * self.zupt_gate;
         self.run_admitted
-    }
-
-    /// The update of the full-weight stance samples gathered (see [`ZUPT_EVERY_S`]), if any.
-    fn gathered_zupt(&mut self, t: f64) -> Result<Option<crate::ekf::Update>, Error> {
-        let b = std::mem::take(&mut self.zupts);
-        if b.n == 0 {
-            return Ok(None);
-        }
-        let u = self.ekf.zupt_weighted(&b.v, 1.0 / f64::from(b.n), t)?;
-        self.correct(&u.dx);
-        Ok(Some(u))
     }
 
     /// Feed the error estimate back into the nominal state (the "reset" of the error-state

@@ -25,12 +25,7 @@
 //! ```
 //!
 //! (`K_k y_k` the correction the forward filter made at `k`, all its updates together; the
-//! same identity holds for each of the sequential scalar updates in turn). The filter defers
-//! its covariance propagation over several samples ([`Ekf::defer`]): the transitions it
-//! multiplies are each sample's `Φ_k`, so the steps back are per sample as before, and its
-//! noise enters where the propagation added it, `Q_k` being that noise at the sample of a
-//! propagation and zero at the others. That is exactly the filter that ran, so this is its
-//! smoother. This is the same
+//! same identity holds for each of the sequential scalar updates in turn). This is the same
 //! smoother, exactly in exact arithmetic; it costs `Φ x` and a diagonal `Q x` a sample instead
 //! of a 15×15 product, and a record a third the size.
 //!
@@ -39,10 +34,11 @@
 //! not smooth: its track is the forward filter's.
 
 use crate::attitude::exp;
-use crate::ekf::{Cov, Ekf, Noise, State, Update, idx};
+use crate::ekf::{Cov, Ekf, ProcessNoise, State, Update, idx};
 use crate::estimate::Estimate;
 use crate::mechanization::StepTerms;
-use nalgebra::{SMatrix, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
+use std::ops::AddAssign;
 
 /// Most samples held for one segment (10 s at 200 Hz); a longer segment is smoothed in parts.
 pub const MAX_SEGMENT: usize = 2048;
@@ -62,11 +58,10 @@ pub(crate) struct Record {
     pub p_prior: Option<Box<Cov>>,
     /// The step from the previous sample into this one.
     pub transition: Option<(StepTerms, f64)>,
-    /// The process noise the filter's covariance propagation added at this sample, if it made
-    /// one here (see [`Ekf::defer`]): the noise of the steps since the previous one.
-    pub noise: Option<Noise>,
-    /// The updates at this sample in the order made (ZUPTs, a zero-angular-rate update).
-    pub updates: [Option<Update>; 3],
+    /// Attitude noise the step added besides the process noise (a clipped gyro's), NED.
+    pub extra_att: Option<Matrix3<f64>>,
+    /// The updates at this sample in the order made (a ZUPT, a zero-angular-rate update).
+    pub updates: [Option<Update>; 2],
 }
 
 /// A record as held: its updates are kept apart (most samples have none).
@@ -79,7 +74,7 @@ struct Held {
     accel_bias: Vector3<f64>,
     gyro_bias: Vector3<f64>,
     transition: Option<(StepTerms, f64)>,
-    noise: Option<Noise>,
+    extra_att: Option<Matrix3<f64>>,
     /// How many of [`Smoother::updates`] are this sample's (the next ones after the previous
     /// sample's).
     updates: u8,
@@ -91,8 +86,9 @@ struct Held {
 /// innovations, and the first state measured (see [`Update`]).
 type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct Smoother {
+    q: ProcessNoise,
     buf: Vec<Held>,
     updates: Vec<Applied>,
     /// `P⁻` at the records that restart the forward pass (the segment's first), by index.
@@ -102,9 +98,10 @@ pub(crate) struct Smoother {
 }
 
 impl Smoother {
-    /// An empty smoother.
-    pub fn new() -> Self {
+    /// A smoother for a filter with process noise `q` (what [`Ekf::predict`] adds).
+    pub fn new(q: ProcessNoise) -> Self {
         Self {
+            q,
             buf: Vec::new(),
             updates: Vec::new(),
             covs: Vec::new(),
@@ -137,10 +134,14 @@ impl Smoother {
             accel_bias: r.accel_bias,
             gyro_bias: r.gyro_bias,
             transition: r.transition,
-            noise: r.noise,
+            extra_att: r.extra_att,
             updates: count,
             correction,
         });
+    }
+
+    pub fn is_full(&self) -> bool {
+        self.buf.len() >= MAX_SEGMENT
     }
 
     /// Smooth the segment held, hand its estimates out in time order, and start a new one.
@@ -182,9 +183,11 @@ impl Smoother {
             let dx = match (covs.next_if(|(at, _)| *at == i), &r.transition) {
                 (Some((_, p)), _) => **p * lt,
                 (None, Some((terms, dt))) => {
-                    let mut dx = Ekf::transition(terms, *dt, &after);
-                    if let Some(n) = &r.noise {
-                        dx += n.times(lt);
+                    let mut dx =
+                        Ekf::transition(terms, *dt, &after) + Ekf::noise_times(&self.q, *dt, lt);
+                    if let Some(m) = &r.extra_att {
+                        let add = m * lt.fixed_rows::<3>(TH);
+                        dx.fixed_rows_mut::<3>(TH).add_assign(&add);
                     }
                     dx
                 }
@@ -211,15 +214,11 @@ impl Smoother {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::attitude::skew;
     use crate::ekf::ProcessNoise;
-    use nalgebra::Matrix3;
 
     /// The forward carry of `δx` from the segment's one `P⁻` gives what `P_k⁻ λ̃_k` with every
     /// sample's own `P⁻` gives (the form it replaces), over a segment of swing and stance
-    /// steps with ZUPTs, zero-angular-rate updates and clipped-gyro attitude noise, for the
-    /// filter with deferred propagation: `P_k⁻` is that filter's at every sample, the dense
-    /// `Φ_k P Φ_kᵀ` each step and the noise where a propagation added it.
+    /// steps with ZUPTs, zero-angular-rate updates and clipped-gyro attitude noise.
     #[test]
     fn the_forward_carry_equals_every_samples_own_covariance() {
         let q = ProcessNoise {
@@ -233,11 +232,9 @@ mod tests {
             p0[(i, i)] = [1e-6, 1e-4, 1e-4, 1e-3, 1e-7][i / 3];
         }
         let mut ekf = Ekf::new(p0, q, 0.01);
-        let mut sm = Smoother::new();
-        let mut virtual_p = p0;
+        let mut sm = Smoother::new(q);
         let mut priors = Vec::new();
         let mut records = Vec::new();
-        let mut propagations = 0;
         let dt = 0.005;
         let est = Estimate {
             t: 0.0,
@@ -260,53 +257,30 @@ mod tests {
                     .matrix(),
             };
             let transition = (k > 0).then_some((terms, dt));
+            let mut extra_att = None;
             if k > 0 {
-                let extra_att = (k % 37 == 5).then(|| {
+                ekf.predict(&terms, dt);
+                if k % 37 == 5 {
                     let m = Matrix3::from_diagonal(&Vector3::new(2e-5, 7e-5, 1e-6));
-                    terms.c_nb * m * terms.c_nb.transpose()
-                });
-                ekf.defer(&terms, dt, extra_att.as_ref());
-                let mut f = Cov::identity();
-                f.fixed_view_mut::<3, 3>(idx::P, idx::V)
-                    .copy_from(&(Matrix3::identity() * dt));
-                f.fixed_view_mut::<3, 3>(idx::V, idx::TH)
-                    .copy_from(&(-skew(&terms.f_n) * dt));
-                f.fixed_view_mut::<3, 3>(idx::V, idx::BA)
-                    .copy_from(&(-terms.c_nb * dt));
-                f.fixed_view_mut::<3, 3>(idx::TH, idx::BG)
-                    .copy_from(&(-terms.c_nb * dt));
-                virtual_p = f * virtual_p * f.transpose();
+                    let m = terms.c_nb * m * terms.c_nb.transpose();
+                    let mut th = ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    th += m;
+                    extra_att = Some(m);
+                }
             }
-            // Stances of 30 samples every 100, with a ZUPT every third sample (so that
-            // propagations in a stance span several steps) and a zero-angular-rate update in
-            // some.
-            let stance = k % 100 >= 70 && k % 3 == 0;
-            let p_prior = sm.needs_prior_cov(transition.is_some()).then(|| {
-                ekf.propagate();
-                Box::new(ekf.p)
-            });
-            if stance {
-                ekf.propagate();
-            }
-            let noise = ekf.take_applied();
-            if let Some(n) = &noise {
-                virtual_p += n.to_cov();
-                propagations += 1;
-                assert!(
-                    (ekf.p - virtual_p).norm() < 1e-12 * virtual_p.norm(),
-                    "sample {k}: the propagation is the product of the steps"
-                );
-            }
-            priors.push(virtual_p);
-            let mut updates = [None, None, None];
-            if stance {
+            priors.push(ekf.p);
+            let p_prior = sm
+                .needs_prior_cov(transition.is_some())
+                .then(|| Box::new(ekf.p));
+            let mut updates = [None, None];
+            // Stances of 30 samples every 100, a zero-angular-rate update in some.
+            if k % 100 >= 70 {
                 let v = Vector3::new(0.01 * x.sin(), -0.02, 0.005 * x.cos());
-                updates[0] = Some(ekf.zupt_weighted(&v, 1.0 + (k % 2) as f64, 0.0).unwrap());
+                updates[0] = Some(ekf.zupt_weighted(&v, 1.0 + (k % 3) as f64, 0.0).unwrap());
                 if k % 10 == 0 {
                     let y = Vector3::new(1e-4, -2e-4, 5e-5);
                     updates[1] = Some(ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
                 }
-                virtual_p = ekf.p;
             }
             // The forward estimate is the prior nominal state (zero here) plus the updates'
             // corrections: what the smoother hands out as it stands at a segment's end.
@@ -323,17 +297,13 @@ mod tests {
                 gyro_bias: Vector3::zeros(),
                 p_prior,
                 transition,
-                noise,
+                extra_att,
                 updates,
             };
             records.push(r.clone());
             sm.push(r);
         }
         assert_eq!(sm.covs.len(), 1, "one P⁻ held for the segment");
-        assert!(
-            propagations > 40 && propagations < 200,
-            "propagations deferred and batched: {propagations}"
-        );
         let mut got = Vec::new();
         sm.flush(|e| got.push(e.p));
         // The form replaced: δx_k = P_k⁻ λ̃_k, every sample's P⁻ held.
