@@ -231,6 +231,15 @@ impl Ekf {
         self.update_block(idx::V, &-v, &Vector3::repeat(self.r * scale), t)
     }
 
+    /// The squared Mahalanobis distance `vᵀ S⁻¹ v` of the innovation the ZUPT of
+    /// [`Ekf::zupt_weighted`] with the same `v` and `scale` would make, `S = P_vv + R`:
+    /// infinite if `S` is not positive definite.
+    pub fn zupt_distance2(&self, v: &Vector3<f64>, scale: f64) -> f64 {
+        let s = self.p.fixed_view::<3, 3>(idx::V, idx::V).into_owned()
+            + nalgebra::Matrix3::from_diagonal_element(self.r * scale);
+        s.cholesky().map_or(f64::INFINITY, |c| v.dot(&c.solve(v)))
+    }
+
     /// A zero-angular-rate update (field note 10): the foot is still, so the gyro's mean
     /// reading less the bias estimate, `y = ω̄ − b̂_g = δb_g + noise`, measures the bias error,
     /// with noise variances `r` [rad²/s²] about x, y and z (uncorrelated across axes).

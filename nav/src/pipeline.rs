@@ -209,7 +209,8 @@ struct Level {
 }
 
 impl Plateaus {
-    /// Take one sample's |ω| [rad/s]; returns the ceiling, once there is one.
+    /// Take one sample's |ω| [rad/s]; returns the ceiling, once there is one, for a sample
+    /// that could be at it.
     fn push(&mut self, r: f64, dt: f64) -> Option<f64> {
         if (r - self.run).abs() <= CLIP_BAND * self.run {
             self.held += dt;
@@ -218,6 +219,11 @@ impl Plateaus {
             self.held = 0.0;
         }
         self.max = self.max.max(r);
+        // Below any ceiling's flag level nothing is counted and no caller flags the sample:
+        // most samples of a walk end here.
+        if r < CLIP_FLAG * CLIP_MIN_RATE {
+            return None;
+        }
         for l in &mut self.levels {
             if r >= CLIP_FLAG * l.rate {
                 l.near += 1;
@@ -321,9 +327,7 @@ struct Runner {
     footfall_done: bool,
     steps: u64,
     min_stance_s: f64,
-    /// The ZUPT's noise variance at full weight [m²/s²] and its gate (see
-    /// `FilterConfig::zupt_gate`; 0 is off).
-    zupt_r: f64,
+    /// See `FilterConfig::zupt_gate` (0 is off).
     zupt_gate: f64,
     /// The detector's current run of stance samples: when it began, and whether it has been
     /// admitted (see [`Runner::admit`]).
@@ -613,7 +617,6 @@ impl Runner {
             footfall_done: false,
             steps: 0,
             min_stance_s: cfg.min_stance_s,
-            zupt_r: f.zupt_sigma * f.zupt_sigma,
             zupt_gate: f.zupt_gate,
             run_start: None,
             run_admitted: false,
@@ -834,12 +837,8 @@ impl Runner {
             self.run_admitted = true;
             return true;
         }
-        let s = self.ekf.p.fixed_view::<3, 3>(idx::V, idx::V)
-            + Matrix3::from_diagonal_element(self.zupt_r * scale);
-        let d2 = s
-            .cholesky()
-            .map_or(f64::INFINITY, |c| self.nav.v.dot(&c.solve(&self.nav.v)));
-        self.run_admitted = d2 <= self.zupt_gate * self.zupt_gate;
+        self.run_admitted =
+            self.ekf.zupt_distance2(&self.nav.v, scale) <= self.zupt_gate * self.zupt_gate;
         self.run_admitted
     }
 
@@ -913,32 +912,19 @@ mod tests {
     fn a_clipped_gyro_is_told_from_a_smooth_peak() {
         let dt = 0.005;
         let run = |range: f64, peak_jitter: bool| {
-            let mut c = ClipWatch {
-                error: 0.3,
-                ..ClipWatch::default()
-            };
-            let mut flagged = 0;
-            for stride in 0..20 {
-                // The swing's rate about y as a 0.2 s half-sine, as sharp as the simulator's gait
-                // peaks (a 0.4 s half-sine stays within `CLIP_BAND` of its peak for 20 ms, and
-                // would count as held); unclipped peaks differ from stride to stride.
+            clipped_samples(dt, |stride, t| {
+                // The swing's rate about y as a 0.2 s half-sine, as sharp as the simulator's
+                // gait peaks (a 0.4 s half-sine stays within `CLIP_BAND` of its peak for
+                // 20 ms, and would count as held); unclipped peaks differ from stride to stride.
                 let peak = if peak_jitter {
                     9.0 * (1.0 + 0.02 * ((stride * 7 % 5) as f64 - 2.0))
                 } else {
                     9.0
                 };
                 // Where the samples fall on the swing differs from stride to stride.
-                let phase = (stride * 3 % 7) as f64 / 7.0 * dt;
-                for k in 0..80 {
-                    let t = k as f64 * dt + phase;
-                    let w = (peak * (std::f64::consts::PI * t / 0.2).sin().max(0.0)).min(range);
-                    let g = Vector3::new(0.0, w, 0.1);
-                    if c.noise(&g, &g, dt).y > 0.0 {
-                        flagged += 1;
-                    }
-                }
-            }
-            flagged
+                let t = t + (stride * 3 % 7) as f64 / 7.0 * dt;
+                (peak * (std::f64::consts::PI * t / 0.2).sin().max(0.0)).min(range)
+            })
         };
         let clipped = run(8.7, false);
         assert!(clipped > 100, "clipped: {clipped}");
@@ -948,7 +934,8 @@ mod tests {
         assert_eq!(run(20.0, false), 0);
     }
 
-    /// Flagged samples of a walk of 20 strides whose rate about y is `stride(i, t)`.
+    /// Flagged samples of a walk of 20 strides of 0.4 s each, whose rate about y is
+    /// `stride(i, t)` at `t` into stride `i`.
     fn clipped_samples(dt: f64, stride: impl Fn(usize, f64) -> f64) -> usize {
         let mut c = ClipWatch {
             error: 0.3,
@@ -956,7 +943,7 @@ mod tests {
         };
         let mut flagged = 0;
         for i in 0..20 {
-            for k in 0..(1.0 / dt) as usize {
+            for k in 0..(0.4 / dt).round() as usize {
                 let g = Vector3::new(0.0, stride(i, k as f64 * dt), 0.1);
                 if c.noise(&g, &g, dt).y > 0.0 {
                     flagged += 1;

@@ -19,6 +19,17 @@ fn num(v: &serde_json::Value, key: &str) -> f64 {
     v[key].as_f64().unwrap_or_else(|| panic!("{key}: {v}"))
 }
 
+/// `pednav evaluate --gcp WALK=GCP --json` of a SensorConnect walk and its control points
+/// (`NAME.csv` beside `NAME.gcp.csv`).
+fn evaluate_gcp(walk: &str) -> serde_json::Value {
+    let path = data(walk);
+    let gcp = path.with_extension("gcp.csv");
+    let pair = format!("{}={}", path.display(), gcp.display());
+    crate::common::json(&crate::common::pednav(&[
+        "evaluate", "--gcp", &pair, "--json",
+    ]))
+}
+
 const OPENSHOE: &str = "openshoe/Measurement_100521_44_data_inert.txt";
 const PYSHOE: &str = "pyshoe-vicon/2017-11-22-11-22-03.csv";
 const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
@@ -167,12 +178,7 @@ fn a_run_is_followed_from_its_first_strides() {
 /// and the footfalls pair with the control points one to one (0.23 m).
 #[test]
 fn a_stance_broken_by_a_roll_is_one_step() {
-    let path = data("sensorconnect/SensorConnectData_31.csv");
-    let gcp = data("sensorconnect/SensorConnectData_31.gcp.csv");
-    let pair = format!("{}={}", path.display(), gcp.display());
-    let v = crate::common::json(&crate::common::pednav(&[
-        "evaluate", "--gcp", &pair, "--json",
-    ]));
+    let v = evaluate_gcp("sensorconnect/SensorConnectData_31.csv");
     let s = &v["walks"][0]["scores"];
     assert_eq!(num(s, "strides"), 33.0, "{s}");
     assert_eq!(s["control_points"]["pairing"], "matched", "{s}");
@@ -191,17 +197,13 @@ fn a_stance_broken_by_a_roll_is_one_step() {
 /// (issue 12's target for the median end error of such walks is 0.6 m).
 #[test]
 fn a_dip_in_a_fast_swing_is_no_stance() {
-    let path = data("sensorconnect/SensorConnectData_43.csv");
-    let gcp = data("sensorconnect/SensorConnectData_43.gcp.csv");
-    let pair = format!("{}={}", path.display(), gcp.display());
-    let v = crate::common::json(&crate::common::pednav(&[
-        "evaluate", "--gcp", &pair, "--json",
-    ]));
+    let v = evaluate_gcp("sensorconnect/SensorConnectData_43.csv");
     let s = &v["walks"][0]["scores"];
     assert_eq!(num(s, "strides"), 60.0, "{s}");
     assert_eq!(s["control_points"]["pairing"], "matched", "{s}");
     // The control points' path, stride to stride.
-    let points: Vec<(f64, f64)> = std::fs::read_to_string(&gcp)
+    let gcp = data("sensorconnect/SensorConnectData_43.gcp.csv");
+    let points: Vec<(f64, f64)> = std::fs::read_to_string(gcp)
         .expect("control points")
         .lines()
         .skip(1)
@@ -276,12 +278,7 @@ const SC35: &str = "sensorconnect/SensorConnectData_35.csv";
 /// 1.19 m); each control point is 0.15 m from the track.
 #[test]
 fn a_clipping_gyro_and_a_rocking_start_keep_the_heading() {
-    let path = data(SC35);
-    let gcp = data("sensorconnect/SensorConnectData_35.gcp.csv");
-    let pair = format!("{}={}", path.display(), gcp.display());
-    let v = crate::common::json(&crate::common::pednav(&[
-        "evaluate", "--gcp", &pair, "--json",
-    ]));
+    let v = evaluate_gcp(SC35);
     let w = &v["walks"][0];
     let p = &w["process"];
     assert_eq!(p["rotation"]["detected"], false, "{p}");
