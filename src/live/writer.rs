@@ -69,8 +69,9 @@ impl Writer {
         started
             .await
             .map_err(|_| StoreError::Other("the batch writer's thread stopped".into()))??;
-        // The writer's commits do not checkpoint (SQLite's `batch_sink`): this does, once a
-        // second, off the path of the acks, until the writer is gone (a no-op on Postgres).
+        // No connection's commits checkpoint (`wal_autocheckpoint = 0` in the SQLite store's
+        // options): this does, once a second, off the path of the acks, until the writer is
+        // gone (a no-op on Postgres).
         let weak = tx.downgrade();
         let store = store.clone();
         tokio::spawn(async move {
