@@ -5,7 +5,8 @@
 # max) and to each position it gave, the server's own ack and commit times from /metrics, and
 # its CPU use and memory over the run (and the load generator's CPU, which shares the cores),
 # the load average, and the WAL's size each second during the run and 5 s after it. FLOOR=1 adds the same load against null endpoints (below).
-# LIVE_LOAD_DUMP=FILE keeps every batch's figures; BINARY=1 sends binary frames, not JSON. Prints figures; asserts nothing.
+# LIVE_LOAD_DUMP=FILE keeps every batch's figures; BINARY=1 sends binary frames, not JSON; SERVE_LOG=FILE keeps
+# the server's log. Prints figures; asserts nothing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet --bin pednav --example live_load
@@ -26,7 +27,7 @@ most=$(printf '%s\n' ${DEVICES:-50 100 200 300} | sort -n | tail -n 1)
 ulimit -n "$(ulimit -Hn)"
 "$bin" serve --db "$dir/p.db" --listen "127.0.0.1:$port" --workers 2 \
   --max-sockets-per-key $((most + 64)) --max-connections $((most + 128)) ${SERVE_ARGS:-} \
-  >"$dir/serve.log" 2>&1 &
+  >"${SERVE_LOG:-$dir/serve.log}" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null; wait $server 2>/dev/null; rm -rf "$dir"' EXIT
 for _ in $(seq 100); do curl -sf "http://127.0.0.1:$port/healthz" >/dev/null && break; sleep 0.1; done

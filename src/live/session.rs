@@ -30,9 +30,13 @@ const WATCH_BUFFER: usize = 1024;
 /// Positions per second of walk time while the foot moves, at least.
 const MOVING_RATE_HZ: f64 = 10.0;
 
-/// Batches stored but not yet run that a walk holds at most (3.2 s of walk at 200 Hz in
-/// batches of 20; at most 64,000 samples).
-const FEED: usize = 32;
+/// Samples stored but not yet run that a walk holds at most: a minute of walk at 200 Hz
+/// (about 1.3 MB), whatever the batches' size. Counted in batches (32, 3.2 s in batches of 20)
+/// the bound held the acks of 1,000 walks that aligned together: each replays its first
+/// standstill through the filter, several seconds of both cores in all, and their devices'
+/// acks waited for room in the feed (p99 1.5-2 s in those seconds, against 70-90 ms in the
+/// others). The ack says a batch is stored, not that it has run.
+const FEED_SAMPLES: usize = 12_000;
 
 pub struct Live {
     pub id: String,
@@ -43,8 +47,11 @@ pub struct Live {
     /// The last batch stored, and the last sample time in it.
     pub last_seq: i64,
     last_t: Option<f64>,
-    /// Stored batches to the walk's runner, in order.
-    feed: mpsc::Sender<Feed>,
+    /// Stored batches to the walk's runner, in order; unbounded itself, each batch holds
+    /// permits of `room` for its samples until it has run.
+    feed: mpsc::UnboundedSender<Feed>,
+    /// [`FEED_SAMPLES`] permits.
+    room: Arc<Semaphore>,
     /// The positions so far and the channel they go out on.
     pub track: Arc<Track>,
     /// The connection that feeds the walk; a resume bumps it, and the old one closes.
@@ -93,7 +100,7 @@ pub enum Taken {
 enum Feed {
     /// A batch as the checks took it: its rows (to name a sample by its time as sent) and
     /// their samples in SI (what the filter runs).
-    Batch(Checked),
+    Batch(Checked, tokio::sync::OwnedSemaphorePermit),
     /// Answered once every batch before it has run.
     Flush(oneshot::Sender<()>),
     /// The checks found the walk's declared units wrong: fail the session with this reason.
@@ -300,7 +307,7 @@ impl Live {
         checks: BatchChecks,
         ctx: &Ctx,
     ) -> Self {
-        let (feed, rx) = mpsc::channel(FEED);
+        let (feed, rx) = mpsc::unbounded_channel();
         tokio::spawn(run(
             Box::new(engine),
             rx,
@@ -316,6 +323,7 @@ impl Live {
             last_seq: 0,
             last_t: None,
             feed,
+            room: Arc::new(Semaphore::new(FEED_SAMPLES)),
             track,
             holder: watch::channel(0).0,
             ended: false,
@@ -404,7 +412,7 @@ impl Live {
             // device and watchers hear why (a batch refused again and again stalled it).
             Err(e) if e.units => {
                 let reason = e.message;
-                let _ = self.feed.send(Feed::Fail(reason.clone())).await;
+                let _ = self.feed.send(Feed::Fail(reason.clone()));
                 return Err(Refused::Fatal(reason));
             }
             Err(e) => return Err(Refused::Bad(e.message)),
@@ -423,9 +431,14 @@ impl Live {
         }
         self.last_seq = seq;
         self.last_t = checked.rows.last().map(|r| r[0]).or(self.last_t);
-        // A full feed (the filter is FEED batches behind) waits here: memory stays bounded
-        // and the device is slowed, not dropped.
-        if self.feed.send(Feed::Batch(checked)).await.is_err() {
+        // A full feed (the filter is FEED_SAMPLES behind) waits here: memory stays bounded
+        // and the device is slowed, not dropped. A batch has at most MAX_BATCH samples, fewer
+        // than the permits.
+        let samples = u32::try_from(checked.rows.len().min(FEED_SAMPLES)).unwrap_or(u32::MAX);
+        let Ok(permit) = self.room.clone().acquire_many_owned(samples).await else {
+            return Err(Refused::Fatal("the walk's filter has stopped".into()));
+        };
+        if self.feed.send(Feed::Batch(checked, permit)).is_err() {
             return Err(Refused::Fatal("the walk's filter has stopped".into()));
         }
         Ok(Taken::New { dropped })
@@ -467,10 +480,7 @@ impl Live {
     pub async fn flush(&self) -> Result<(), Refused> {
         let (done, wait) = oneshot::channel();
         let stopped = || Refused::Fatal("the walk's filter has stopped".into());
-        self.feed
-            .send(Feed::Flush(done))
-            .await
-            .map_err(|_| stopped())?;
+        self.feed.send(Feed::Flush(done)).map_err(|_| stopped())?;
         wait.await.map_err(|_| stopped())?;
         match self.track.failed() {
             Some(reason) => Err(Refused::Fatal(reason)),
@@ -549,7 +559,7 @@ const INLINE_ROWS: usize = 200;
 /// session is failed and the rest is dropped; flushes are still answered.
 async fn run(
     mut engine: Box<Engine>,
-    mut feed: mpsc::Receiver<Feed>,
+    mut feed: mpsc::UnboundedReceiver<Feed>,
     track: Arc<Track>,
     ctx: Ctx,
     id: String,
@@ -557,18 +567,19 @@ async fn run(
 ) {
     let mut gone = false;
     while let Some(item) = feed.recv().await {
-        let batch = match item {
+        // The batch's permits go back once it has run.
+        let (batch, _room) = match item {
             Feed::Flush(done) => {
                 let _ = done.send(());
                 continue;
             }
-            Feed::Batch(_) | Feed::Fail(_) if gone => continue,
+            Feed::Batch(..) | Feed::Fail(_) if gone => continue,
             Feed::Fail(reason) => {
                 gone = true;
                 fail(&ctx, &track, &id, epoch, reason).await;
                 continue;
             }
-            Feed::Batch(batch) => batch,
+            Feed::Batch(batch, permit) => (batch, permit),
         };
         let outcome = if engine.pipeline.alignment().is_some() && batch.rows.len() <= INLINE_ROWS {
             // Aligned, a batch costs the filter ~2 µs a sample (40 µs for 20): less than

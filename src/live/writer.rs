@@ -21,6 +21,8 @@ const PACE: std::time::Duration = std::time::Duration::from_millis(1);
 /// Batches in one statement at most (three values each, well under the bind parameters a
 /// statement may have: SQLite's 32,766, Postgres' 65,535).
 const GROUP: usize = 512;
+/// The longest the writer waits for a batch before it does its housekeeping anyway.
+const IDLE: std::time::Duration = std::time::Duration::from_secs(1);
 
 type Job = (NewBatch, oneshot::Sender<Result<(), StoreError>>);
 
@@ -125,26 +127,53 @@ async fn commit_loop(
 ) {
     let mut jobs: Vec<Job> = Vec::with_capacity(GROUP);
     let mut last = Instant::now();
-    while rx.recv_many(&mut jobs, GROUP).await > 0 {
-        // Commit at most once per PACE (the timer's tick, so 1-2 ms): each commit costs
-        // a sync and, on a VM, the exits that start its writes, whatever it holds. At
-        // 200 devices this cut commits from ~23,000 to ~9,000 in 20 s and the server's
-        // CPU by ~13 points of a core, for ~1.5 ms on the median ack.
-        if let Some(wait) = PACE.checked_sub(last.elapsed()) {
-            tokio::time::sleep(wait).await;
-            while jobs.len() < GROUP {
-                match rx.try_recv() {
-                    Ok(job) => jobs.push(job),
-                    Err(_) => break,
-                }
+    loop {
+        // Waiting for a group at most IDLE, so that the store's housekeeping (below) also
+        // runs when the batches stop.
+        let got = match tokio::time::timeout(IDLE, rx.recv_many(&mut jobs, GROUP)).await {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(_) => 0,
+        };
+        if got > 0 {
+            commit(&mut *sink, &mut rx, &mut jobs, &mut last, &telemetry).await;
+        }
+        if let Err(e) = sink.settle(got == 0).await {
+            tracing::warn!("indexing the live batches: {e}");
+        }
+    }
+    if let Err(e) = sink.settle(true).await {
+        tracing::warn!("indexing the live batches: {e}");
+    }
+}
+
+/// Store the group in `jobs` (and what arrives within PACE of the last commit) in one
+/// commit, and answer each.
+async fn commit(
+    sink: &mut dyn BatchSink,
+    rx: &mut mpsc::Receiver<Job>,
+    jobs: &mut Vec<Job>,
+    last: &mut Instant,
+    telemetry: &Telemetry,
+) {
+    // Commit at most once per PACE (the timer's tick, so 1-2 ms): each commit costs
+    // a sync and, on a VM, the exits that start its writes, whatever it holds. At
+    // 200 devices this cut commits from ~23,000 to ~9,000 in 20 s and the server's
+    // CPU by ~13 points of a core, for ~1.5 ms on the median ack.
+    if let Some(wait) = PACE.checked_sub(last.elapsed()) {
+        tokio::time::sleep(wait).await;
+        while jobs.len() < GROUP {
+            match rx.try_recv() {
+                Ok(job) => jobs.push(job),
+                Err(_) => break,
             }
         }
-        last = Instant::now();
-        let (batches, replies): (Vec<_>, Vec<_>) = jobs.drain(..).unzip();
-        let results = sink.append(&batches).await;
-        telemetry.live_commit(last.elapsed());
-        for (reply, result) in replies.into_iter().zip(results) {
-            let _ = reply.send(result);
-        }
+    }
+    *last = Instant::now();
+    let (batches, replies): (Vec<_>, Vec<_>) = jobs.drain(..).unzip();
+    let results = sink.append(&batches).await;
+    telemetry.live_commit(last.elapsed());
+    for (reply, result) in replies.into_iter().zip(results) {
+        let _ = reply.send(result);
     }
 }

@@ -222,12 +222,20 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
 /// The live batch writer's connection: stores a group of batches (of any sessions) in one
 /// commit, and answers each batch on its own.
 pub trait BatchSink: Send {
-    /// Keep `batches`: each gets its own result, so that a batch that breaks a constraint
-    /// fails alone, and a batch whose lease epoch is no longer its walk's (another node took
+    /// Keep `batches`: each gets its own result, so that a batch stored already (its walk
+    /// and seq) fails alone with `Conflict`, and a batch whose lease epoch is no longer its walk's (another node took
     /// the walk over, or its session was deleted) is not stored and fails with `Conflict`
     /// ([`super::NOT_HELD`]), checked in the statement that stores it.
     fn append<'a>(
         &'a mut self,
         batches: &'a [NewBatch],
     ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>>;
+
+    /// Housekeeping between groups, off the path of any ack: the writer calls it after each
+    /// group and when it has waited `idle` for one. SQLite indexes the batches stored since
+    /// its last pass once that tail is old or long enough (see its migration 0008); Postgres
+    /// has nothing to do.
+    fn settle(&mut self, _idle: bool) -> Pin<Box<dyn Future<Output = Result<()>> + Send + '_>> {
+        Box::pin(async { Ok(()) })
+    }
 }

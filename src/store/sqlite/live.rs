@@ -9,9 +9,10 @@ use crate::store::{
     Takeover, rfc3339,
 };
 use sqlx::{ConnectOptions, Connection, QueryBuilder, Sqlite, SqliteConnection};
+use std::collections::HashSet;
 use std::future::Future;
 use std::pin::Pin;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Leases renewed in one statement at most (two bind parameters each, well under SQLite's
 /// 32,766).
@@ -248,7 +249,7 @@ impl SqliteStore {
     /// The number of the last batch of live session `id`, 0 before the first.
     pub async fn last_batch(&self, id: &str) -> Result<i64> {
         Ok(sqlx::query_scalar(
-            "SELECT COALESCE(MAX(seq), 0) FROM live_batches WHERE session_id = ?",
+            "SELECT COALESCE(MAX(seq), 0) FROM live_batch_rows WHERE session_id = ?",
         )
         .bind(id.to_string())
         .fetch_one(&self.pool)
@@ -258,7 +259,7 @@ impl SqliteStore {
     /// Every batch of live session `id`, in order.
     pub async fn batches(&self, id: &str) -> Result<Vec<(i64, Vec<u8>)>> {
         Ok(sqlx::query_as(
-            "SELECT seq, samples FROM live_batches WHERE session_id = ? ORDER BY seq",
+            "SELECT seq, samples FROM live_batch_rows WHERE session_id = ? ORDER BY seq",
         )
         .bind(id.to_string())
         .fetch_all(&self.pool)
@@ -273,7 +274,7 @@ impl SqliteStore {
         seq: i64,
     ) -> Result<(Option<Vec<u8>>, Option<Vec<u8>>)> {
         let rows: Vec<(i64, Vec<u8>)> = sqlx::query_as(
-            "SELECT seq, samples FROM live_batches WHERE session_id = ? AND seq IN (?, ?)",
+            "SELECT seq, samples FROM live_batch_rows WHERE session_id = ? AND seq IN (?, ?)",
         )
         .bind(id.to_string())
         .bind(seq)
@@ -343,30 +344,88 @@ async fn release(tx: &mut sqlx::Transaction<'_, Sqlite>, id: &str, epoch: i64) -
 /// (no acquire, no health check) and stores a group of batches in one statement: each
 /// round trip to SQLite's thread is a wait for a busy runtime to poll the writer again, and
 /// a group of 200 batches cost 200 of them.
+///
+/// Batches are appended in arrival order and indexed by walk in passes (migration 0008), a
+/// part of the walks at a time, so the key that refused a batch stored twice covers only
+/// what the passes have indexed; the sink remembers the rest (each part's `tail`) until its
+/// part's next pass, which enters those keys from memory.
 #[derive(Debug)]
 pub struct SqliteSink {
     conn: SqliteConnection,
     /// The store's write lock (see `SqliteStore::write`).
     write: std::sync::Arc<tokio::sync::Mutex<()>>,
+    /// One a part (a row of `live_batch_mark`).
+    parts: Vec<Part>,
+    /// Unindexed batches in all parts.
+    unindexed: usize,
+    /// When the last pass ended.
+    last_pass: Instant,
+    /// The id of the last batch this sink stored (or found at its start).
+    last_id: i64,
+}
+
+/// The batches of one part of the walks stored since its last pass.
+#[derive(Debug, Default)]
+struct Part {
+    /// (walk, seq) of each, and its id.
+    tail: std::collections::HashMap<(String, i64), i64>,
+    /// When the first of them was stored.
+    since: Option<Instant>,
+    /// Another connection stored batches since this part's last pass (their ids skipped
+    /// some): its next pass reads the tail from the log, not from `tail`.
+    foreign: bool,
+}
+
+/// The part of the walks that walk `id`'s batches are indexed with, of `parts`: FNV-1a of its
+/// bytes (a hash fixed for good: the parts of stored batches depend on it).
+fn part_of(id: &str, parts: usize) -> usize {
+    let h = id.bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    usize::try_from(h % parts.max(1) as u64).unwrap_or(0)
 }
 
 impl SqliteStore {
-    /// A connection of its own for storing live batches.
+    /// A connection of its own for storing live batches. It indexes what an earlier process
+    /// left unindexed first, so that every batch not in its own `tail` has its key.
     pub async fn batch_sink(&self) -> Result<SqliteSink> {
         // Its commits never checkpoint (no connection's do, `wal_autocheckpoint = 0`): a
         // checkpoint copies the WAL into the database and syncs that, tens of milliseconds
         // that every waiting ack would wait for too. The server checkpoints from another
         // connection instead (`SqliteStore::checkpoint`).
         let mut conn = self.options.connect().await?;
-        // Every batch inserts into the (session_id, seq) index at its walk's place, so a
-        // group touches one index page per walk; with SQLite's default 2 MB of cache, 1,000
-        // walks' pages did not stay, and each insert read its page again (10,000 reads in
-        // 5 s at 1,000 devices).
+        // An indexing pass writes one key page per walk, read first; with SQLite's default
+        // 2 MB of cache, 1,000 walks' pages did not stay between passes.
         sqlx::query(SINK_CACHE).execute(&mut conn).await?;
-        Ok(SqliteSink {
+        let parts: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM live_batch_mark")
+            .fetch_one(&mut conn)
+            .await?;
+        let mut sink = SqliteSink {
             conn,
             write: self.write.clone(),
-        })
+            parts: (0..parts.max(1)).map(|_| Part::default()).collect(),
+            unindexed: 0,
+            last_pass: Instant::now(),
+            last_id: 0,
+        };
+        // What an earlier process left unindexed, read from the log; nothing is written when
+        // nothing is left (a server that wrote at its start made a `keys create` beside it
+        // find the database busy).
+        let (unindexed, last_id): (bool, i64) = sqlx::query_as(
+            "SELECT COALESCE((SELECT MAX(id) FROM live_batch_log), 0) > \
+             (SELECT MIN(indexed) FROM live_batch_mark), \
+             COALESCE((SELECT seq FROM sqlite_sequence WHERE name = 'live_batch_log'), 0)",
+        )
+        .fetch_one(&mut sink.conn)
+        .await?;
+        sink.last_id = last_id;
+        if unindexed {
+            for part in 0..sink.parts.len() {
+                sink.parts[part].foreign = true;
+                sink.index(part).await?;
+            }
+        }
+        Ok(sink)
     }
 
     /// Copy what the WAL holds into the database, as far as readers allow, without waiting
@@ -424,82 +483,242 @@ impl BatchSink for SqliteSink {
     ) -> Pin<Box<dyn Future<Output = Vec<Result<()>>> + Send + 'a>> {
         Box::pin(SqliteSink::append(self, batches))
     }
+
+    fn settle(&mut self, idle: bool) -> Pin<Box<dyn Future<Output = Result<()>> + Send + '_>> {
+        Box::pin(async move {
+            // The part whose tail is oldest, if any.
+            let oldest = (0..self.parts.len())
+                .filter_map(|p| self.parts[p].since.map(|t| (t, p)))
+                .min();
+            let Some((since, part)) = oldest else {
+                return Ok(());
+            };
+            if idle {
+                for part in 0..self.parts.len() {
+                    if self.parts[part].since.is_some() {
+                        self.index(part).await?;
+                    }
+                }
+                return Ok(());
+            }
+            // One part's pass per TAIL_AGE / parts, so that the passes spread over the second
+            // and each holds the commits up for a part's pages only.
+            let spacing = TAIL_AGE / u32::try_from(self.parts.len()).unwrap_or(1);
+            let due = self.unindexed >= TAIL_MAX
+                || (since.elapsed() >= TAIL_AGE && self.last_pass.elapsed() >= spacing);
+            if due { self.index(part).await } else { Ok(()) }
+        })
+    }
 }
 
-/// The insert of a group of batches, each only if its lease epoch is its walk's: the
-/// batches as a `VALUES` list joined with the leases, so the check and the insert are one
-/// statement (and, with the write lock held, nothing changes a lease between them).
-fn fenced_insert(batches: &[NewBatch]) -> QueryBuilder<Sqlite> {
-    let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, samples, epoch) AS (");
-    q.push_values(batches, |mut row, b| {
+/// The age of a part's oldest unindexed batch at which the writer indexes that part: a pass
+/// writes each of its walks' key page once, so at 1,000 walks streaming about 1,000 pages a
+/// second in all, against one page per batch (10,000 a second) when every insert entered its
+/// key.
+const TAIL_AGE: Duration = Duration::from_secs(1);
+/// Unindexed batches at most, past which the oldest part is indexed at once: a read of a
+/// walk's batches scans the tail (about 1.2 kB a batch of 20 samples: 18 MB at most), and the
+/// sink remembers each one's key.
+const TAIL_MAX: usize = 15_000;
+/// Keys in one statement of a pass at most (three bind parameters each, under SQLite's
+/// 32,766).
+const KEYS_GROUP: usize = 8_000;
+
+/// The insert of a group of batches, each only if its lease epoch is its walk's and no batch
+/// of that walk and seq has been indexed: the batches as a `VALUES` list joined with the
+/// leases, so the checks and the insert are one statement (and, with the write lock held,
+/// nothing changes a lease between them).
+fn fenced_insert(batches: &[(&NewBatch, usize)]) -> QueryBuilder<Sqlite> {
+    let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, part, samples, epoch) AS (");
+    q.push_values(batches, |mut row, (b, part)| {
         row.push_bind(b.session_id.as_str())
             .push_bind(b.seq)
+            .push_bind(i64::try_from(*part).unwrap_or(0))
             .push_bind(b.samples.as_slice())
             .push_bind(b.epoch);
     });
     q.push(
-        ") INSERT INTO live_batches (session_id, seq, samples) \
-         SELECT v.session_id, v.seq, v.samples FROM v JOIN live_leases l \
-         ON l.session_id = v.session_id AND l.epoch = v.epoch WHERE true \
-         RETURNING session_id, seq",
+        ") INSERT INTO live_batch_log (session_id, seq, part, samples) \
+         SELECT v.session_id, v.seq, v.part, v.samples FROM v JOIN live_leases l \
+         ON l.session_id = v.session_id AND l.epoch = v.epoch \
+         WHERE NOT EXISTS (SELECT 1 FROM live_batch_keys k \
+         WHERE k.session_id = v.session_id AND k.seq = v.seq) \
+         RETURNING id, session_id, seq",
     );
     q
 }
 
+/// A batch refused because its walk has a batch of that seq stored.
+fn stored_already(b: &NewBatch) -> StoreError {
+    StoreError::Conflict(format!(
+        "batch {} of live walk {} is stored already",
+        b.seq, b.session_id
+    ))
+}
+
 impl SqliteSink {
     /// Keep several batches (of any sessions) in one statement: one commit, one sync, for
-    /// however many devices are streaming. Each gets its own result: a batch whose walk this
-    /// node no longer holds is not stored; if the statement fails on a constraint, the
-    /// batches are tried one by one so that only the bad one fails.
+    /// however many devices are streaming. Each gets its own result: a batch stored already
+    /// fails with `Conflict`, and so does one whose walk this node no longer holds (it is not
+    /// stored).
     pub async fn append(&mut self, batches: &[NewBatch]) -> Vec<Result<()>> {
         if batches.is_empty() {
             return Vec::new();
         }
         let write = self.write.clone();
         let _write = write.lock().await;
-        let stored: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(batches)
-            .build_query_as()
-            .fetch_all(&mut self.conn)
-            .await;
-        match stored {
-            Ok(stored) => fenced_results(batches, &stored),
-            Err(e) if is_constraint(&e) => self.one_by_one(batches).await,
-            Err(e) => {
-                let e = StoreError::from(e);
-                batches.iter().map(|_| Err(e.again())).collect()
+        // Repeats of the unindexed tail, and of each other, never reach the statement.
+        let parts = self.parts.len();
+        let in_tail = |sink: &Self, b: &NewBatch| {
+            sink.parts[part_of(&b.session_id, parts)]
+                .tail
+                .contains_key(&(b.session_id.clone(), b.seq))
+        };
+        let mut seen = HashSet::new();
+        let fresh: Vec<(&NewBatch, usize)> = batches
+            .iter()
+            .filter(|b| !in_tail(self, b) && seen.insert((b.session_id.as_str(), b.seq)))
+            .map(|b| (b, part_of(&b.session_id, parts)))
+            .collect();
+        let stored: Vec<(i64, String, i64)> = if fresh.is_empty() {
+            Vec::new()
+        } else {
+            match fenced_insert(&fresh)
+                .build_query_as()
+                .fetch_all(&mut self.conn)
+                .await
+            {
+                Ok(stored) => stored,
+                Err(e) => {
+                    let e = StoreError::from(e);
+                    return batches.iter().map(|_| Err(e.again())).collect();
+                }
+            }
+        };
+        // One statement's ids follow the last one's without a gap unless another connection
+        // stored batches in between (another process on the file).
+        let (low, high) = stored.iter().fold((i64::MAX, i64::MIN), |(lo, hi), r| {
+            (lo.min(r.0), hi.max(r.0))
+        });
+        if !stored.is_empty() {
+            let span = usize::try_from(high - low + 1).unwrap_or(0);
+            if low != self.last_id + 1 || span != stored.len() {
+                self.parts.iter_mut().for_each(|p| p.foreign = true);
+            }
+            self.last_id = high;
+        }
+        let stored: std::collections::HashMap<(String, i64), i64> = stored
+            .into_iter()
+            .map(|(id, session, seq)| ((session, seq), id))
+            .collect();
+        let pairs: Vec<(String, i64)> = stored.keys().cloned().collect();
+        let mut results = fenced_results(batches, &pairs);
+        let mut counted = HashSet::new();
+        for (b, result) in batches.iter().zip(results.iter_mut()) {
+            let key = (b.session_id.clone(), b.seq);
+            if stored.contains_key(&key) && counted.insert(key.clone()) {
+                continue;
+            }
+            // Not stored by this call: a repeat (of the tail, of this group, or of an indexed
+            // batch), or a walk not held. The key says which; few batches come this way.
+            *result = if in_tail(self, b) || counted.contains(&key) {
+                Err(stored_already(b))
+            } else {
+                match self.indexed(b).await {
+                    Ok(true) => Err(stored_already(b)),
+                    Ok(false) => Err(StoreError::Conflict(NOT_HELD.into())),
+                    Err(e) => Err(e),
+                }
+            };
+        }
+        let now = Instant::now();
+        self.unindexed += stored.len();
+        for (key, id) in stored {
+            let part = &mut self.parts[part_of(&key.0, parts)];
+            part.since.get_or_insert(now);
+            part.tail.insert(key, id);
+        }
+        results
+    }
+
+    /// Whether batch `b`'s walk has a batch of its seq indexed.
+    async fn indexed(&mut self, b: &NewBatch) -> Result<bool> {
+        Ok(sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM live_batch_keys WHERE session_id = ? AND seq = ?)",
+        )
+        .bind(b.session_id.as_str())
+        .bind(b.seq)
+        .fetch_one(&mut self.conn)
+        .await?)
+    }
+
+    /// One indexing pass over part `part` of the walks: every batch of theirs past its
+    /// `live_batch_mark.indexed` gets its key, walk by walk in order (so each walk's key page
+    /// is written once). The keys come from the sink's memory of what it stored: read back
+    /// from the log, the batches' pages were read again from the file (another connection's
+    /// commit empties a connection's page cache), about 25 µs a batch, 150-240 ms a pass at
+    /// 1,000 devices. From the log only when another connection may have stored some too.
+    /// A deleted walk's batches are gone already (its trigger in migration 0008) and get no
+    /// key. If two batches of one walk and seq ever reached the log (two sinks on one file,
+    /// each holding a different epoch's lease: the fencing forbids it), the first is kept and
+    /// the other is never read.
+    async fn index(&mut self, part: usize) -> Result<()> {
+        let write = self.write.clone();
+        let _write = write.lock().await;
+        let p = i64::try_from(part).unwrap_or(0);
+        // The write lock at once: a transaction that reads first and then writes fails at
+        // once (`SQLITE_BUSY`, no busy wait) if another process wrote in between.
+        let mut tx = self.conn.begin_with("BEGIN IMMEDIATE").await?;
+        if self.parts[part].foreign {
+            let (mark, top): (i64, Option<i64>) = sqlx::query_as(
+                "SELECT indexed, (SELECT MAX(id) FROM live_batch_log) FROM live_batch_mark \
+                 WHERE part = ?",
+            )
+            .bind(p)
+            .fetch_one(&mut *tx)
+            .await?;
+            let top = top.unwrap_or(0);
+            if top > mark {
+                sqlx::query(
+                    "INSERT OR IGNORE INTO live_batch_keys (session_id, seq, batch_id) \
+                     SELECT session_id, seq, id FROM live_batch_log \
+                     WHERE id > ?1 AND id <= ?2 AND part = ?3 ORDER BY session_id, seq, id",
+                )
+                .bind(mark)
+                .bind(top)
+                .bind(p)
+                .execute(&mut *tx)
+                .await?;
+            }
+            self.last_id = self.last_id.max(top);
+        } else {
+            let mut keys: Vec<(&(String, i64), &i64)> = self.parts[part].tail.iter().collect();
+            keys.sort_unstable();
+            for group in keys.chunks(KEYS_GROUP) {
+                let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, batch_id) AS (");
+                q.push_values(group, |mut row, ((session, seq), id)| {
+                    row.push_bind(session.as_str())
+                        .push_bind(*seq)
+                        .push_bind(**id);
+                });
+                q.push(
+                    ") INSERT OR IGNORE INTO live_batch_keys (session_id, seq, batch_id) \
+                     SELECT session_id, seq, batch_id FROM v WHERE EXISTS \
+                     (SELECT 1 FROM sessions s WHERE s.id = v.session_id) \
+                     ORDER BY session_id, seq",
+                );
+                q.build().execute(&mut *tx).await?;
             }
         }
+        sqlx::query("UPDATE live_batch_mark SET indexed = MAX(indexed, ?) WHERE part = ?")
+            .bind(self.last_id)
+            .bind(p)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        let done = std::mem::take(&mut self.parts[part]);
+        self.unindexed = self.unindexed.saturating_sub(done.tail.len());
+        self.last_pass = Instant::now();
+        Ok(())
     }
-
-    /// The slow path: each batch its own statement, all in one transaction.
-    async fn one_by_one(&mut self, batches: &[NewBatch]) -> Vec<Result<()>> {
-        let all_fail = |e: sqlx::Error| {
-            let e = StoreError::from(e);
-            batches.iter().map(|_| Err(e.again())).collect()
-        };
-        let mut tx = match self.conn.begin().await {
-            Ok(tx) => tx,
-            Err(e) => return all_fail(e),
-        };
-        let mut results = Vec::with_capacity(batches.len());
-        for b in batches {
-            let one = std::slice::from_ref(b);
-            let r: std::result::Result<Vec<(String, i64)>, _> = fenced_insert(one)
-                .build_query_as()
-                .fetch_all(&mut *tx)
-                .await;
-            results.push(match r {
-                Ok(stored) => fenced_results(one, &stored).remove(0),
-                Err(e) => Err(StoreError::from(e)),
-            });
-        }
-        match tx.commit().await {
-            Ok(()) => results,
-            Err(e) => all_fail(e),
-        }
-    }
-}
-
-fn is_constraint(e: &sqlx::Error) -> bool {
-    matches!(e, sqlx::Error::Database(d) if d.kind() != sqlx::error::ErrorKind::Other)
 }

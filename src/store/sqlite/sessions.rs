@@ -93,7 +93,7 @@ impl SqliteStore {
         let mut tx = self.pool.begin().await?;
         // A live walk that stopped before its first batch has nothing to run again.
         let empty_live: Option<bool> = sqlx::query_scalar(
-            "SELECT live = 1 AND status = 'failed' AND NOT EXISTS (SELECT 1 FROM live_batches b \
+            "SELECT live = 1 AND status = 'failed' AND NOT EXISTS (SELECT 1 FROM live_batch_rows b \
              WHERE b.session_id = s.id) FROM sessions s WHERE id = ? AND owner_key_id = ?",
         )
         .bind(id.to_string())

@@ -691,6 +691,107 @@ pub async fn batch_group_commit(store: Store) {
     store.checkpoint().await.expect("checkpoint");
 }
 
+/// A refusal of a batch stored already: a conflict, and not the lost lease's.
+fn is_repeat(r: &pednav::store::Result<()>) -> bool {
+    matches!(r, Err(StoreError::Conflict(m)) if m != NOT_HELD)
+}
+
+/// Batches read the same before and after the writer's housekeeping (SQLite indexes its
+/// newest batches by walk in passes, and reads the rest from the unindexed tail): each walk's
+/// in order, a repeat refused on either side of a pass, a deleted walk's gone from both, and
+/// a second sink on the same database (a restarted writer; another process) loses nothing.
+pub async fn batch_index_passes(store: Store) {
+    let me = owner(&store).await;
+    let mut ids = Vec::new();
+    for _ in 0..3 {
+        ids.push(live_walk(&store, me, "a").await);
+    }
+    // Each batch's samples name its walk and seq, so that a mix-up shows.
+    let samples = |w: usize, seq: i64| -> Vec<u8> {
+        pednav::store::encode_batch(&[[seq as f64, w as f64, 0.0, 9.81, 0.0, 0.0, 0.0]])
+    };
+    let want = |w: usize, seqs: std::ops::RangeInclusive<i64>| -> Vec<(i64, Vec<u8>)> {
+        seqs.map(|seq| (seq, samples(w, seq))).collect()
+    };
+    let mut sink = store.batch_sink().await.expect("sink");
+    for seq in 1..=5 {
+        let group: Vec<NewBatch> = (0..3)
+            .map(|w| batch(&ids[w], seq, samples(w, seq), 1))
+            .collect();
+        assert!(sink.append(&group).await.iter().all(Result::is_ok));
+    }
+    for (w, id) in ids.iter().enumerate() {
+        assert_eq!(store.batches(id).await.expect("batches"), want(w, 1..=5));
+        assert_eq!(store.last_batch(id).await.expect("last"), 5);
+    }
+    let (three, two) = store.batch_and_before(&ids[0], 3).await.expect("pair");
+    assert_eq!((three, two), (Some(samples(0, 3)), Some(samples(0, 2))));
+    // Repeats before a pass: of a stored batch, and of a batch in the same group.
+    let results = sink
+        .append(&[
+            batch(&ids[0], 3, samples(0, 3), 1),
+            batch(&ids[0], 6, samples(0, 6), 1),
+            batch(&ids[0], 6, samples(0, 6), 1),
+        ])
+        .await;
+    assert!(is_repeat(&results[0]), "{results:?}");
+    assert!(results[1].is_ok(), "{results:?}");
+    assert!(is_repeat(&results[2]), "{results:?}");
+    sink.settle(true).await.expect("settle");
+    assert_eq!(
+        store.batches(&ids[0]).await.expect("batches"),
+        want(0, 1..=6)
+    );
+    assert_eq!(store.last_batch(&ids[0]).await.expect("last"), 6);
+    // A repeat after the pass.
+    let results = sink.append(&[batch(&ids[0], 2, samples(0, 2), 1)]).await;
+    assert!(is_repeat(&results[0]), "{results:?}");
+    // A walk deleted with batches on both sides of a pass, another with indexed ones only.
+    let results = sink
+        .append(&[
+            batch(&ids[1], 6, samples(1, 6), 1),
+            batch(&ids[0], 7, samples(0, 7), 1),
+        ])
+        .await;
+    assert!(results.iter().all(Result::is_ok), "{results:?}");
+    store.delete_session(me, &ids[1]).await.expect("delete");
+    store.delete_session(me, &ids[2]).await.expect("delete");
+    for gone in &ids[1..] {
+        assert!(store.batches(gone).await.expect("batches").is_empty());
+        assert_eq!(store.last_batch(gone).await.expect("last"), 0);
+    }
+    // A second sink while the first holds batch 7 unindexed: it finds batch 7, and each
+    // sink refuses the other's repeats and keeps its own batches through the other's.
+    let mut other = store.batch_sink().await.expect("second sink");
+    let results = other.append(&[batch(&ids[0], 7, samples(0, 7), 1)]).await;
+    assert!(is_repeat(&results[0]), "{results:?}");
+    let results = other.append(&[batch(&ids[0], 8, samples(0, 8), 1)]).await;
+    assert!(results[0].is_ok(), "{results:?}");
+    let results = sink.append(&[batch(&ids[0], 9, samples(0, 9), 1)]).await;
+    assert!(results[0].is_ok(), "{results:?}");
+    assert_eq!(
+        store.batches(&ids[0]).await.expect("batches"),
+        want(0, 1..=9)
+    );
+    sink.settle(true).await.expect("settle");
+    assert_eq!(
+        store.batches(&ids[0]).await.expect("batches"),
+        want(0, 1..=9)
+    );
+    let results = other.append(&[batch(&ids[0], 9, samples(0, 9), 1)]).await;
+    assert!(is_repeat(&results[0]), "{results:?}");
+    other.settle(true).await.expect("settle");
+    assert_eq!(
+        store.batches(&ids[0]).await.expect("batches"),
+        want(0, 1..=9)
+    );
+    assert_eq!(store.last_batch(&ids[0]).await.expect("last"), 9);
+    // Nothing is left of the deleted walks for a pass to index.
+    for gone in &ids[1..] {
+        assert!(store.batches(gone).await.expect("batches").is_empty());
+    }
+}
+
 /// A walk to hold in the lease cases: `holder`'s, epoch 1.
 async fn live_walk(store: &Store, me: i64, holder: &str) -> String {
     store

@@ -184,6 +184,7 @@ both!(
     live_leases_renewed_together,
     live_tickets,
     batch_group_commit,
+    batch_index_passes,
     blobs_in_chunks,
     readiness,
 );
