@@ -134,9 +134,9 @@ const ROW: usize = 7;
 /// Bytes per stored sample.
 const ROW_BYTES: usize = 8 * ROW;
 
-/// Rows as little-endian f64 septuples, as `live_batches.samples` holds them: the
-/// [`Row`]'s own binary form, in the units its walk declared (every walk stored so far has
-/// this layout).
+/// Rows as little-endian f64 septuples, as a stored batch holds them (`samples` of SQLite's
+/// `live_batch_log`, of Postgres' `live_batches`): the [`Row`]'s own binary form, in the units
+/// its walk declared (every walk stored so far has this layout).
 pub fn encode(rows: &[Row]) -> Vec<u8> {
     let mut out = Vec::with_capacity(rows.len() * ROW_BYTES);
     for r in rows {
