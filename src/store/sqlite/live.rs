@@ -655,9 +655,10 @@ impl SqliteSink {
     /// One indexing pass over part `part` of the walks: every batch of theirs past its
     /// `live_batch_mark.indexed` gets its key, walk by walk in order (so each walk's key page
     /// is written once). The keys come from the sink's memory of what it stored: read back
-    /// from the log, the batches' pages were read again from the file (another connection's
-    /// commit empties a connection's page cache), about 25 µs a batch, 150-240 ms a pass at
-    /// 1,000 devices. From the log only when another connection may have stored some too.
+    /// from the log, the batches' pages were read again from the file (likely because SQLite
+    /// discards a connection's page cache once another connection has written), about 25 µs
+    /// a batch, 100-240 ms a pass at 1,000 devices. From the log only when another connection
+    /// may have stored some too.
     /// A deleted walk's batches are gone already (its trigger in migration 0008) and get no
     /// key. If two batches of one walk and seq ever reached the log (two sinks on one file,
     /// each holding a different epoch's lease: the fencing forbids it), the first is kept and
