@@ -34,8 +34,8 @@ const MOVING_RATE_HZ: f64 = 10.0;
 /// (about 1.3 MB), whatever the batches' size. Counted in batches (32, 3.2 s in batches of 20)
 /// the bound held the acks of 1,000 walks that aligned together: each replays its first
 /// standstill through the filter, several seconds of both cores in all, and their devices'
-/// acks waited for room in the feed (p99 1.5-2 s in those seconds, against 70-90 ms in the
-/// others). The ack says a batch is stored, not that it has run.
+/// acks waited for room in the feed (p99 0.9-2.1 s in those seconds, against mostly
+/// 60-160 ms in the others). The ack says a batch is stored, not that it has run.
 const FEED_SAMPLES: usize = 12_000;
 
 pub struct Live {

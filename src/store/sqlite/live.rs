@@ -2,14 +2,13 @@
 
 use super::SqliteStore;
 use crate::store::jobs::ms;
-use crate::store::live::fenced_results;
 use crate::store::sessions::new_id;
 use crate::store::{
     BatchSink, LiveLease, NOT_HELD, NewBatch, NewLive, Node, Result, SessionRecord, StoreError,
     Takeover, rfc3339,
 };
 use sqlx::{ConnectOptions, Connection, QueryBuilder, Sqlite, SqliteConnection};
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::future::Future;
 use std::pin::Pin;
 use std::time::{Duration, Instant};
@@ -356,8 +355,6 @@ pub struct SqliteSink {
     write: std::sync::Arc<tokio::sync::Mutex<()>>,
     /// One a part (a row of `live_batch_mark`).
     parts: Vec<Part>,
-    /// Unindexed batches in all parts.
-    unindexed: usize,
     /// When the last pass ended.
     last_pass: Instant,
     /// The id of the last batch this sink stored (or found at its start).
@@ -368,7 +365,7 @@ pub struct SqliteSink {
 #[derive(Debug, Default)]
 struct Part {
     /// (walk, seq) of each, and its id.
-    tail: std::collections::HashMap<(String, i64), i64>,
+    tail: HashMap<(String, i64), i64>,
     /// When the first of them was stored.
     since: Option<Instant>,
     /// Another connection stored batches since this part's last pass (their ids skipped
@@ -404,7 +401,6 @@ impl SqliteStore {
             conn,
             write: self.write.clone(),
             parts: (0..parts.max(1)).map(|_| Part::default()).collect(),
-            unindexed: 0,
             last_pass: Instant::now(),
             last_id: 0,
         };
@@ -504,7 +500,8 @@ impl BatchSink for SqliteSink {
             // One part's pass per TAIL_AGE / parts, so that the passes spread over the second
             // and each holds the commits up for a part's pages only.
             let spacing = TAIL_AGE / u32::try_from(self.parts.len()).unwrap_or(1);
-            let due = self.unindexed >= TAIL_MAX
+            let unindexed: usize = self.parts.iter().map(|p| p.tail.len()).sum();
+            let due = unindexed >= TAIL_MAX
                 || (since.elapsed() >= TAIL_AGE && self.last_pass.elapsed() >= spacing);
             if due { self.index(part).await } else { Ok(()) }
         })
@@ -607,21 +604,27 @@ impl SqliteSink {
             }
             self.last_id = high;
         }
-        let stored: std::collections::HashMap<(String, i64), i64> = stored
+        let mut stored: HashMap<(String, i64), i64> = stored
             .into_iter()
             .map(|(id, session, seq)| ((session, seq), id))
             .collect();
-        let pairs: Vec<(String, i64)> = stored.keys().cloned().collect();
-        let mut results = fenced_results(batches, &pairs);
-        let mut counted = HashSet::new();
-        for (b, result) in batches.iter().zip(results.iter_mut()) {
+        let now = Instant::now();
+        let mut results = Vec::with_capacity(batches.len());
+        for b in batches {
             let key = (b.session_id.clone(), b.seq);
-            if stored.contains_key(&key) && counted.insert(key.clone()) {
+            let part = &mut self.parts[part_of(&b.session_id, parts)];
+            // The first batch of a key that went in is stored; a repeat of it later in the
+            // group finds it in the tail.
+            if let Some(id) = stored.remove(&key) {
+                part.since.get_or_insert(now);
+                part.tail.insert(key, id);
+                results.push(Ok(()));
                 continue;
             }
+            let repeat = part.tail.contains_key(&key);
             // Not stored by this call: a repeat (of the tail, of this group, or of an indexed
             // batch), or a walk not held. The key says which; few batches come this way.
-            *result = if in_tail(self, b) || counted.contains(&key) {
+            results.push(if repeat {
                 Err(stored_already(b))
             } else {
                 match self.indexed(b).await {
@@ -629,14 +632,7 @@ impl SqliteSink {
                     Ok(false) => Err(StoreError::Conflict(NOT_HELD.into())),
                     Err(e) => Err(e),
                 }
-            };
-        }
-        let now = Instant::now();
-        self.unindexed += stored.len();
-        for (key, id) in stored {
-            let part = &mut self.parts[part_of(&key.0, parts)];
-            part.since.get_or_insert(now);
-            part.tail.insert(key, id);
+            });
         }
         results
     }
@@ -717,8 +713,7 @@ impl SqliteSink {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
-        let done = std::mem::take(&mut self.parts[part]);
-        self.unindexed = self.unindexed.saturating_sub(done.tail.len());
+        self.parts[part] = Part::default();
         self.last_pass = Instant::now();
         Ok(())
     }

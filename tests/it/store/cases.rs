@@ -726,6 +726,13 @@ pub async fn batch_index_passes(store: Store) {
     }
     let (three, two) = store.batch_and_before(&ids[0], 3).await.expect("pair");
     assert_eq!((three, two), (Some(samples(0, 3)), Some(samples(0, 2))));
+    // Walk 0's batches as stored, and batch `seq` of walk 0 through `sink`.
+    let walk_0 = async || store.batches(&ids[0]).await.expect("batches");
+    let one = async |sink: &mut dyn pednav::store::BatchSink, seq: i64| {
+        sink.append(&[batch(&ids[0], seq, samples(0, seq), 1)])
+            .await
+            .remove(0)
+    };
     // Repeats before a pass: of a stored batch, and of a batch in the same group.
     let results = sink
         .append(&[
@@ -738,14 +745,11 @@ pub async fn batch_index_passes(store: Store) {
     assert!(results[1].is_ok(), "{results:?}");
     assert!(is_repeat(&results[2]), "{results:?}");
     sink.settle(true).await.expect("settle");
-    assert_eq!(
-        store.batches(&ids[0]).await.expect("batches"),
-        want(0, 1..=6)
-    );
+    assert_eq!(walk_0().await, want(0, 1..=6));
     assert_eq!(store.last_batch(&ids[0]).await.expect("last"), 6);
     // A repeat after the pass.
-    let results = sink.append(&[batch(&ids[0], 2, samples(0, 2), 1)]).await;
-    assert!(is_repeat(&results[0]), "{results:?}");
+    let result = one(&mut *sink, 2).await;
+    assert!(is_repeat(&result), "{result:?}");
     // A walk deleted with batches on both sides of a pass, another with indexed ones only.
     let results = sink
         .append(&[
@@ -763,28 +767,19 @@ pub async fn batch_index_passes(store: Store) {
     // A second sink while the first holds batch 7 unindexed: it finds batch 7, and each
     // sink refuses the other's repeats and keeps its own batches through the other's.
     let mut other = store.batch_sink().await.expect("second sink");
-    let results = other.append(&[batch(&ids[0], 7, samples(0, 7), 1)]).await;
-    assert!(is_repeat(&results[0]), "{results:?}");
-    let results = other.append(&[batch(&ids[0], 8, samples(0, 8), 1)]).await;
-    assert!(results[0].is_ok(), "{results:?}");
-    let results = sink.append(&[batch(&ids[0], 9, samples(0, 9), 1)]).await;
-    assert!(results[0].is_ok(), "{results:?}");
-    assert_eq!(
-        store.batches(&ids[0]).await.expect("batches"),
-        want(0, 1..=9)
-    );
+    let result = one(&mut *other, 7).await;
+    assert!(is_repeat(&result), "{result:?}");
+    let result = one(&mut *other, 8).await;
+    assert!(result.is_ok(), "{result:?}");
+    let result = one(&mut *sink, 9).await;
+    assert!(result.is_ok(), "{result:?}");
+    assert_eq!(walk_0().await, want(0, 1..=9));
     sink.settle(true).await.expect("settle");
-    assert_eq!(
-        store.batches(&ids[0]).await.expect("batches"),
-        want(0, 1..=9)
-    );
-    let results = other.append(&[batch(&ids[0], 9, samples(0, 9), 1)]).await;
-    assert!(is_repeat(&results[0]), "{results:?}");
+    assert_eq!(walk_0().await, want(0, 1..=9));
+    let result = one(&mut *other, 9).await;
+    assert!(is_repeat(&result), "{result:?}");
     other.settle(true).await.expect("settle");
-    assert_eq!(
-        store.batches(&ids[0]).await.expect("batches"),
-        want(0, 1..=9)
-    );
+    assert_eq!(walk_0().await, want(0, 1..=9));
     assert_eq!(store.last_batch(&ids[0]).await.expect("last"), 9);
     // Nothing is left of the deleted walks for a pass to index.
     for gone in &ids[1..] {
