@@ -24,7 +24,9 @@
 //!   sensor frame), `δb_g` (12..15, rad/s, sensor frame). See [`ekf::idx`].
 //! - Units inside the crate are SI and radians; degrees and g appear only at the edges.
 
-#![forbid(unsafe_code)]
+// Denied, not forbidden: `ekf` calls its AVX2 builds of the covariance loops (see its
+// module note), the only unsafe code, where the processor has been checked for AVX2.
+#![deny(unsafe_code)]
 
 pub mod align;
 pub mod attitude;

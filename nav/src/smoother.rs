@@ -18,7 +18,7 @@
 //! `P_k⁻` is not kept for every sample (225 numbers, most of a sample's record): only for the
 //! segment's first. From there `δx` is carried forward. With `P_{k+1}⁻ = Φ_k P_k⁺ Φ_kᵀ + Q_k`,
 //! `P_k⁻ λ̃_k = K_k y_k + P_k⁺ λ_k` (because `P_k⁻ (I − K_k H)ᵀ = P_k⁺` for the optimal gain,
-//! which the Joseph form keeps) and `λ_k = Φ_kᵀ λ̃_{k+1}`:
+//! which the filter's update makes) and `λ_k = Φ_kᵀ λ̃_{k+1}`:
 //!
 //! ```text
 //! δx_{k+1} = P_{k+1}⁻ λ̃_{k+1} = Φ_k P_k⁺ λ_k + Q_k λ̃_{k+1} = Φ_k (δx_k − K_k y_k) + Q_k λ̃_{k+1}
