@@ -1,6 +1,6 @@
 //! Attitude helpers: quaternion steps, skew matrices and levelling from gravity.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 /// The skew-symmetric matrix `[v×]`, so that `[v×] w = v × w`.
 #[inline]
@@ -9,9 +9,37 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 }
 
 /// The rotation by the rotation vector `phi` (axis times angle), exact for any angle.
+///
+/// `q = (cos h, sin h · φ/|φ|)` with the half angle `h = |φ|/2`. A sample's turn is a few
+/// hundredths of a radian (10 rad/s at 200 Hz is 0.05), so below one radian the two are
+/// summed as their Taylor series in `h²`, which needs no square root, division or call to
+/// `sin_cos` (callgrind: about 140 instructions each, two or three a sample). The first term
+/// left out is below 10⁻¹⁸ of the result at `|φ| = 1` (`h^16/16!` for the cosine,
+/// `h^15/15!` over `h` for the sine), under half a unit in the last place.
 #[inline]
 pub fn exp(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_scaled_axis(*phi)
+    let t2 = phi.norm_squared();
+    if t2 >= 1.0 || t2.is_nan() {
+        return UnitQuaternion::from_scaled_axis(*phi);
+    }
+    let h2 = 0.25 * t2;
+    // cos h = Σ (−h²)ⁿ/(2n)!, and sin h/|φ| = ½ Σ (−h²)ⁿ/(2n+1)!, nested (Horner).
+    let mut c = 1.0;
+    let mut s = 1.0;
+    for (rc, rs) in [
+        (1.0 / (14.0 * 13.0), 1.0 / (15.0 * 14.0)),
+        (1.0 / (12.0 * 11.0), 1.0 / (13.0 * 12.0)),
+        (1.0 / (10.0 * 9.0), 1.0 / (11.0 * 10.0)),
+        (1.0 / (8.0 * 7.0), 1.0 / (9.0 * 8.0)),
+        (1.0 / (6.0 * 5.0), 1.0 / (7.0 * 6.0)),
+        (1.0 / (4.0 * 3.0), 1.0 / (5.0 * 4.0)),
+        (1.0 / 2.0, 1.0 / 6.0),
+    ] {
+        c = 1.0 - h2 * rc * c;
+        s = 1.0 - h2 * rs * s;
+    }
+    let s = 0.5 * s;
+    UnitQuaternion::new_unchecked(Quaternion::new(c, s * phi.x, s * phi.y, s * phi.z))
 }
 
 /// Attitude `q_nb` of a sensor at rest that measures specific force `f_b`, with the heading of
@@ -91,6 +119,16 @@ mod tests {
     }
 
     proptest! {
+        /// The series equals nalgebra's `sin_cos` form to round-off below one radian, and
+        /// the form itself is used above.
+        #[test]
+        fn exp_is_the_closed_form(x in -1.2..1.2f64, y in -1.2..1.2f64, z in -1.2..1.2f64, scale in prop_oneof![Just(1.0), Just(1e-3), Just(1e-9)]) {
+            let phi = Vector3::new(x, y, z) * scale;
+            let got = exp(&phi);
+            let want = UnitQuaternion::from_scaled_axis(phi);
+            prop_assert!((got.coords - want.coords).amax() <= 4.0 * f64::EPSILON, "{} {}", got.coords, want.coords);
+        }
+
         #[test]
         fn exp_gives_unit_quaternions_that_round_trip(x in -10.0..10.0f64, y in -10.0..10.0f64, z in -10.0..10.0f64) {
             let phi = Vector3::new(x, y, z);
