@@ -331,7 +331,12 @@ pub struct Detector {
     gait: GaitLevel,
     cal: Calibration,
     window: usize,
-    buf: VecDeque<ImuSample>,
+    /// `1/σ_a²` and `1/σ_g²`.
+    inv_a: f64,
+    inv_g: f64,
+    /// The window's samples, each with its angular-rate term `|ω − ω₀|²/σ_g²`, which does not
+    /// depend on the window and so is computed once, not once for each window it is in.
+    buf: VecDeque<(ImuSample, f64)>,
     /// Index in `buf` of the next sample to decide.
     next: usize,
 }
@@ -346,6 +351,8 @@ impl Detector {
             gait: GaitLevel::new(cfg, dt),
             cal,
             window,
+            inv_a: 1.0 / (cal.sigma_a * cal.sigma_a),
+            inv_g: 1.0 / (cal.sigma_g * cal.sigma_g),
             buf: VecDeque::with_capacity(window),
             next: 0,
         }
@@ -374,48 +381,45 @@ impl Detector {
     /// The noise-scaled statistic over `buf[lo..hi]`.
     fn statistic(&self, lo: usize, hi: usize) -> f64 {
         let n = (hi - lo) as f64;
-        let inv_a = 1.0 / (self.cal.sigma_a * self.cal.sigma_a);
-        let inv_g = 1.0 / (self.cal.sigma_g * self.cal.sigma_g);
+        let (inv_a, g) = (self.inv_a, self.cal.g_ref);
+        let window = self.buf.range(lo..hi);
+        let sum = match self.kind {
+            DetectorKind::Shoe => {
+                let u = Self::mean_accel(window.clone(), n)
+                    .try_normalize(1e-12)
+                    .unwrap_or_else(Vector3::z);
+                window.fold(0.0, |sum, (s, rate)| {
+                    sum + ((s.accel - g * u).norm_squared() * inv_a + rate)
+                })
+            }
+            DetectorKind::Ared => window.fold(0.0, |sum, (_, rate)| sum + rate),
+            DetectorKind::Mv => {
+                let mean_a = Self::mean_accel(window.clone(), n);
+                window.fold(0.0, |sum, (s, _)| {
+                    sum + (s.accel - mean_a).norm_squared() * inv_a
+                })
+            }
+            DetectorKind::Mag => window.fold(0.0, |sum, (s, _)| {
+                let d = s.accel.norm() - g;
+                sum + d * d * inv_a
+            }),
+        };
+        sum / n
+    }
+
+    fn mean_accel<'a>(window: impl Iterator<Item = &'a (ImuSample, f64)>, n: f64) -> Vector3<f64> {
         let mut mean_a = Vector3::zeros();
-        for s in self.buf.range(lo..hi) {
+        for (s, _) in window {
             mean_a += s.accel;
         }
-        mean_a /= n;
-        let g = self.cal.g_ref;
-        let mut sum = 0.0;
-        match self.kind {
-            DetectorKind::Shoe => {
-                let u = mean_a.try_normalize(1e-12).unwrap_or_else(Vector3::z);
-                for s in self.buf.range(lo..hi) {
-                    sum += (s.accel - g * u).norm_squared() * inv_a
-                        + self.rate_residual(&s.gyro).norm_squared() * inv_g;
-                }
-            }
-            DetectorKind::Ared => {
-                for s in self.buf.range(lo..hi) {
-                    sum += self.rate_residual(&s.gyro).norm_squared() * inv_g;
-                }
-            }
-            DetectorKind::Mv => {
-                for s in self.buf.range(lo..hi) {
-                    sum += (s.accel - mean_a).norm_squared() * inv_a;
-                }
-            }
-            DetectorKind::Mag => {
-                for s in self.buf.range(lo..hi) {
-                    let d = s.accel.norm() - g;
-                    sum += d * d * inv_a;
-                }
-            }
-        }
-        sum / n
+        mean_a / n
     }
 
     fn decide(&mut self, i: usize, lo: usize, hi: usize) -> Decision {
         let statistic = self.statistic(lo, hi);
         let raise = self.gait.push(statistic);
         Decision {
-            sample: self.buf[i],
+            sample: self.buf[i].0,
             stance: statistic < self.threshold * raise,
             statistic,
             full_weight_below: self.full_weight_below * raise,
@@ -428,7 +432,8 @@ impl Detector {
             self.buf.pop_front();
             self.next = self.next.saturating_sub(1);
         }
-        self.buf.push_back(s);
+        let rate = self.rate_residual(&s.gyro).norm_squared() * self.inv_g;
+        self.buf.push_back((s, rate));
         let half = self.window / 2;
         // Until the window is full, the first samples are decided on the part they have.
         if self.buf.len() > self.next + half {
