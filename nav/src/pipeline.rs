@@ -701,7 +701,10 @@ impl Runner {
         if stance {
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
             self.correct(&u.dx);
-            updates[0] = Some(u);
+            // Only the smoother reads an update again (its 500 bytes are not copied for nothing).
+            if prior.is_some() {
+                updates[0] = Some(u);
+            }
             if let Some(w) = &mut self.platform
                 && d.statistic < d.full_weight_below
             {
@@ -728,7 +731,9 @@ impl Runner {
                     // `take` gives an isotropic R: its diagonal is all of it.
                     let u = self.ekf.zaru(&y, &r.diagonal(), s.t)?;
                     self.correct(&u.dx);
-                    updates[1] = Some(u);
+                    if prior.is_some() {
+                        updates[1] = Some(u);
+                    }
                 }
             }
         }
@@ -795,18 +800,20 @@ impl Runner {
         let est = self.estimate(s.t, stance, d.statistic);
         match (&mut self.smoother, prior) {
             (Some(sm), Some((nav, accel_bias, gyro_bias, p_prior))) => {
-                sm.push(Record {
-                    est,
-                    p: nav.p,
-                    v: nav.v,
-                    q: nav.q,
-                    accel_bias,
-                    gyro_bias,
-                    p_prior,
-                    transition,
-                    extra_att,
-                    updates,
-                });
+                sm.push(
+                    Record {
+                        est,
+                        p: nav.p,
+                        v: nav.v,
+                        q: nav.q,
+                        accel_bias,
+                        gyro_bias,
+                        p_prior,
+                        transition,
+                        extra_att,
+                    },
+                    &updates,
+                );
                 if segment_end || sm.is_full() {
                     sm.flush(|e| sink.estimate(e));
                 }

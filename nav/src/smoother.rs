@@ -60,8 +60,6 @@ pub(crate) struct Record {
     pub transition: Option<(StepTerms, f64)>,
     /// Attitude noise the step added besides the process noise (a clipped gyro's), NED.
     pub extra_att: Option<Matrix3<f64>>,
-    /// The updates at this sample in the order made (a ZUPT, a zero-angular-rate update).
-    pub updates: [Option<Update>; 2],
 }
 
 /// A record as held: its updates are kept apart (most samples have none).
@@ -115,10 +113,13 @@ impl Smoother {
         self.buf.is_empty() || !has_transition
     }
 
-    pub fn push(&mut self, r: Record) {
+    /// Hold a record and the updates made at its sample, in the order made (a ZUPT, a
+    /// zero-angular-rate update). The updates are lent, not moved in with the record: half a
+    /// kilobyte each, and most samples have one or none.
+    pub fn push(&mut self, r: Record, updates: &[Option<Update>; 2]) {
         let mut correction = State::zeros();
         let mut count = 0;
-        for u in r.updates.iter().flatten() {
+        for u in updates.iter().flatten() {
             correction += u.dx;
             self.updates.push((u.k, u.s_inv_y, u.block));
             count += 1;
@@ -298,10 +299,9 @@ mod tests {
                 p_prior,
                 transition,
                 extra_att,
-                updates,
             };
-            records.push(r.clone());
-            sm.push(r);
+            records.push((r.clone(), updates));
+            sm.push(r, &updates);
         }
         assert_eq!(sm.covs.len(), 1, "one P⁻ held for the segment");
         let mut got = Vec::new();
@@ -309,9 +309,9 @@ mod tests {
         // The form replaced: δx_k = P_k⁻ λ̃_k, every sample's P⁻ held.
         let mut want = vec![Vector3::zeros(); records.len()];
         let mut lambda = State::zeros();
-        for (k, r) in records.iter().enumerate().rev() {
+        for (k, (r, updates)) in records.iter().enumerate().rev() {
             let mut lt = lambda;
-            for u in r.updates.iter().rev().flatten() {
+            for u in updates.iter().rev().flatten() {
                 lt = Ekf::update_transpose(&u.k, &u.s_inv_y, u.block, &lt);
             }
             want[k] = (priors[k] * lt).fixed_rows::<3>(idx::P).into_owned();
