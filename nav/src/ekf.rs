@@ -85,6 +85,9 @@ pub struct Ekf {
     pub p: Cov,
     q: ProcessNoise,
     r: f64,
+    /// The last update, written in place and lent out (half a kilobyte, which the filter
+    /// alone does not read again: only the smoother copies it).
+    last: Update,
 }
 
 impl Ekf {
@@ -93,6 +96,12 @@ impl Ekf {
             p: p0,
             q,
             r: zupt_sigma * zupt_sigma,
+            last: Update {
+                dx: State::zeros(),
+                k: SMatrix::zeros(),
+                s_inv_y: Vector3::zeros(),
+                block: idx::V,
+            },
         }
     }
 
@@ -254,7 +263,12 @@ impl Ekf {
     }
 
     /// A zero-velocity update whose noise variance is `scale` (≥ 1) times the configured one.
-    pub fn zupt_weighted(&mut self, v: &Vector3<f64>, scale: f64, t: f64) -> Result<Update, Error> {
+    pub fn zupt_weighted(
+        &mut self,
+        v: &Vector3<f64>,
+        scale: f64,
+        t: f64,
+    ) -> Result<&Update, Error> {
         // Innovation: measured zero minus predicted velocity, y = 0 − v̂ = H δx + noise.
         self.update_block(idx::V, &-v, &Vector3::repeat(self.r * scale), t)
     }
@@ -271,7 +285,7 @@ impl Ekf {
     /// A zero-angular-rate update (field note 10): the foot is still, so the gyro's mean
     /// reading less the bias estimate, `y = ω̄ − b̂_g = δb_g + noise`, measures the bias error,
     /// with noise variances `r` [rad²/s²] about x, y and z (uncorrelated across axes).
-    pub fn zaru(&mut self, y: &Vector3<f64>, r: &Vector3<f64>, t: f64) -> Result<Update, Error> {
+    pub fn zaru(&mut self, y: &Vector3<f64>, r: &Vector3<f64>, t: f64) -> Result<&Update, Error> {
         self.update_block(idx::BG, y, r, t)
     }
 
@@ -299,7 +313,7 @@ impl Ekf {
         y: &Vector3<f64>,
         r: &Vector3<f64>,
         t: f64,
-    ) -> Result<Update, Error> {
+    ) -> Result<&Update, Error> {
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -318,7 +332,7 @@ impl Ekf {
         y: &Vector3<f64>,
         r: &Vector3<f64>,
         t: f64,
-    ) -> Result<Update, Error> {
+    ) -> Result<&Update, Error> {
         self.update_columns(block, y, r, t)
     }
 
@@ -330,7 +344,7 @@ impl Ekf {
         y: &Vector3<f64>,
         r: &Vector3<f64>,
         t: f64,
-    ) -> Result<Update, Error> {
+    ) -> Result<&Update, Error> {
         const N: usize = idx::N;
         let a: &mut [f64; N * N] = self
             .p
@@ -343,7 +357,6 @@ impl Ekf {
         // `p^m = P e_c − Σ_l w_l w_l,c`, and the three are taken off P together, in one pass
         // over its columns. `w_i w_j` is `w_j w_i` to the bit, so P stays exactly symmetric.
         let mut ws = [[0.0; N]; 3];
-        let mut gains = [[0.0; N]; 3];
         let mut weighted = [0.0; 3];
         for m in 0..3 {
             let c = block + m;
@@ -370,7 +383,7 @@ impl Ekf {
                 *x += ki * e;
             }
             ws[m] = p.map(|x| x * inv_sqrt);
-            gains[m] = k;
+            self.last.k.column_mut(m).copy_from_slice(&k);
             weighted[m] = e * inv_s;
         }
         // Column-major: entry (i, j) is at j·15 + i.
@@ -382,12 +395,10 @@ impl Ekf {
                 col[i] -= w0[i] * a0 + w1[i] * a1 + w2[i] * a2;
             }
         }
-        Ok(Update {
-            dx: State::from(dx),
-            k: SMatrix::<f64, N, 3>::from_fn(|i, m| gains[m][i]),
-            s_inv_y: Vector3::from(weighted),
-            block,
-        })
+        self.last.dx = State::from(dx);
+        self.last.s_inv_y = Vector3::from(weighted);
+        self.last.block = block;
+        Ok(&self.last)
     }
 
     /// The smoother's step back over an update made by [`Ekf::update_block`] (Bierman's
@@ -721,7 +732,7 @@ mod tests {
             let lambda = State::from_column_slice(&lambda);
             let block = if zaru { idx::BG } else { idx::V };
             let mut ekf = Ekf::new(p, noise(), 0.01);
-            let u = ekf.update_block(block, &y, &r, 0.0).unwrap();
+            let u = *ekf.update_block(block, &y, &r, 0.0).unwrap();
 
             let mut h = SMatrix::<f64, 3, 15>::zeros();
             h.fixed_view_mut::<3, 3>(0, block).copy_from(&Matrix3::identity());
@@ -764,8 +775,8 @@ mod tests {
             let mut baseline = dispatched.clone();
             dispatched.predict(&terms, dt);
             baseline.predict_columns(&terms, dt);
-            let ud = dispatched.update_block(block, &y, &r, 0.0).unwrap();
-            let ub = baseline.update_columns(block, &y, &r, 0.0).unwrap();
+            let ud = *dispatched.update_block(block, &y, &r, 0.0).unwrap();
+            let ub = *baseline.update_columns(block, &y, &r, 0.0).unwrap();
             let bits = |m: &[f64]| m.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(dispatched.p.as_slice()), bits(baseline.p.as_slice()));
             prop_assert_eq!(bits(ud.dx.as_slice()), bits(ub.dx.as_slice()));

@@ -700,11 +700,12 @@ impl Runner {
         let stance = self.admit(d.stance, scale, s.t);
         if stance {
             let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
-            self.correct(&u.dx);
+            let dx = u.dx;
             // Only the smoother reads an update again (its 500 bytes are not copied for nothing).
             if prior.is_some() {
-                updates[0] = Some(u);
+                updates[0] = Some(*u);
             }
+            self.correct(&dx);
             if let Some(w) = &mut self.platform
                 && d.statistic < d.full_weight_below
             {
@@ -730,10 +731,11 @@ impl Runner {
                 if d2 <= z.gate * z.gate {
                     // `take` gives an isotropic R: its diagonal is all of it.
                     let u = self.ekf.zaru(&y, &r.diagonal(), s.t)?;
-                    self.correct(&u.dx);
+                    let dx = u.dx;
                     if prior.is_some() {
-                        updates[1] = Some(u);
+                        updates[1] = Some(*u);
                     }
+                    self.correct(&dx);
                 }
             }
         }

@@ -277,10 +277,10 @@ mod tests {
             // Stances of 30 samples every 100, a zero-angular-rate update in some.
             if k % 100 >= 70 {
                 let v = Vector3::new(0.01 * x.sin(), -0.02, 0.005 * x.cos());
-                updates[0] = Some(ekf.zupt_weighted(&v, 1.0 + (k % 3) as f64, 0.0).unwrap());
+                updates[0] = Some(*ekf.zupt_weighted(&v, 1.0 + (k % 3) as f64, 0.0).unwrap());
                 if k % 10 == 0 {
                     let y = Vector3::new(1e-4, -2e-4, 5e-5);
-                    updates[1] = Some(ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
+                    updates[1] = Some(*ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
                 }
             }
             // The forward estimate is the prior nominal state (zero here) plus the updates'
