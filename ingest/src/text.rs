@@ -333,10 +333,19 @@ fn parse_f64(text: &str) -> Result<f64, std::num::ParseFloatError> {
 
 /// Parse a data row into `[t, ax, ay, az, gx, gy, gz]` in the file's own units.
 ///
-/// One pass over the fields (splitting a line costs about as much as parsing its numbers):
+/// A plain row (see [`parse_plain_row`]) is read in one pass over its bytes; any other in one
+/// pass over the fields (splitting a line costs about as much as parsing its numbers):
 /// the first bad field's error is held until the count is known, because a wrong field count
 /// is the error to report before any field's.
 pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], IngestErrorKind> {
+    match parse_plain_row(layout, line.as_bytes()) {
+        Some(values) => Ok(values),
+        None => parse_fields(layout, line),
+    }
+}
+
+/// [`parse_row`] for any row: field by field, each trimmed, checked and parsed.
+fn parse_fields(layout: &TextLayout, line: &str) -> Result<[f64; 7], IngestErrorKind> {
     let mut values = [0.0; 7];
     let mut found = 0;
     let mut first_error = None;
@@ -374,6 +383,53 @@ pub(crate) fn parse_row(layout: &TextLayout, line: &str) -> Result<[f64; 7], Ing
         Some(e) => Err(e),
         None => Ok(values),
     }
+}
+
+/// [`parse_row`] for the row nearly every file is made of: one ASCII delimiter, the header's
+/// count of fields, and each of the seven values a bare number (no space around it, finite)
+/// that ends at its delimiter. It reads each number where it starts and steps over the
+/// delimiter it ends at, rather than finding the field's end first and then reading it:
+/// that search cost as much as the numbers (a third of the reading thread in callgrind).
+/// Any other row gives `None`, and [`parse_row`]'s general path reads it (and names what is
+/// wrong), so both give the same values for every row this takes (a property test holds
+/// them to that).
+fn parse_plain_row(layout: &TextLayout, line: &[u8]) -> Option<[f64; 7]> {
+    let delimiter = match layout.split {
+        Split::Comma => b',',
+        Split::Char(c) if c.is_ascii() => c as u8,
+        _ => return None,
+    };
+    if layout.tag.is_some() || !layout.flags.is_empty() || layout.slots.len() != layout.columns {
+        return None;
+    }
+    let mut values = [0.0; 7];
+    let mut rest = line;
+    for (i, slot) in layout.slots.iter().enumerate() {
+        let end = match *slot {
+            // The same parser as the general path's first, over the same bytes: a number's
+            // text ends at the first byte that cannot continue it.
+            Some(value) => {
+                let (v, n) = fast_float2::parse_partial::<f64, _>(rest).ok()?;
+                if !v.is_finite() {
+                    return None;
+                }
+                values[value] = v;
+                n
+            }
+            None => memchr::memchr(delimiter, rest).unwrap_or(rest.len()),
+        };
+        let after = &rest[end..];
+        if i + 1 == layout.slots.len() {
+            // The last field ends the line; a delimiter here is one field too many.
+            return after.is_empty().then_some(values);
+        }
+        match after.split_first() {
+            Some((&b, next)) if b == delimiter => rest = next,
+            _ => return None,
+        }
+    }
+    // No fields at all (a layout is never so).
+    None
 }
 
 /// Check field `i` of a row (its record tag, its validity flag) and parse it into `values` if
@@ -644,6 +700,97 @@ mod tests {
                 want,
                 "the crate alone"
             );
+        }
+    }
+
+    /// A layout of `names.len()` fields split at `split`, the seven values in the fields
+    /// `indices` gives.
+    fn layout_of(split: Split, names: &[&str], indices: [usize; 7]) -> TextLayout {
+        let units = (AccelUnit::Mps2, GyroUnit::Rad);
+        TextLayout::from_indices(Format::Csv, split, names, indices, units)
+    }
+
+    /// The canonical file's rows, and rows with fields beside the seven, take the one-pass
+    /// path (were it never taken, the property below would hold of nothing).
+    #[test]
+    fn plain_rows_are_read_in_one_pass() {
+        let canonical = layout_of(
+            Split::Comma,
+            &["t", "ax", "ay", "az", "gx", "gy", "gz"],
+            [0, 1, 2, 3, 4, 5, 6],
+        );
+        let row = "0.005,-0.017154541163535687,-0.12,-9.8e0,1E-3,0,-4";
+        let want = [0.005, -0.017154541163535687, -0.12, -9.8, 1e-3, 0.0, -4.0];
+        assert_eq!(parse_plain_row(&canonical, row.as_bytes()), Some(want));
+        let wider = layout_of(
+            Split::Char(';'),
+            &["n", "gz", "gy", "gx", "note", "az", "ay", "ax", "t"],
+            [8, 7, 6, 5, 3, 2, 1],
+        );
+        let row = "17;-4;0;1E-3;walk, fast;-9.8e0;-0.12;-0.017154541163535687;0.005";
+        assert_eq!(parse_plain_row(&wider, row.as_bytes()), Some(want));
+        // What it leaves to the general path, which names the fault.
+        for row in [
+            "0.005,1,2,3,4,5",
+            "0.005,1,2,3,4,5,6,7",
+            "0.005, 1,2,3,4,5,6",
+            "0.005,1 ,2,3,4,5,6",
+            "0.005,1,2,3,4,5,",
+            "0.005,1,2,3,4,5,nan",
+            "0.005,1,2,3,4,5,1e999",
+            "0.005,1,2,3,4,5,6x",
+            "0.005,1,2,3,4,5,1e",
+        ] {
+            assert_eq!(parse_plain_row(&canonical, row.as_bytes()), None, "{row}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2048))]
+        /// Every row the one-pass path reads, the field-by-field path reads to the same bits;
+        /// the rows are made of numbers in every spelling, near misses, spaces and junk.
+        #[test]
+        fn a_plain_row_reads_as_the_general_path_reads_it(
+            // Nineteen in twenty fields a number as files spell them, so that most rows take
+            // the one-pass path; the rest near misses, with spaces and junk around them.
+            fields in proptest::collection::vec(
+                proptest::prop_oneof![
+                    19 => "[+-]?[0-9]{1,20}(\\.[0-9]{0,20})?([eE][+-]?[0-9]{1,3})?",
+                    1 => "[ ]?([+-]?[0-9]{0,20}(\\.[0-9]{0,20})?([eE][+-]?[0-9]{0,4})?|(?i:inf|nan))[ x;eE.+-]?",
+                    // A decimal comma, two numbers in one field.
+                    1 => "[0-9]{1,3}[ x,;][0-9]{1,3}",
+                ],
+                7..10,
+            ),
+            order in proptest::strategy::Strategy::prop_shuffle(
+                proptest::strategy::Just((0..9).collect::<Vec<usize>>()),
+            ),
+            semicolon in proptest::prelude::any::<bool>(),
+            // One row in five has a field fewer than the header.
+            short in proptest::prop_oneof![4 => proptest::strategy::Just(None), 1 => proptest::strategy::Strategy::prop_map(0..10usize, Some)],
+        ) {
+            let n = fields.len();
+            // Seven distinct fields of the n for the seven values, in an order of their own.
+            let indices: Vec<usize> = order.into_iter().filter(|&i| i < n).take(7).collect();
+            let indices: [usize; 7] = indices.try_into().unwrap();
+            let names: Vec<String> = (0..n).map(|i| format!("c{i}")).collect();
+            let names: Vec<&str> = names.iter().map(String::as_str).collect();
+            let (split, sep) = if semicolon { (Split::Char(';'), ";") } else { (Split::Comma, ",") };
+            let layout = layout_of(split, &names, indices);
+            let mut fields = fields;
+            if let Some(k) = short {
+                fields.remove(k % n);
+            }
+            let line = fields.join(sep);
+            if let Some(got) = parse_plain_row(&layout, line.as_bytes()) {
+                let want = parse_fields(&layout, &line);
+                proptest::prop_assert!(want.is_ok(), "{line}: {want:?}");
+                proptest::prop_assert_eq!(
+                    got.map(f64::to_bits),
+                    want.unwrap().map(f64::to_bits),
+                    "{}", line
+                );
+            }
         }
     }
 
