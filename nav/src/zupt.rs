@@ -20,7 +20,6 @@ use crate::error::Error;
 use crate::imu::ImuSample;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -256,12 +255,17 @@ struct GaitLevel {
 
 /// The least (or the greatest) of the last `window` values pushed: a monotonic queue of
 /// (counter, value), each value kept only while no later one beats it, so the front is the
-/// answer. Constant memory for a bounded window, O(1) per value on average.
+/// answer. Constant memory for a bounded window, O(1) per value on average. The queue is a
+/// ring of a power-of-two length, grown as it fills (at most `window + 1` entries): a
+/// `VecDeque`'s bookkeeping was a third of this function's instructions.
 #[derive(Debug, Clone)]
 struct Extreme {
     window: u64,
     greatest: bool,
-    queue: VecDeque<(u64, f64)>,
+    ring: Vec<(u64, f64)>,
+    /// The front's position, and how many entries follow it (positions modulo the length).
+    head: usize,
+    len: usize,
 }
 
 impl Extreme {
@@ -269,25 +273,41 @@ impl Extreme {
         Self {
             window,
             greatest,
-            queue: VecDeque::new(),
+            ring: vec![(0, 0.0); 16],
+            head: 0,
+            len: 0,
         }
+    }
+
+    /// Entry `i` from the front.
+    #[inline]
+    fn at(&self, i: usize) -> (u64, f64) {
+        self.ring[(self.head + i) & (self.ring.len() - 1)]
     }
 
     /// Take value `v`, the `k`-th (counters increasing); returns the extreme of the window.
     fn push(&mut self, k: u64, v: f64) -> f64 {
-        let beaten = |w: f64| if self.greatest { w <= v } else { w >= v };
-        while self.queue.back().is_some_and(|&(_, w)| beaten(w)) {
-            self.queue.pop_back();
+        let greatest = self.greatest;
+        let beaten = |w: f64| if greatest { w <= v } else { w >= v };
+        while self.len > 0 && beaten(self.at(self.len - 1).1) {
+            self.len -= 1;
         }
-        self.queue.push_back((k, v));
-        while self
-            .queue
-            .front()
-            .is_some_and(|&(i, _)| i + self.window <= k)
-        {
-            self.queue.pop_front();
+        if self.len == self.ring.len() {
+            // Full: double the ring, the entries in order from its start.
+            let mut grown = Vec::with_capacity(2 * self.ring.len());
+            grown.extend((0..self.len).map(|i| self.at(i)));
+            grown.resize(2 * self.ring.len(), (0, 0.0));
+            self.ring = grown;
+            self.head = 0;
         }
-        self.queue.front().map_or(v, |&(_, w)| w)
+        let mask = self.ring.len() - 1;
+        self.ring[(self.head + self.len) & mask] = (k, v);
+        self.len += 1;
+        while self.len > 0 && self.at(0).0 + self.window <= k {
+            self.head = (self.head + 1) & mask;
+            self.len -= 1;
+        }
+        if self.len > 0 { self.at(0).1 } else { v }
     }
 }
 
@@ -322,6 +342,52 @@ impl GaitLevel {
     }
 }
 
+/// The last values pushed, up to a window's worth, as one slice: a `Vec` written forward and
+/// moved back to its start only when it is full (every three windows' pushes), so a window is
+/// read as a plain slice. The detector's `VecDeque` was read as a range of two slices, and its
+/// iteration was about a sixth of the detector's time in `perf` on the bench's walk.
+#[derive(Debug, Clone)]
+struct Slide<T> {
+    buf: Vec<T>,
+    /// Where the values still held begin.
+    start: usize,
+}
+
+impl<T: Copy> Slide<T> {
+    /// Room for four windows of `window` values: one held, three pushed before a move.
+    fn new(window: usize) -> Self {
+        Self {
+            buf: Vec::with_capacity(4 * window.max(1)),
+            start: 0,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.buf.len() - self.start
+    }
+
+    fn pop_front(&mut self) {
+        self.start = (self.start + 1).min(self.buf.len());
+    }
+
+    fn push_back(&mut self, v: T) {
+        if self.buf.len() == self.buf.capacity() && self.start > 0 {
+            self.buf.drain(..self.start);
+            self.start = 0;
+        }
+        self.buf.push(v);
+    }
+
+    fn as_slice(&self) -> &[T] {
+        &self.buf[self.start..]
+    }
+
+    fn clear(&mut self) {
+        self.buf.clear();
+        self.start = 0;
+    }
+}
+
 /// The streaming detector: push samples, get decisions half a window later.
 #[derive(Debug, Clone)]
 pub struct Detector {
@@ -336,7 +402,7 @@ pub struct Detector {
     inv_g: f64,
     /// The window's samples, each with its angular-rate term `|ω − ω₀|²/σ_g²`, which does not
     /// depend on the window and so is computed once, not once for each window it is in.
-    buf: VecDeque<(ImuSample, f64)>,
+    buf: Slide<(ImuSample, f64)>,
     /// Index in `buf` of the next sample to decide.
     next: usize,
 }
@@ -353,7 +419,7 @@ impl Detector {
             window,
             inv_a: 1.0 / (cal.sigma_a * cal.sigma_a),
             inv_g: 1.0 / (cal.sigma_g * cal.sigma_g),
-            buf: VecDeque::with_capacity(window),
+            buf: Slide::new(window),
             next: 0,
         }
     }
@@ -382,7 +448,7 @@ impl Detector {
     fn statistic(&self, lo: usize, hi: usize) -> f64 {
         let n = (hi - lo) as f64;
         let (inv_a, g) = (self.inv_a, self.cal.g_ref);
-        let window = self.buf.range(lo..hi);
+        let window = self.buf.as_slice()[lo..hi].iter();
         let sum = match self.kind {
             DetectorKind::Shoe => {
                 let u = Self::mean_accel(window.clone(), n)
@@ -419,7 +485,7 @@ impl Detector {
         let statistic = self.statistic(lo, hi);
         let raise = self.gait.push(statistic);
         Decision {
-            sample: self.buf[i].0,
+            sample: self.buf.as_slice()[i].0,
             stance: statistic < self.threshold * raise,
             statistic,
             full_weight_below: self.full_weight_below * raise,
@@ -465,6 +531,46 @@ impl Detector {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        /// The ring gives what a scan of the last `window` values gives, through windows
+        /// longer than its first length (it grows), ties, and both orders.
+        #[test]
+        fn the_extreme_is_the_window_scanned(
+            window in 1u64..60,
+            greatest in proptest::prelude::any::<bool>(),
+            values in proptest::collection::vec(0u8..12, 1..400),
+        ) {
+            let mut e = Extreme::new(window, greatest);
+            for (k, &v) in values.iter().enumerate() {
+                let got = e.push(k as u64, f64::from(v));
+                let from = (k + 1).saturating_sub(window as usize);
+                let seen = values[from..=k].iter().map(|&v| f64::from(v));
+                let want = if greatest {
+                    seen.fold(f64::NEG_INFINITY, f64::max)
+                } else {
+                    seen.fold(f64::INFINITY, f64::min)
+                };
+                proptest::prop_assert_eq!(got, want, "value {} of window {}", k, window);
+            }
+        }
+    }
+
+    /// Pushed and popped across several moves back to its start, the slide holds the last
+    /// values in order.
+    #[test]
+    fn the_slide_holds_the_last_window_in_order() {
+        let mut s = Slide::new(3);
+        for v in 0..100usize {
+            if s.len() == 3 {
+                s.pop_front();
+            }
+            s.push_back(v);
+            let from = (v + 1).saturating_sub(3);
+            assert_eq!(s.as_slice(), (from..=v).collect::<Vec<_>>(), "after {v}");
+        }
+        assert_eq!(s.buf.capacity(), 12, "never grown");
+    }
 
     fn cal() -> Calibration {
         Calibration {
