@@ -14,7 +14,7 @@ fn floats(v: &Value) -> Vec<f64> {
         .collect()
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_series_ends_at_the_final_estimates_and_is_thinned() {
     let server = Server::start().await;
     let key = server.key("alice");
@@ -79,7 +79,7 @@ async fn the_series_ends_at_the_final_estimates_and_is_thinned() {
     problem(resp, StatusCode::NOT_FOUND).await;
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn results_from_before_the_series_answer_409_until_reprocessed() {
     let server = Server::start().await;
     let key = server.key("alice");

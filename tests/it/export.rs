@@ -79,7 +79,7 @@ fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn gpx_has_every_point_and_footfall_of_the_trajectory() {
     let w = walk("latitude_deg=51.5&longitude_deg=-0.12&height_m=30").await;
     let path = format!("/v1/sessions/{}/trajectory.gpx?every={EVERY}", w.id);
@@ -128,7 +128,7 @@ fn placemarks(k: &Kml, out: &mut Vec<kml::types::Placemark>) {
     }
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kml_has_one_linestring_and_a_placemark_per_footfall() {
     let w = walk("latitude_deg=51.5&longitude_deg=-0.12").await;
     let path = format!("/v1/sessions/{}/trajectory.kml?every={EVERY}", w.id);
@@ -188,7 +188,7 @@ fn read_csv(text: &str) -> Vec<Vec<String>> {
         .collect()
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn csv_is_local_metres_and_guards_formulas() {
     // No start point: the CSV needs none, GPX and KML say what to give.
     let name: String = url_encode(FORMULA_NAME);
@@ -247,7 +247,7 @@ async fn csv_is_local_metres_and_guards_formulas() {
     }
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn exports_are_the_owners_and_check_every() {
     let w = walk("latitude_deg=51.5&longitude_deg=-0.12").await;
     let other = w.server.key("mallory");

@@ -511,7 +511,7 @@ fn the_cli_reads_a_zip_a_directory_and_the_files_alike() {
 /// Over HTTP a zip is an upload like any other: processed as the CLI processes it, `/raw`
 /// gives the zip back byte for byte, and reprocessing reads it again; a zip bomb small
 /// enough to be checked at once is 413 at the upload limit.
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_zip_upload_is_processed_kept_and_reprocessed() {
     const LIMIT: usize = 4 << 20;
     let walk: Vec<ImuSample> =
@@ -719,7 +719,7 @@ proptest::proptest! {
 
 /// Over HTTP a zip that holds no walk is 422 at once, naming the files it holds or the
 /// file inside it that is wrong, in the caller's terms.
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_zip_upload_without_a_walk_is_422_naming_the_file() {
     let s = walk(80, 10);
     let server = Server::start().await;

@@ -945,7 +945,7 @@ async fn pinged(ws: &mut Ws, within: Duration) -> bool {
 
 /// A walk that stands still sends no positions, so the server pings its device and each
 /// watcher (every 15 s) to keep the connections open through proxies; both stay open.
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_standing_walk_pings_its_device_and_its_watcher() {
     let server = Server::start().await;
     let key = server.key("alice");

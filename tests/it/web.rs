@@ -15,7 +15,7 @@ fn header(resp: &reqwest::Response, name: reqwest::header::HeaderName) -> String
         .to_string()
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_page_is_embedded_with_etags_gzip_and_cache_rules() {
     let s = Server::start().await;
     let index = s.get("/", None).await.unwrap();
@@ -78,7 +78,7 @@ async fn the_page_is_embedded_with_etags_gzip_and_cache_rules() {
     assert_eq!(config["tiles_url"], serde_json::Value::Null);
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn assets_dir_serves_the_folder_and_nothing_outside_it() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("index.html"), "<p>dev copy</p>").unwrap();

@@ -91,7 +91,20 @@ impl Server {
     }
 
     /// A new API key, made as a user would: the last line `pednav keys create` prints.
+    ///
+    /// The server runs on the test's runtime, and this waits for the command on the test's
+    /// thread. On a current-thread runtime that stops the server mid-transaction whenever one
+    /// of its tasks (the health probe, a job's claim) holds SQLite's write lock: the command
+    /// then waits out its patience for that lock and fails (`database is locked`, after 30 s).
+    /// So a test that makes keys runs on the multi-thread runtime, where another worker
+    /// carries the server on.
     pub fn key(&self, name: &str) -> String {
+        let current_thread = tokio::runtime::Handle::try_current()
+            .is_ok_and(|h| h.runtime_flavor() == tokio::runtime::RuntimeFlavor::CurrentThread);
+        assert!(
+            !current_thread,
+            "Server::key on a current-thread runtime: use #[tokio::test(flavor = \"multi_thread\")]"
+        );
         keys_create(Path::new(&db_arg(&self.location)), name)
     }
 
