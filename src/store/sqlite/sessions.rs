@@ -40,7 +40,10 @@ impl SqliteStore {
         .execute(&mut *tx)
         .await;
         if let Err(e) = inserted {
-            drop(tx);
+            // Rolled back here, not by the drop: a dropped transaction's rollback is only
+            // queued on its connection's thread, and the next writer, let in as this one
+            // returns, would find its lock still held.
+            tx.rollback().await?;
             return match (StoreError::from(e), &new.idempotency) {
                 (StoreError::Conflict(_), Some(i)) => self
                     .idempotent(new.owner_key_id, i)
@@ -125,7 +128,9 @@ impl SqliteStore {
         .execute(&mut *tx)
         .await?;
         if updated.rows_affected() == 0 {
-            drop(tx);
+            // The `UPDATE` took the write lock though it changed nothing: let it go before
+            // the write gate does (see `insert_session`).
+            tx.rollback().await?;
             let row = self.session(owner, id).await?;
             return Err(StoreError::Conflict(if row.status == SessionStatus::Live {
                 format!(
