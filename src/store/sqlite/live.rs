@@ -517,22 +517,43 @@ const TAIL_AGE: Duration = Duration::from_secs(1);
 /// walk's batches scans the tail (about 1.2 kB a batch of 20 samples: 18 MB at most), and the
 /// sink remembers each one's key.
 const TAIL_MAX: usize = 15_000;
-/// Keys in one statement of a pass at most (three bind parameters each, under SQLite's
-/// 32,766).
+/// Keys in one statement of a pass at most (three bind parameters each, padded to 8,192 rows:
+/// 24,576 parameters, under SQLite's 32,766).
 const KEYS_GROUP: usize = 8_000;
 
 /// The insert of a group of batches, each only if its lease epoch is its walk's and no batch
 /// of that walk and seq has been indexed: the batches as a `VALUES` list joined with the
 /// leases, so the checks and the insert are one statement (and, with the write lock held,
 /// nothing changes a lease between them).
+///
+/// The list is padded to a power of two with rows of `NULL`s, which join no lease and so are
+/// never stored: the connection then prepares one statement for each of ten lengths (up to
+/// the writer's group of 512) and keeps them all, where one for each group's length
+/// overflowed its cache of 100 and was planned again at most commits. Planning a `VALUES`
+/// list costs in its length (SQLite copies the join's terms into each of its rows,
+/// `pushDownWhereTerms`): about 3 % of the server's CPU at 1,000 devices.
 fn fenced_insert(batches: &[(&NewBatch, usize)]) -> QueryBuilder<Sqlite> {
     let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, part, samples, epoch) AS (");
-    q.push_values(batches, |mut row, (b, part)| {
-        row.push_bind(b.session_id.as_str())
-            .push_bind(b.seq)
-            .push_bind(i64::try_from(*part).unwrap_or(0))
-            .push_bind(b.samples.as_slice())
-            .push_bind(b.epoch);
+    let rows = batches
+        .iter()
+        .map(Some)
+        .chain(std::iter::repeat(None))
+        .take(batches.len().next_power_of_two());
+    q.push_values(rows, |mut row, batch| match batch {
+        Some((b, part)) => {
+            row.push_bind(b.session_id.as_str())
+                .push_bind(b.seq)
+                .push_bind(i64::try_from(*part).unwrap_or(0))
+                .push_bind(b.samples.as_slice())
+                .push_bind(b.epoch);
+        }
+        None => {
+            row.push_bind(None::<&str>)
+                .push_bind(None::<i64>)
+                .push_bind(None::<i64>)
+                .push_bind(None::<&[u8]>)
+                .push_bind(None::<i64>);
+        }
     });
     q.push(
         ") INSERT INTO live_batch_log (session_id, seq, part, samples) \
@@ -693,10 +714,26 @@ impl SqliteSink {
             keys.sort_unstable();
             for group in keys.chunks(KEYS_GROUP) {
                 let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, batch_id) AS (");
-                q.push_values(group, |mut row, ((session, seq), id)| {
-                    row.push_bind(session.as_str())
-                        .push_bind(*seq)
-                        .push_bind(**id);
+                // Padded to a power of two with rows of `NULL`s, which name no session and
+                // are never stored, for the reason `fenced_insert` gives: a pass's length is
+                // new each time (1,200–1,900 keys at 1,000 devices, eight passes a second),
+                // and each was planned anew.
+                let rows = group
+                    .iter()
+                    .map(Some)
+                    .chain(std::iter::repeat(None))
+                    .take(group.len().next_power_of_two());
+                q.push_values(rows, |mut row, key| match key {
+                    Some(((session, seq), id)) => {
+                        row.push_bind(session.as_str())
+                            .push_bind(*seq)
+                            .push_bind(**id);
+                    }
+                    None => {
+                        row.push_bind(None::<&str>)
+                            .push_bind(None::<i64>)
+                            .push_bind(None::<i64>);
+                    }
                 });
                 q.push(
                     ") INSERT OR IGNORE INTO live_batch_keys (session_id, seq, batch_id) \
