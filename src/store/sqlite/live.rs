@@ -534,12 +534,7 @@ const KEYS_GROUP: usize = 8_000;
 /// `pushDownWhereTerms`): about 3 % of the server's CPU at 1,000 devices.
 fn fenced_insert(batches: &[(&NewBatch, usize)]) -> QueryBuilder<Sqlite> {
     let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, part, samples, epoch) AS (");
-    let rows = batches
-        .iter()
-        .map(Some)
-        .chain(std::iter::repeat(None))
-        .take(batches.len().next_power_of_two());
-    q.push_values(rows, |mut row, batch| match batch {
+    q.push_values(padded(batches), |mut row, batch| match batch {
         Some((b, part)) => {
             row.push_bind(b.session_id.as_str())
                 .push_bind(b.seq)
@@ -564,6 +559,15 @@ fn fenced_insert(batches: &[(&NewBatch, usize)]) -> QueryBuilder<Sqlite> {
          RETURNING id, session_id, seq",
     );
     q
+}
+
+/// `rows`, then `None`s up to the next power of two: the rows of a padded `VALUES` list (see
+/// `fenced_insert`).
+fn padded<T>(rows: &[T]) -> impl Iterator<Item = Option<&T>> {
+    rows.iter()
+        .map(Some)
+        .chain(std::iter::repeat(None))
+        .take(rows.len().next_power_of_two())
 }
 
 /// A batch refused because its walk has a batch of that seq stored.
@@ -718,12 +722,7 @@ impl SqliteSink {
                 // are never stored, for the reason `fenced_insert` gives: a pass's length is
                 // new each time (1,200–1,900 keys at 1,000 devices, eight passes a second),
                 // and each was planned anew.
-                let rows = group
-                    .iter()
-                    .map(Some)
-                    .chain(std::iter::repeat(None))
-                    .take(group.len().next_power_of_two());
-                q.push_values(rows, |mut row, key| match key {
+                q.push_values(padded(group), |mut row, key| match key {
                     Some(((session, seq), id)) => {
                         row.push_bind(session.as_str())
                             .push_bind(*seq)
