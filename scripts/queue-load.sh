@@ -8,7 +8,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --quiet
-bin=$(realpath "${CARGO_TARGET_DIR:-target}")/release/pednav
+# PEDNAV_BIN: another server binary to load (to compare two builds in one sitting).
+bin=${PEDNAV_BIN:-$(realpath "${CARGO_TARGET_DIR:-target}")/release/pednav}
 dir=$(mktemp -d)
 port=${PORT:-18183}
 n=${N:-200}

@@ -10,7 +10,7 @@ impl SqliteStore {
         Ok(
             sqlx::query_scalar("INSERT INTO blobs (created_ms) VALUES (?) RETURNING id")
                 .bind(self.clock.now_ms())
-                .fetch_one(&self.pool)
+                .fetch_one(&self.chunk_writes)
                 .await?,
         )
     }
@@ -22,7 +22,7 @@ impl SqliteStore {
             .bind(blob)
             .bind(n)
             .bind(data)
-            .execute(&self.pool)
+            .execute(&self.chunk_writes)
             .await?;
         Ok(())
     }
@@ -33,7 +33,7 @@ impl SqliteStore {
         sqlx::query("UPDATE blobs SET size = ? WHERE id = ?")
             .bind(i64::try_from(size).unwrap_or(i64::MAX))
             .bind(blob)
-            .execute(&self.pool)
+            .execute(&self.chunk_writes)
             .await?;
         Ok(())
     }

@@ -43,6 +43,14 @@ pub struct SqliteStore {
     /// Connections for reading upload chunks (`/raw`, the worker) alone: many large reads at
     /// once queue here, never for a connection of `pool` that a small request waits for.
     chunk_reads: SqlitePool,
+    /// The connection upload chunks are written on (`new_blob`, `put_chunk`, `finish_blob`),
+    /// with `synchronous = NORMAL`: those commits are not synced one by one (fifteen for a
+    /// 15 MB upload, each with the write lock held). None of them is answered: the upload's
+    /// 202 comes after its session's commit (`insert_session`, on `pool`, `FULL`), and that
+    /// commit's sync of the WAL, which is one file appended in order, makes every chunk
+    /// committed before it durable too. A power cut before it loses chunks of an upload that
+    /// was never answered, which the sweep at the next start deletes anyway.
+    chunk_writes: SqlitePool,
     /// How the pool's connections are opened, for a connection of one's own.
     options: SqliteConnectOptions,
     /// One writer at a time in this process. SQLite takes one writer anyway, but a second
@@ -135,9 +143,14 @@ impl SqliteStore {
             .max_connections(CHUNK_READERS)
             .connect_with(options.clone().read_only(true))
             .await?;
+        let chunk_writes = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(options.clone().synchronous(SqliteSynchronous::Normal))
+            .await?;
         Ok(Self {
             pool,
             chunk_reads,
+            chunk_writes,
             options,
             write: Arc::new(tokio::sync::Mutex::new(())),
             gate: Arc::new(tokio::sync::Mutex::new(())),
@@ -206,6 +219,7 @@ impl SqliteStore {
     /// Close the pools, waiting for connections to be returned.
     pub async fn close(&self) {
         self.chunk_reads.close().await;
+        self.chunk_writes.close().await;
         self.pool.close().await;
     }
 }
