@@ -18,8 +18,8 @@ const QUEUE: usize = 4096;
 const CHECKPOINT: std::time::Duration = std::time::Duration::from_secs(1);
 /// The shortest time between two commits' starts (below).
 const PACE: std::time::Duration = std::time::Duration::from_millis(1);
-/// Batches in one statement at most: at most five values each, and on SQLite padded to a
-/// power of two, so 1,024 rows and 5,120 values at most, well under the bind parameters a
+/// Batches in one statement at most: five values each, so 2,560 values at most (on SQLite the
+/// list is padded to a power of two, which 512 already is), well under the bind parameters a
 /// statement may have (SQLite's 32,766, Postgres' 65,535).
 const GROUP: usize = 512;
 /// The longest the writer waits for a batch before it does its housekeeping anyway.

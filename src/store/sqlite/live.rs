@@ -531,7 +531,7 @@ const KEYS_GROUP: usize = 8_000;
 /// the writer's group of 512) and keeps them all, where one for each group's length
 /// overflowed its cache of 100 and was planned again at most commits. Planning a `VALUES`
 /// list costs in its length (SQLite copies the join's terms into each of its rows,
-/// `pushDownWhereTerms`): about 3 % of the server's CPU at 1,000 devices.
+/// `pushDownWhereTerms`, 1.5–2 % of the server's samples in `perf` at 1,000 devices).
 fn fenced_insert(batches: &[(&NewBatch, usize)]) -> QueryBuilder<Sqlite> {
     let mut q = QueryBuilder::<Sqlite>::new("WITH v (session_id, seq, part, samples, epoch) AS (");
     q.push_values(padded(batches), |mut row, batch| match batch {
