@@ -4,9 +4,10 @@
 
 use crate::settings::Settings;
 use ingest::{IngestError, Location, ReferencePoint, SampleReader, Warning};
+use nav::align::Alignment;
 use nav::imu::ImuSample;
 use nav::metrics::{RefPoint, ReferenceComparison, WalkAccumulator};
-use nav::pipeline::{Estimate, Footfall, Pipeline, Sink, Stance};
+use nav::pipeline::{Estimate, Footfall, Pipeline, Segment, Sink, Stance};
 use nav::rotation::Rotation;
 use serde::Serialize;
 use std::io::BufRead;
@@ -157,7 +158,7 @@ struct Fan<'a, S: Sink> {
 }
 
 impl<S: Sink> Sink for Fan<'_, S> {
-    fn aligned(&mut self, a: &nav::align::Alignment) {
+    fn aligned(&mut self, a: &Alignment) {
         self.user.aligned(a);
     }
     fn estimate(&mut self, e: &Estimate) {
@@ -189,65 +190,283 @@ struct Chunk {
     error: Option<IngestError>,
 }
 
+/// One call of the filter's on its sink, as handed to the output's thread.
+enum Event {
+    Aligned(Box<Alignment>),
+    Estimate(Estimate),
+    Footfall(Footfall),
+    Stance(Stance),
+    /// A segment to smooth, whose estimates come here in the order of the calls.
+    Segment(Segment),
+}
+
+/// Events handed over at a time, unless a segment ends the batch first (about 100 kB of
+/// unsmoothed estimates).
+const EVENTS: usize = 512;
+/// Batches in flight. With smoothing each holds a segment, a stride's samples (about 130 kB;
+/// [`nav::smoother::MAX_SEGMENT`] samples, 1.3 MB, at most): enough for the strides the filter
+/// runs through while the reading thread parses [`DRAIN_EVERY`] samples.
+const BATCHES_AHEAD: usize = 8;
+/// Samples the reading thread parses between looks at the events waiting for it.
+const DRAIN_EVERY: usize = 256;
+
+/// The filter's sink: every call is handed back to the reading thread in its order, and each
+/// segment is smoothed there, so that the filter's thread does only the forward pass.
+struct Relay {
+    batch: Vec<Event>,
+    tx: std::sync::mpsc::SyncSender<Vec<Event>>,
+    /// What the reading thread is done with, back for the allocations.
+    spent_batches: std::sync::mpsc::Receiver<Vec<Event>>,
+    spent_segments: std::sync::mpsc::Receiver<Segment>,
+}
+
+impl Relay {
+    fn push(&mut self, event: Event) {
+        self.batch.push(event);
+        if self.batch.len() >= EVENTS {
+            self.send();
+        }
+    }
+
+    /// Hand the batch over, even an empty one: the reading thread may be waiting for word
+    /// that the filter has taken a chunk and made room for the next.
+    fn send(&mut self) {
+        let next = self
+            .spent_batches
+            .try_recv()
+            .unwrap_or_else(|_| Vec::with_capacity(EVENTS));
+        let full = std::mem::replace(&mut self.batch, next);
+        // Refused only once the reading thread is gone (a panic its join carries on).
+        let _ = self.tx.send(full);
+    }
+}
+
+impl Sink for Relay {
+    fn aligned(&mut self, a: &Alignment) {
+        self.push(Event::Aligned(Box::new(a.clone())));
+    }
+    fn estimate(&mut self, e: &Estimate) {
+        self.push(Event::Estimate(*e));
+    }
+    fn footfall(&mut self, f: &Footfall) {
+        self.push(Event::Footfall(*f));
+    }
+    fn stance(&mut self, s: &Stance) {
+        self.push(Event::Stance(*s));
+    }
+    fn segment(&mut self, segment: &mut Segment) {
+        let spare = self
+            .spent_segments
+            .try_recv()
+            .unwrap_or_else(|_| segment.empty_like());
+        self.push(Event::Segment(std::mem::replace(segment, spare)));
+        self.send();
+    }
+}
+
+/// Where the filter's calls go: with smoothing, to the reading thread, which smooths each
+/// segment there (see [`Relay`]); without, straight to the output on the filter's own thread,
+/// as each estimate would otherwise cross a channel to save the filter nothing (measured 1.02
+/// times the wall time for the hour).
+enum Here<F> {
+    Relay(Relay),
+    Direct(F),
+}
+
+impl<F: Sink> Sink for Here<F> {
+    fn aligned(&mut self, a: &Alignment) {
+        match self {
+            Here::Relay(r) => r.aligned(a),
+            Here::Direct(f) => f.aligned(a),
+        }
+    }
+    fn estimate(&mut self, e: &Estimate) {
+        match self {
+            Here::Relay(r) => r.estimate(e),
+            Here::Direct(f) => f.estimate(e),
+        }
+    }
+    fn footfall(&mut self, ft: &Footfall) {
+        match self {
+            Here::Relay(r) => r.footfall(ft),
+            Here::Direct(f) => f.footfall(ft),
+        }
+    }
+    fn stance(&mut self, s: &Stance) {
+        match self {
+            Here::Relay(r) => r.stance(s),
+            Here::Direct(f) => f.stance(s),
+        }
+    }
+    fn segment(&mut self, s: &mut Segment) {
+        match self {
+            Here::Relay(r) => r.segment(s),
+            Here::Direct(f) => f.segment(s),
+        }
+    }
+}
+
+/// The output's side, on the reading thread: the events the filter hands back, done in order.
+struct Output<F: Sink> {
+    fan: F,
+    events: std::sync::mpsc::Receiver<Vec<Event>>,
+    batch_back: std::sync::mpsc::SyncSender<Vec<Event>>,
+    segment_back: std::sync::mpsc::SyncSender<Segment>,
+}
+
+impl<F: Sink> Output<F> {
+    fn handle(&mut self, mut batch: Vec<Event>) {
+        for event in batch.drain(..) {
+            match event {
+                Event::Aligned(a) => self.fan.aligned(&a),
+                Event::Estimate(e) => self.fan.estimate(&e),
+                Event::Footfall(f) => self.fan.footfall(&f),
+                Event::Stance(s) => self.fan.stance(&s),
+                Event::Segment(mut segment) => {
+                    let fan = &mut self.fan;
+                    segment.smooth(|e| fan.estimate(e));
+                    // Full when the filter has spares enough: this one is dropped then.
+                    let _ = self.segment_back.try_send(segment);
+                }
+            }
+        }
+        let _ = self.batch_back.try_send(batch);
+    }
+
+    /// Everything waiting, without blocking.
+    fn drain(&mut self) {
+        while let Ok(batch) = self.events.try_recv() {
+            self.handle(batch);
+        }
+    }
+
+    /// Wait for one batch and do it; `false` once the filter has ended.
+    fn wait(&mut self) -> bool {
+        match self.events.recv() {
+            Ok(batch) => {
+                self.handle(batch);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+}
+
 /// Run the pipeline over every sample of `reader`, sending every estimate, footfall and stance
 /// to `sink` as it goes, and return the summary. Memory stays flat however long the walk
 /// (the reference track, if any, is held whole: it is the caller's to bound).
 ///
-/// The input is read and parsed on a thread of its own, a bounded channel ahead of the
-/// filter, which runs on the caller's thread: on two cores the wall time is the slower of
-/// the two stages, not their sum. An error stops both at the sample it names.
+/// Two threads. The forward filter runs on the caller's. The input is read and parsed on the
+/// other, a bounded channel ahead of the filter. With smoothing, that thread also smooths each
+/// segment the filter hands back (a bounded channel the other way) and does `sink`'s work and
+/// the metrics', between chunks of parsing and while the filter has all the chunks it may
+/// hold: the backward pass is a tenth of the work, and the filter's thread was the slower.
+/// On two cores the wall time is about the slower thread's. An error stops both at the sample
+/// it names.
 pub fn run<R: BufRead + Send>(
     mut reader: SampleReader<R>,
     settings: &Settings,
     reference: Option<&[ReferencePoint]>,
-    sink: &mut impl Sink,
+    sink: &mut (impl Sink + Send),
 ) -> Result<Summary, ProcessError> {
     let mut pipeline = Pipeline::new(settings.nav_config())?;
-    let mut fan = Fan {
+    let fan = Fan {
         walk: WalkAccumulator::default(),
         reference: reference.map(|r| ReferenceComparison::new(ref_points(r))),
         user: sink,
     };
-    let mut reader = std::thread::scope(|scope| -> Result<SampleReader<R>, ProcessError> {
+    let (mut reader, fan) = std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Chunk>(CHUNKS_AHEAD);
+        let (mut here, mut out) = if settings.no_smoothing {
+            (Here::Direct(fan), None)
+        } else {
+            let (events, batches) = std::sync::mpsc::sync_channel::<Vec<Event>>(BATCHES_AHEAD);
+            let (batch_back, spent_batches) = std::sync::mpsc::sync_channel(BATCHES_AHEAD);
+            let (segment_back, spent_segments) = std::sync::mpsc::sync_channel(BATCHES_AHEAD);
+            let relay = Relay {
+                batch: Vec::with_capacity(EVENTS),
+                tx: events,
+                spent_batches,
+                spent_segments,
+            };
+            let out = Output {
+                fan,
+                events: batches,
+                batch_back,
+                segment_back,
+            };
+            (Here::Relay(relay), Some(out))
+        };
         let producer = scope.spawn(move || {
+            // Hand a chunk to the filter; while its channel is full, do the filter's output.
+            // `false` once the filter has stopped.
+            let hand = move |out: &mut Option<Output<_>>, mut chunk: Chunk| loop {
+                let Some(out) = out else {
+                    return tx.send(chunk).is_ok();
+                };
+                match tx.try_send(chunk) {
+                    Ok(()) => return true,
+                    Err(std::sync::mpsc::TrySendError::Full(c)) => {
+                        chunk = c;
+                        // The filter sends a batch for every chunk it takes, so this wakes.
+                        if !out.wait() {
+                            return false;
+                        }
+                    }
+                    Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return false,
+                }
+            };
             let mut chunk = Vec::with_capacity(CHUNK);
+            let mut error = None;
             // Not a `for` loop: each sample takes the location the reader gives it.
             while let Some(sample) = reader.next() {
                 match sample {
                     Ok(s) => chunk.push((s, reader.last_location())),
                     Err(e) => {
-                        // The filter stopping first drops the receiver; nothing is lost then.
-                        let _ = tx.send(Chunk {
-                            samples: chunk,
-                            error: Some(e),
-                        });
-                        return reader;
+                        error = Some(e);
+                        break;
                     }
+                }
+                if chunk.len() % DRAIN_EVERY == 0
+                    && let Some(out) = &mut out
+                {
+                    out.drain();
                 }
                 if chunk.len() == CHUNK {
                     let full = std::mem::replace(&mut chunk, Vec::with_capacity(CHUNK));
-                    if tx
-                        .send(Chunk {
-                            samples: full,
-                            error: None,
-                        })
-                        .is_err()
-                    {
-                        return reader;
+                    let samples = Chunk {
+                        samples: full,
+                        error: None,
+                    };
+                    if !hand(&mut out, samples) {
+                        break;
                     }
                 }
             }
-            let _ = tx.send(Chunk {
+            // The last samples, with the error that ended them if one did. The filter stopping
+            // first has dropped its receiver; nothing is lost then.
+            let last = Chunk {
                 samples: chunk,
-                error: None,
+                error,
+            };
+            hand(&mut out, last);
+            // The filter's loop ends with the input (`hand` holds its sender): then the rest
+            // of its output.
+            drop(hand);
+            let fan = out.map(|mut out| {
+                while out.wait() {}
+                out.fan
             });
-            reader
+            (reader, fan)
         });
         let mut failed = None;
         'chunks: for chunk in &rx {
+            if let Here::Relay(relay) = &mut here {
+                // Word that there is room for another chunk (see `hand`).
+                relay.send();
+            }
             for (sample, location) in chunk.samples {
-                if let Err(error) = pipeline.push(sample, &mut fan) {
+                if let Err(error) = pipeline.push(sample, &mut here) {
                     failed = Some(ProcessError::NavAt { location, error });
                     break 'chunks;
                 }
@@ -257,14 +476,30 @@ pub fn run<R: BufRead + Send>(
                 break;
             }
         }
-        // Dropping `rx` ends a reader blocked on a full channel, which hands the reader back.
+        // Dropping `rx` ends a reader waiting to hand a chunk over.
         drop(rx);
+        if failed.is_none()
+            && let Err(e) = pipeline.finish(&mut here)
+        {
+            failed = Some(e.into());
+        }
+        let direct = match here {
+            Here::Direct(fan) => Some(fan),
+            Here::Relay(mut relay) => {
+                // The output's last batch, then (the relay dropped) the end of its input.
+                relay.send();
+                None
+            }
+        };
         // A panic on the reading thread is a bug; carry it on here rather than hide it.
-        let mut reader = producer
+        let (mut reader, relayed) = producer
             .join()
             .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let fan = direct
+            .or(relayed)
+            .expect("the output is on one thread or the other");
         match failed {
-            None => Ok(reader),
+            None => Ok((reader, fan)),
             Some(e) => {
                 // A unit mistake must not be reported as the standstill it hides (the verdict
                 // reads on from where the reading thread stopped).
@@ -280,7 +515,6 @@ pub fn run<R: BufRead + Send>(
             }
         }
     })?;
-    pipeline.finish(&mut fan)?;
     let warnings: Vec<Warning> = reader.take_warnings();
 
     let walk = fan.walk.metrics();
@@ -416,6 +650,60 @@ mod tests {
             before, sequential.0,
             "every sample before the bad row reached the filter"
         );
+    }
+
+    /// Every call a sink gets, in order.
+    #[derive(Default, Debug, PartialEq)]
+    struct Calls(Vec<String>);
+
+    impl Sink for Calls {
+        fn aligned(&mut self, a: &Alignment) {
+            self.0.push(format!("aligned {a:?}"));
+        }
+        fn estimate(&mut self, e: &Estimate) {
+            self.0.push(format!("estimate {e:?}"));
+        }
+        fn footfall(&mut self, f: &Footfall) {
+            self.0.push(format!("footfall {f:?}"));
+        }
+        fn stance(&mut self, s: &Stance) {
+            self.0.push(format!("stance {s:?}"));
+        }
+    }
+
+    /// The two threads hand a real walk's calls on in the order the pipeline makes them, and
+    /// the segments smoothed on the reading thread come out as the pipeline smooths them
+    /// itself: with smoothing and without, to the last bit.
+    #[test]
+    fn the_threads_give_the_pipelines_own_calls_in_its_order() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/xio/short_walk.csv");
+        let text = std::fs::read(path).unwrap();
+        for no_smoothing in [false, true] {
+            let settings = Settings {
+                no_smoothing,
+                ..Settings::default()
+            };
+            let reader = || SampleReader::new(&text[..], &IngestOptions::default()).unwrap();
+            let mut threaded = Calls::default();
+            let summary = run(reader(), &settings, None, &mut threaded).unwrap();
+            assert!(summary.samples as usize > 2 * CHUNK, "several chunks");
+
+            let mut direct = Calls::default();
+            let mut pipeline = Pipeline::new(settings.nav_config()).unwrap();
+            for sample in reader() {
+                pipeline.push(sample.unwrap(), &mut direct).unwrap();
+            }
+            pipeline.finish(&mut direct).unwrap();
+            assert_eq!(
+                threaded.0.len(),
+                direct.0.len(),
+                "no_smoothing {no_smoothing}"
+            );
+            assert!(direct.0.iter().any(|c| c.starts_with("footfall")));
+            for (i, (a, b)) in threaded.0.iter().zip(&direct.0).enumerate() {
+                assert_eq!(a, b, "call {i}, no_smoothing {no_smoothing}");
+            }
+        }
     }
 
     /// A bad row in the first chunk (the reader has not filled one yet) stops the walk too.

@@ -1,8 +1,7 @@
-//! What the pipeline gives out: the estimate at each sample, footfalls and stances, and the
-//! [`Sink`] they go to. Its own module so that the pipeline and the smoother, which both
-//! produce estimates, depend on it rather than on each other.
+//! What the pipeline gives out: the estimate at each sample, footfalls and stances (they go to
+//! a [`Sink`](crate::sink::Sink)). Its own module so that the pipeline and the smoother, which
+//! both produce estimates, depend on it rather than on each other.
 
-use crate::align::Alignment;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
@@ -46,73 +45,4 @@ pub struct Footfall {
 pub struct Stance {
     pub start: f64,
     pub end: f64,
-}
-
-/// Where the pipeline's output goes. Every method has a no-op default.
-pub trait Sink {
-    fn aligned(&mut self, _alignment: &Alignment) {}
-    fn estimate(&mut self, _estimate: &Estimate) {}
-    fn footfall(&mut self, _footfall: &Footfall) {}
-    fn stance(&mut self, _stance: &Stance) {}
-}
-
-impl Sink for () {}
-
-impl<S: Sink + ?Sized> Sink for &mut S {
-    fn aligned(&mut self, a: &Alignment) {
-        (**self).aligned(a);
-    }
-    fn estimate(&mut self, e: &Estimate) {
-        (**self).estimate(e);
-    }
-    fn footfall(&mut self, f: &Footfall) {
-        (**self).footfall(f);
-    }
-    fn stance(&mut self, s: &Stance) {
-        (**self).stance(s);
-    }
-}
-
-/// An output that may be switched off.
-impl<S: Sink> Sink for Option<S> {
-    fn aligned(&mut self, a: &Alignment) {
-        if let Some(s) = self {
-            s.aligned(a);
-        }
-    }
-    fn estimate(&mut self, e: &Estimate) {
-        if let Some(s) = self {
-            s.estimate(e);
-        }
-    }
-    fn footfall(&mut self, f: &Footfall) {
-        if let Some(s) = self {
-            s.footfall(f);
-        }
-    }
-    fn stance(&mut self, st: &Stance) {
-        if let Some(s) = self {
-            s.stance(st);
-        }
-    }
-}
-
-/// A sink that fans out to two.
-impl<A: Sink, B: Sink> Sink for (A, B) {
-    fn aligned(&mut self, a: &Alignment) {
-        self.0.aligned(a);
-        self.1.aligned(a);
-    }
-    fn estimate(&mut self, e: &Estimate) {
-        self.0.estimate(e);
-        self.1.estimate(e);
-    }
-    fn footfall(&mut self, f: &Footfall) {
-        self.0.footfall(f);
-        self.1.footfall(f);
-    }
-    fn stance(&mut self, s: &Stance) {
-        self.0.stance(s);
-        self.1.stance(s);
-    }
 }

@@ -41,6 +41,7 @@ pub mod metrics;
 pub mod pipeline;
 pub mod rotation;
 pub mod sim;
+pub mod sink;
 pub mod smoother;
 pub mod zupt;
 

@@ -9,7 +9,8 @@
 //!   and maximum Horizontal Position Error `HPE = √(δN² + δE²)` (§4), optionally after fitting
 //!   the initial heading (one rotation about the start, as PyShoe's ARMSE does; field note 7).
 
-use crate::estimate::{Estimate, Footfall, Sink};
+use crate::estimate::{Estimate, Footfall};
+use crate::sink::Sink;
 use nalgebra::{Rotation2, Vector2};
 use serde::Serialize;
 

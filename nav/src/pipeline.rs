@@ -11,10 +11,12 @@ use crate::config::{Config, GyroBiasInit};
 use crate::earth::{earth_rate_ned, gravity_ned};
 use crate::ekf::{Cov, Ekf, ProcessNoise, idx};
 use crate::error::Error;
-pub use crate::estimate::{Estimate, Footfall, Sink, Stance};
+pub use crate::estimate::{Estimate, Footfall, Stance};
 use crate::imu::ImuSample;
 use crate::mechanization::{Mechanization, NavState, rotation_increment};
 use crate::rotation::Rotation;
+pub use crate::sink::Sink;
+pub use crate::smoother::Segment;
 use crate::smoother::{Record, Smoother};
 use crate::zupt::{Calibration, Decision, Detector};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
@@ -479,7 +481,7 @@ impl Pipeline {
                 r.process(d, sink)?;
             }
             if let Some(sm) = &mut r.smoother {
-                sm.flush(|e| sink.estimate(e));
+                sm.flush(sink);
             }
             if r.in_stance {
                 sink.stance(&Stance {
@@ -817,7 +819,7 @@ impl Runner {
                     &updates,
                 );
                 if segment_end || sm.is_full() {
-                    sm.flush(|e| sink.estimate(e));
+                    sm.flush(sink);
                 }
             }
             _ => sink.estimate(&est),

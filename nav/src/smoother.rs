@@ -37,6 +37,7 @@ use crate::attitude::exp;
 use crate::ekf::{Cov, Ekf, ProcessNoise, State, Update, idx};
 use crate::estimate::Estimate;
 use crate::mechanization::StepTerms;
+use crate::sink::Sink;
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 use std::ops::AddAssign;
 
@@ -84,8 +85,12 @@ struct Held {
 /// innovations, and the first state measured (see [`Update`]).
 type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 
+/// One segment of the forward pass, held for the backward one: the samples up to the end of a
+/// stance, with what the smoother needs of each. The pipeline hands it to its sink's
+/// [`Sink::segment`](crate::sink::Sink::segment) when the segment ends; [`Segment::smooth`]
+/// turns it into the segment's estimates, on whichever thread the sink chooses.
 #[derive(Debug, Clone)]
-pub(crate) struct Smoother {
+pub struct Segment {
     q: ProcessNoise,
     buf: Vec<Held>,
     updates: Vec<Applied>,
@@ -95,39 +100,44 @@ pub(crate) struct Smoother {
     lambdas: Vec<State>,
 }
 
+/// The forward side of the smoother: it fills a [`Segment`] and hands it on.
+#[derive(Debug, Clone)]
+pub(crate) struct Smoother {
+    q: ProcessNoise,
+    seg: Segment,
+}
+
 impl Smoother {
     /// A smoother for a filter with process noise `q` (what [`Ekf::predict`] adds).
     pub fn new(q: ProcessNoise) -> Self {
         Self {
             q,
-            buf: Vec::new(),
-            updates: Vec::new(),
-            covs: Vec::new(),
-            lambdas: Vec::new(),
+            seg: Segment::empty(q),
         }
     }
 
     /// Whether the next record must carry `P⁻`: it starts a segment, or it has no step from
     /// a previous sample to carry the smoothed error forward over.
     pub fn needs_prior_cov(&self, has_transition: bool) -> bool {
-        self.buf.is_empty() || !has_transition
+        self.seg.buf.is_empty() || !has_transition
     }
 
     /// Hold a record and the updates made at its sample, in the order made (a ZUPT, a
     /// zero-angular-rate update). The updates are lent, not moved in with the record: half a
     /// kilobyte each, and most samples have one or none.
     pub fn push(&mut self, r: Record, updates: &[Option<Update>; 2]) {
+        let seg = &mut self.seg;
         let mut correction = State::zeros();
         let mut count = 0;
         for u in updates.iter().flatten() {
             correction += u.dx;
-            self.updates.push((u.k, u.s_inv_y, u.block));
+            seg.updates.push((u.k, u.s_inv_y, u.block));
             count += 1;
         }
         if let Some(p) = r.p_prior {
-            self.covs.push((self.buf.len(), p));
+            seg.covs.push((seg.buf.len(), p));
         }
-        self.buf.push(Held {
+        seg.buf.push(Held {
             est: r.est,
             p: r.p,
             v: r.v,
@@ -142,11 +152,58 @@ impl Smoother {
     }
 
     pub fn is_full(&self) -> bool {
-        self.buf.len() >= MAX_SEGMENT
+        self.seg.buf.len() >= MAX_SEGMENT
     }
 
-    /// Smooth the segment held, hand its estimates out in time order, and start a new one.
-    pub fn flush(&mut self, mut emit: impl FnMut(&Estimate)) {
+    /// End the segment held: hand it to `sink`, and start the next one.
+    pub fn flush(&mut self, sink: &mut impl Sink) {
+        if self.seg.buf.is_empty() {
+            return;
+        }
+        sink.segment(&mut self.seg);
+        // Whatever the sink left in its place (its own smoothed segment back, for the
+        // allocations), the next segment starts empty and with this filter's noise.
+        self.seg.clear();
+        self.seg.q = self.q;
+    }
+}
+
+impl Segment {
+    fn empty(q: ProcessNoise) -> Self {
+        Self {
+            q,
+            buf: Vec::new(),
+            updates: Vec::new(),
+            covs: Vec::new(),
+            lambdas: Vec::new(),
+        }
+    }
+
+    /// An empty segment for the same filter: what a sink that takes a segment away leaves in
+    /// its place when it has none of its own to give back.
+    pub fn empty_like(&self) -> Self {
+        Self::empty(self.q)
+    }
+
+    /// Samples held.
+    pub fn len(&self) -> usize {
+        self.buf.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.buf.is_empty()
+    }
+
+    /// Drop the samples held, unsmoothed.
+    pub fn clear(&mut self) {
+        self.buf.clear();
+        self.updates.clear();
+        self.covs.clear();
+    }
+
+    /// Smooth the segment, hand its estimates to `emit` in time order, and leave it empty
+    /// (its allocations kept for another segment).
+    pub fn smooth(&mut self, mut emit: impl FnMut(&Estimate)) {
         use idx::*;
         // Backward: λ̃ of every record.
         self.lambdas.clear();
@@ -206,9 +263,7 @@ impl Smoother {
         for r in &self.buf {
             emit(&r.est);
         }
-        self.buf.clear();
-        self.updates.clear();
-        self.covs.clear();
+        self.clear();
     }
 }
 
@@ -303,9 +358,9 @@ mod tests {
             records.push((r.clone(), updates));
             sm.push(r, &updates);
         }
-        assert_eq!(sm.covs.len(), 1, "one P⁻ held for the segment");
+        assert_eq!(sm.seg.covs.len(), 1, "one P⁻ held for the segment");
         let mut got = Vec::new();
-        sm.flush(|e| got.push(e.p));
+        sm.seg.smooth(|e| got.push(e.p));
         // The form replaced: δx_k = P_k⁻ λ̃_k, every sample's P⁻ held.
         let mut want = vec![Vector3::zeros(); records.len()];
         let mut lambda = State::zeros();
