@@ -255,10 +255,7 @@ impl Sink for Relay {
         self.push(Event::Stance(*s));
     }
     fn segment(&mut self, segment: &mut Segment) {
-        let spare = self
-            .spent_segments
-            .try_recv()
-            .unwrap_or_else(|_| segment.empty_like());
+        let spare = self.spent_segments.try_recv().unwrap_or_default();
         self.push(Event::Segment(std::mem::replace(segment, spare)));
         self.send();
     }

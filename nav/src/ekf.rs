@@ -21,7 +21,9 @@
 //! Cost per sample is constant; the products below exploit the block structure of `F` and
 //! `H` and the symmetry of `P` (only its upper triangle is computed, then mirrored), so a
 //! prediction is about 600 multiplications (nine 15-long row combinations and the 3×3
-//! products of the upper triangle) instead of two dense 15×15 products (~6,700).
+//! products of the upper triangle) instead of two dense 15×15 products (~6,700). In a swing,
+//! where nothing reads `P`, the steps' transitions are multiplied together instead and `P`
+//! propagated once over many of them ([`Ekf::defer`]).
 //!
 //! # Two builds of the covariance loops
 //!
@@ -36,7 +38,7 @@
 use crate::attitude::skew;
 use crate::error::Error;
 use crate::mechanization::StepTerms;
-use nalgebra::{SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use std::ops::AddAssign;
 
 /// Named index ranges of the state blocks.
@@ -79,15 +81,235 @@ pub struct ProcessNoise {
     pub gyro_bias: f64,
 }
 
+/// The process noise one propagation of `P` added, as the smoother must add it back: `Q dt`
+/// after one step; after steps taken together (see [`Ekf::defer`]), their noise as the steps
+/// after each carried it on. The velocity and attitude noise go through the transition's p, v
+/// and θ part exactly; the bias noise is added where the steps end (its coupling through `B`
+/// into the velocity and attitude over the steps is some 10⁻¹⁰ of their variance at the
+/// walks' figures). With `A = −[a×]` (`a = f_n dt`) the p, v, θ block is
+/// `[[pp, pv, [w×]], [pvᵀ, vv, [u×]], [−[w×], −[u×], th I]]`: a skew attitude cross term
+/// stays skew, so a vector holds it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Noise {
+    pub pp: Matrix3<f64>,
+    pub pv: Matrix3<f64>,
+    pub vv: Matrix3<f64>,
+    /// The (p, θ) block is `[w×]`, the (v, θ) block `[u×]`.
+    pub w: Vector3<f64>,
+    pub u: Vector3<f64>,
+    /// The (θ, θ), (a, a) and (g, g) blocks, multiples of `I₃`.
+    pub th: f64,
+    pub a: f64,
+    pub g: f64,
+}
+
+impl Default for Noise {
+    fn default() -> Self {
+        Self {
+            pp: Matrix3::zeros(),
+            pv: Matrix3::zeros(),
+            vv: Matrix3::zeros(),
+            w: Vector3::zeros(),
+            u: Vector3::zeros(),
+            th: 0.0,
+            a: 0.0,
+            g: 0.0,
+        }
+    }
+}
+
+impl Noise {
+    /// `N x`, this noise's matrix times `x` (the smoother's forward step).
+    pub fn times(&self, x: &State) -> State {
+        use idx::*;
+        let xp = x.fixed_rows::<3>(P);
+        let xv = x.fixed_rows::<3>(V);
+        let xth = x.fixed_rows::<3>(TH);
+        let mut out = State::zeros();
+        out.fixed_rows_mut::<3>(P)
+            .copy_from(&(self.pp * xp + self.pv * xv + self.w.cross(&xth)));
+        out.fixed_rows_mut::<3>(V)
+            .copy_from(&(self.pv.tr_mul(&xp) + self.vv * xv + self.u.cross(&xth)));
+        out.fixed_rows_mut::<3>(TH)
+            .copy_from(&(xth * self.th - self.w.cross(&xp) - self.u.cross(&xv)));
+        out.fixed_rows_mut::<3>(BA)
+            .copy_from(&(x.fixed_rows::<3>(BA) * self.a));
+        out.fixed_rows_mut::<3>(BG)
+            .copy_from(&(x.fixed_rows::<3>(BG) * self.g));
+        out
+    }
+
+    /// The noise carried over one more step `dt` with specific force `f_n` (see the type's
+    /// note; `Φ N Φᵀ` on the p, v, θ block, by the identities of cross-product matrices,
+    /// `[a×][b×] = b aᵀ − (a·b) I`).
+    #[inline(always)]
+    fn carry(&mut self, f_n: &Vector3<f64>, dt: f64) {
+        let a = f_n * dt;
+        let (u, n) = (self.u, self.th);
+        let w1 = self.w + u * dt;
+        let (au, aa, aw1) = (a.dot(&u), a.norm_squared(), a.dot(&w1));
+        let dt2 = dt * dt;
+        let (pv, vv) = (self.pv, self.vv);
+        for j in 0..3 {
+            for i in 0..3 {
+                let eye = if i == j { 1.0 } else { 0.0 };
+                self.pp[(i, j)] += (pv[(i, j)] + pv[(j, i)]) * dt + vv[(i, j)] * dt2;
+                self.pv[(i, j)] = pv[(i, j)] + vv[(i, j)] * dt + a[i] * w1[j] - eye * aw1;
+                self.vv[(i, j)] = vv[(i, j)] + u[i] * a[j] + a[i] * u[j] - n * a[i] * a[j]
+                    + eye * (n * aa - 2.0 * au);
+            }
+        }
+        self.w = w1;
+        self.u = u - a * n;
+    }
+
+    /// Add one step's own noise, `Q dt`.
+    #[inline(always)]
+    fn add_step(&mut self, q: &ProcessNoise, dt: f64) {
+        for i in 0..3 {
+            self.vv[(i, i)] += q.vel * dt;
+        }
+        self.th += q.att * dt;
+        self.a += q.accel_bias * dt;
+        self.g += q.gyro_bias * dt;
+    }
+}
+
+impl std::ops::AddAssign for Noise {
+    fn add_assign(&mut self, o: Self) {
+        self.pp += o.pp;
+        self.pv += o.pv;
+        self.vv += o.vv;
+        self.w += o.w;
+        self.u += o.u;
+        self.th += o.th;
+        self.a += o.a;
+        self.g += o.g;
+    }
+}
+
+/// The process noise added to `P` at one sample, as [`Ekf::take_noise`] reports it: none (the
+/// step is deferred), one step's diagonal `Q dt` (the common case, kept small), or deferred
+/// steps' [`Noise`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum Added {
+    #[default]
+    Nothing,
+    /// `Q dt`'s velocity, attitude, accelerometer-bias and gyro-bias entries.
+    Step([f64; 4]),
+    Steps(Box<Noise>),
+}
+
+impl Added {
+    /// `N x`, this noise's matrix times `x` (the smoother's forward step).
+    pub fn times(&self, x: &State) -> State {
+        use idx::*;
+        match self {
+            Added::Nothing => State::zeros(),
+            Added::Step([vel, att, accel_bias, gyro_bias]) => {
+                let mut out = State::zeros();
+                for i in 0..3 {
+                    out[V + i] = vel * x[V + i];
+                    out[TH + i] = att * x[TH + i];
+                    out[BA + i] = accel_bias * x[BA + i];
+                    out[BG + i] = gyro_bias * x[BG + i];
+                }
+                out
+            }
+            Added::Steps(n) => n.times(x),
+        }
+    }
+
+    /// As [`Noise`].
+    pub fn to_noise(&self) -> Noise {
+        match self {
+            Added::Nothing => Noise::default(),
+            Added::Step([vel, att, accel_bias, gyro_bias]) => Noise {
+                vv: Matrix3::from_diagonal_element(*vel),
+                th: *att,
+                a: *accel_bias,
+                g: *gyro_bias,
+                ..Noise::default()
+            },
+            Added::Steps(n) => **n,
+        }
+    }
+
+    /// This and `more` added at the same sample (one propagation a sample is the rule).
+    fn and(self, more: Added) -> Added {
+        match (self, more) {
+            (Added::Nothing, m) | (m, Added::Nothing) => m,
+            (a, b) => {
+                let mut n = a.to_noise();
+                n += b.to_noise();
+                Added::Steps(Box::new(n))
+            }
+        }
+    }
+}
+
+/// Steps not yet applied to `P`: their transitions multiplied together, `Φ = Φ_k ⋯ Φ_1`, and
+/// their noise. Each `Φ_k = I + F_k dt` is block upper triangular with identity diagonal
+/// blocks, and so is their product; its p–v block stays `(Σ dt) I`. Of the rest, these
+/// blocks are nonzero (the names are `Φ`'s block rows and columns).
+#[derive(Debug, Clone, Copy)]
+struct Pending {
+    steps: u32,
+    /// The last step, to make a lone step the ordinary prediction, to the bit.
+    terms: StepTerms,
+    dt: f64,
+    /// `Σ dt`: the p–v block.
+    s: f64,
+    pth: Matrix3<f64>,
+    pa: Matrix3<f64>,
+    pg: Matrix3<f64>,
+    vth: Matrix3<f64>,
+    va: Matrix3<f64>,
+    vg: Matrix3<f64>,
+    thg: Matrix3<f64>,
+    noise: Noise,
+}
+
+impl Pending {
+    fn new() -> Self {
+        let z = Matrix3::zeros();
+        Self {
+            steps: 0,
+            terms: StepTerms {
+                f_n: Vector3::zeros(),
+                c_nb: Matrix3::identity(),
+            },
+            dt: 0.0,
+            s: 0.0,
+            pth: z,
+            pa: z,
+            pg: z,
+            vth: z,
+            va: z,
+            vg: z,
+            thg: z,
+            noise: Noise::default(),
+        }
+    }
+}
+
+/// Most steps [`Ekf::defer`] holds before it propagates `P` (320 ms at 200 Hz, most of a
+/// walking swing): each propagation costs about twenty deferred steps' work.
+pub const MAX_DEFERRED: u32 = 64;
+
 #[derive(Debug, Clone)]
 pub struct Ekf {
-    /// The error covariance `P`.
-    pub p: Cov,
+    /// The error covariance `P`, as of the last propagation: the deferred steps are not in it
+    /// (see [`Ekf::settle`]).
+    p: Cov,
     q: ProcessNoise,
     r: f64,
     /// The last update, written in place and lent out (half a kilobyte, which the filter
     /// alone does not read again: only the smoother copies it).
     last: Update,
+    pending: Pending,
+    /// The noise added to `P` since [`Ekf::take_noise`] last asked.
+    added: Added,
 }
 
 impl Ekf {
@@ -102,6 +324,210 @@ impl Ekf {
                 s_inv_y: Vector3::zeros(),
                 block: idx::V,
             },
+            pending: Pending::new(),
+            added: Added::Nothing,
+        }
+    }
+
+    /// `P` with every step so far applied.
+    pub fn p(&mut self) -> &Cov {
+        self.settle();
+        &self.p
+    }
+
+    /// `P` with every step so far applied, to add to (a clipped gyro's attitude noise).
+    pub fn p_mut(&mut self) -> &mut Cov {
+        self.settle();
+        &mut self.p
+    }
+
+    /// Whether `P` holds entries that are not finite (as of its last propagation).
+    pub fn has_non_finite(&self) -> bool {
+        !(self.p[(0, 0)].is_finite() && self.p[(idx::N - 1, idx::N - 1)].is_finite())
+    }
+
+    /// The noise added to `P` since the last call: what the smoother adds back at this sample
+    /// (zero for a step still deferred).
+    pub fn take_noise(&mut self) -> Added {
+        std::mem::take(&mut self.added)
+    }
+
+    /// One step of swing, its propagation of `P` left for later: the transition is multiplied
+    /// into the pending one (about 150 multiplications with the noise's, against the
+    /// prediction's 600), and `P` propagated once over them all when it is next read, or
+    /// after [`MAX_DEFERRED`] steps. Inertial navigation systems commonly propagate the
+    /// covariance this way, at a lower rate than the strapdown.
+    /// `P_k = Φ_k ⋯ Φ_1 P_0 (Φ_k ⋯ Φ_1)ᵀ + N`, where `N` is the steps' noise as the steps
+    /// after each carried it (see [`Noise`]): the per-step prediction's, but for the bias
+    /// noise's coupling. The smoother adds the same `N` back (see [`Ekf::take_noise`]), so it
+    /// stays exact for the filter as run.
+    pub fn defer(&mut self, terms: &StepTerms, dt: f64) {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, all that `defer_avx2` needs.
+            unsafe { self.defer_avx2(terms, dt) };
+        } else {
+            self.accumulate(terms, dt);
+        }
+        if self.pending.steps >= MAX_DEFERRED {
+            self.settle();
+        }
+    }
+
+    /// [`Ekf::defer`]'s product and noise built for AVX2 (see [the module's note](self#two-builds-of-the-covariance-loops)).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn defer_avx2(&mut self, terms: &StepTerms, dt: f64) {
+        self.accumulate(terms, dt)
+    }
+
+    /// [`Ekf::defer`]'s body: `Φ_k` multiplied into the pending transition, the noise carried.
+    #[inline(always)]
+    fn accumulate(&mut self, terms: &StepTerms, dt: f64) {
+        let a = -skew(&terms.f_n) * dt;
+        let b = -terms.c_nb * dt;
+        let x = &mut self.pending;
+        // Φ_k Φ: the p row gains dt times the v row, the v row A times the θ row and B times
+        // the a row, the θ row B times the g row (the old rows on the right).
+        x.pth += x.vth * dt;
+        x.pa += x.va * dt;
+        x.pg += x.vg * dt;
+        x.vth += a;
+        x.va += b;
+        x.vg += a * x.thg;
+        x.thg += b;
+        // The noise so far goes through Φ_k; then this step's own is added.
+        x.noise.carry(&terms.f_n, dt);
+        x.noise.add_step(&self.q, dt);
+        x.s += dt;
+        x.terms = *terms;
+        x.dt = dt;
+        x.steps += 1;
+    }
+
+    /// Apply the deferred steps to `P`, if there are any (see [`Ekf::defer`]). A lone step is
+    /// the ordinary prediction.
+    pub fn settle(&mut self) {
+        match self.pending.steps {
+            0 => return,
+            1 => {
+                let (terms, dt) = (self.pending.terms, self.pending.dt);
+                self.predict_now(&terms, dt);
+            }
+            _ => {
+                self.propagate_pending();
+                let added = std::mem::take(&mut self.added);
+                self.added = added.and(Added::Steps(Box::new(self.pending.noise)));
+            }
+        }
+        self.pending = Pending::new();
+    }
+
+    /// `P ← Φ P Φᵀ + N` for the pending `Φ` and `N`.
+    fn propagate_pending(&mut self) {
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unsafe_code)]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2, all that `propagate_avx2` needs.
+            return unsafe { self.propagate_avx2() };
+        }
+        self.propagate_rows()
+    }
+
+    /// [`Ekf::propagate_pending`] built for AVX2 (see [the module's note](self#two-builds-of-the-covariance-loops)).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn propagate_avx2(&mut self) {
+        self.propagate_rows()
+    }
+
+    /// [`Ekf::propagate_pending`]'s body. `Φ` differs from `I` in its first nine rows (p, v
+    /// and θ), each a few terms: a p row has 11 (itself, its v state, and the θ, a and g
+    /// blocks' three each), a v row 10, a θ row 4. `M = Φ P` changes those nine rows only,
+    /// each a sum of rows of the symmetric `P`, which are its contiguous columns. `P' = M Φᵀ`
+    /// then changes their columns only: entry (i, c) is row `i` of `M` dotted with row `c`
+    /// of `Φ` for the nine, `M_ic` for the a and g columns. The upper triangle is computed
+    /// and mirrored, so `P'` is exactly symmetric.
+    #[inline(always)]
+    fn propagate_rows(&mut self) {
+        use idx::*;
+        let x = &self.pending;
+        let mut rows = [([(0usize, 0.0f64); 11], 0usize); 9];
+        for r in 0..3 {
+            let mut pr = [(0, 0.0); 11];
+            pr[0] = (P + r, 1.0);
+            pr[1] = (V + r, x.s);
+            let mut vr = [(0, 0.0); 11];
+            vr[0] = (V + r, 1.0);
+            let mut tr = [(0, 0.0); 11];
+            tr[0] = (TH + r, 1.0);
+            for k in 0..3 {
+                pr[2 + k] = (TH + k, x.pth[(r, k)]);
+                pr[5 + k] = (BA + k, x.pa[(r, k)]);
+                pr[8 + k] = (BG + k, x.pg[(r, k)]);
+                vr[1 + k] = (TH + k, x.vth[(r, k)]);
+                vr[4 + k] = (BA + k, x.va[(r, k)]);
+                vr[7 + k] = (BG + k, x.vg[(r, k)]);
+                tr[1 + k] = (BG + k, x.thg[(r, k)]);
+            }
+            rows[P + r] = (pr, 11);
+            rows[V + r] = (vr, 10);
+            rows[TH + r] = (tr, 4);
+        }
+        let n = x.noise;
+        let p: &mut [f64; N * N] = self
+            .p
+            .as_mut_slice()
+            .try_into()
+            .expect("a 15×15 matrix has 225 entries");
+        // Rows 0..9 of M = Φ P (row j of P read as its column j).
+        let mut m = [[0.0; N]; 9];
+        for (mi, (terms, len)) in m.iter_mut().zip(&rows) {
+            for &(j, c) in &terms[..*len] {
+                let col: &[f64; N] = p[j * N..j * N + N]
+                    .try_into()
+                    .expect("a column has 15 entries");
+                for (y, pj) in mi.iter_mut().zip(col) {
+                    *y += c * pj;
+                }
+            }
+        }
+        // Column-major: entry (i, j) is at j·15 + i.
+        let mut put = |i: usize, j: usize, v: f64| {
+            p[j * N + i] = v;
+            p[i * N + j] = v;
+        };
+        for (i, mi) in m.iter().enumerate() {
+            for (c, (terms, len)) in rows.iter().enumerate().skip(i) {
+                let v: f64 = terms[..*len].iter().map(|&(j, coef)| mi[j] * coef).sum();
+                put(i, c, v);
+            }
+            for (c, &v) in mi.iter().enumerate().skip(BA) {
+                put(i, c, v);
+            }
+        }
+        // N, its blocks mirrored as P's (entry (i, j) at j·15 + i).
+        let (wx, ux) = (skew(&n.w), skew(&n.u));
+        for i in 0..3 {
+            for j in 0..3 {
+                let mut add = |r: usize, c: usize, v: f64| {
+                    p[c * N + r] += v;
+                    if r != c {
+                        p[r * N + c] += v;
+                    }
+                };
+                if i <= j {
+                    add(P + i, P + j, n.pp[(i, j)]);
+                    add(V + i, V + j, n.vv[(i, j)]);
+                }
+                add(P + i, V + j, n.pv[(i, j)]);
+                add(P + i, TH + j, wx[(i, j)]);
+                add(V + i, TH + j, ux[(i, j)]);
+            }
+            p[(TH + i) * (N + 1)] += n.th;
+            p[(BA + i) * (N + 1)] += n.a;
+            p[(BG + i) * (N + 1)] += n.g;
         }
     }
 
@@ -126,7 +552,24 @@ impl Ekf {
     /// a zero product is exact). Each entry is summed in the order nalgebra's 3×3 products sum
     /// it (`Σ_k` from k = 0, that sum added to the other term), so the result is the block
     /// form's to the bit (a test holds it to that).
+    ///
+    /// With steps deferred (see [`Ekf::defer`]), this one joins them and all are propagated
+    /// together: the noise they add then belongs to this step, where the smoother adds it back.
     pub fn predict(&mut self, terms: &StepTerms, dt: f64) {
+        if self.pending.steps == 0 {
+            self.predict_now(terms, dt);
+        } else {
+            self.defer(terms, dt);
+            self.settle();
+        }
+    }
+
+    /// [`Ekf::predict`] of `P` as it stands (no step pending).
+    fn predict_now(&mut self, terms: &StepTerms, dt: f64) {
+        let q = &self.q;
+        let step = Added::Step([q.vel * dt, q.att * dt, q.accel_bias * dt, q.gyro_bias * dt]);
+        let added = std::mem::take(&mut self.added);
+        self.added = added.and(step);
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -276,7 +719,8 @@ impl Ekf {
     /// The squared Mahalanobis distance `vᵀ S⁻¹ v` of the innovation the ZUPT of
     /// [`Ekf::zupt_weighted`] with the same `v` and `scale` would make, `S = P_vv + R`:
     /// infinite if `S` is not positive definite.
-    pub fn zupt_distance2(&self, v: &Vector3<f64>, scale: f64) -> f64 {
+    pub fn zupt_distance2(&mut self, v: &Vector3<f64>, scale: f64) -> f64 {
+        self.settle();
         let s = self.p.fixed_view::<3, 3>(idx::V, idx::V).into_owned()
             + nalgebra::Matrix3::from_diagonal_element(self.r * scale);
         s.cholesky().map_or(f64::INFINITY, |c| v.dot(&c.solve(v)))
@@ -314,6 +758,7 @@ impl Ekf {
         r: &Vector3<f64>,
         t: f64,
     ) -> Result<&Update, Error> {
+        self.settle();
         #[cfg(target_arch = "x86_64")]
         #[allow(unsafe_code)]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -459,26 +904,15 @@ impl Ekf {
         self.q
     }
 
-    /// `Q dt x` for the diagonal process noise one [`Ekf::predict`] over `dt` adds.
-    pub fn noise_times(q: &ProcessNoise, dt: f64, x: &State) -> State {
-        use idx::*;
-        let mut out = State::zeros();
-        for i in 0..3 {
-            out[V + i] = q.vel * dt * x[V + i];
-            out[TH + i] = q.att * dt * x[TH + i];
-            out[BA + i] = q.accel_bias * dt * x[BA + i];
-            out[BG + i] = q.gyro_bias * dt * x[BG + i];
-        }
-        out
-    }
-
-    /// 1σ of a state block, from the diagonal of `P`.
-    pub fn sigma(&self, block: usize) -> Vector3<f64> {
-        Vector3::new(
-            self.p[(block, block)].max(0.0).sqrt(),
-            self.p[(block + 1, block + 1)].max(0.0).sqrt(),
-            self.p[(block + 2, block + 2)].max(0.0).sqrt(),
-        )
+    /// 1σ of the accelerometer and the gyro bias, from the diagonal of `P`. The steps still
+    /// deferred change those blocks only by their noise (`Φ` leaves the bias rows alone), so
+    /// no propagation is needed for them.
+    pub fn bias_sigmas(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let n = &self.pending.noise;
+        let sigma = |block: usize, extra: f64| {
+            Vector3::from_fn(|i, _| (self.p[(block + i, block + i)] + extra).max(0.0).sqrt())
+        };
+        (sigma(idx::BA, n.a), sigma(idx::BG, n.g))
     }
 }
 
@@ -675,6 +1109,97 @@ mod tests {
 
     /// A random covariance: `L Lᵀ` plus a floor, with state scales as different as a walk's
     /// (positions and velocities of order one, biases a thousandth of that).
+    /// A swing's worth of steps: specific force and attitude changing each step.
+    fn swing(n: usize) -> Vec<StepTerms> {
+        (0..n)
+            .map(|k| {
+                let x = k as f64 * 0.04;
+                StepTerms {
+                    f_n: Vector3::new(12.0 * x.sin(), 4.0 * (1.7 * x).cos(), -9.8 + 6.0 * x.cos()),
+                    c_nb: *nalgebra::Rotation3::from_euler_angles(0.9 * x, -0.4 + x, 0.3 * x.sin())
+                        .matrix(),
+                }
+            })
+            .collect()
+    }
+
+    /// Deferred steps, propagated together, give the per-step prediction where their noise
+    /// model is exact: velocity and attitude noise, which `Noise` carries through the steps
+    /// exactly. Over fewer steps than `MAX_DEFERRED` and over more (settled on the way), and a
+    /// lone deferred step to the bit.
+    #[test]
+    fn deferred_steps_equal_the_per_step_prediction_for_velocity_and_attitude_noise() {
+        let q = ProcessNoise {
+            vel: 0.08 * 0.08,
+            att: 3e-3 * 3e-3,
+            accel_bias: 0.0,
+            gyro_bias: 0.0,
+        };
+        let dt = 0.005;
+        for n in [1, 7, MAX_DEFERRED as usize + 9, 3 * MAX_DEFERRED as usize] {
+            let mut each = Ekf::new(p0(), q, 0.01);
+            each.zupt(&Vector3::new(0.01, 0.0, -0.02), 0.0).unwrap();
+            let mut deferred = each.clone();
+            let mut noise = Noise::default();
+            for terms in swing(n) {
+                each.predict(&terms, dt);
+                deferred.defer(&terms, dt);
+                noise += deferred.take_noise().to_noise();
+            }
+            deferred.settle();
+            noise += deferred.take_noise().to_noise();
+            let scale = each.p.abs().max();
+            let off = (deferred.p - each.p).abs().max();
+            if n == 1 {
+                assert_eq!(deferred.p, each.p, "a lone step is the prediction");
+            }
+            assert!(off < 1e-13 * scale, "{n} steps: {off:e} of {scale:e}");
+            // The noise reported is all that was added (the attitude's is not carried into
+            // anything else, so its sums are the same).
+            let total = each.take_noise().to_noise();
+            assert!(
+                (noise.th - total.th).abs() < 1e-12 * total.th,
+                "{n}: {noise:?} {total:?}"
+            );
+        }
+    }
+
+    /// With the bias noise on too (every figure larger than the configuration's), the bias
+    /// noise added where the deferred steps end, not carried through their transition, leaves
+    /// `P` within about a part in 10⁷ of the per-step prediction over `MAX_DEFERRED` steps of
+    /// a vigorous swing (1.3 × 10⁻⁷ of the geometric mean of the two variances when written,
+    /// against 2.6 × 10⁻³ over half as many steps when the attitude noise was added at the end
+    /// too).
+    #[test]
+    fn deferred_steps_stay_close_to_the_per_step_prediction_with_all_noise() {
+        let q = ProcessNoise {
+            vel: 0.08 * 0.08,
+            att: 3e-3 * 3e-3,
+            accel_bias: 1e-4 * 1e-4,
+            gyro_bias: 1e-5 * 1e-5,
+        };
+        let dt = 0.005;
+        let mut each = Ekf::new(p0(), q, 0.01);
+        each.zupt(&Vector3::new(0.01, 0.0, -0.02), 0.0).unwrap();
+        let mut deferred = each.clone();
+        for terms in swing(MAX_DEFERRED as usize) {
+            each.predict(&terms, dt);
+            deferred.defer(&terms, dt);
+        }
+        assert_eq!(deferred.pending.steps, 0, "settled at the limit");
+        // Entry by entry, against the geometric mean of the two variances (the scale of a
+        // covariance between states of different units).
+        let mut worst = 0.0f64;
+        for i in 0..15 {
+            for j in 0..15 {
+                let scale = (each.p[(i, i)] * each.p[(j, j)]).sqrt();
+                worst = worst.max((deferred.p[(i, j)] - each.p[(i, j)]).abs() / scale);
+            }
+        }
+        assert!(worst < 1e-6, "{worst:e}");
+        assert!(worst > 0.0, "the lumped noise does show");
+    }
+
     fn random_cov(l: &[f64], floor: f64) -> Cov {
         let scale = |i: usize| if i < 9 { 1.0 } else { 1e-3 };
         let l = Cov::from_fn(|i, j| l[i * 15 + j] * scale(i));

@@ -17,7 +17,7 @@ use crate::mechanization::{Mechanization, NavState, rotation_increment};
 use crate::rotation::Rotation;
 pub use crate::sink::Sink;
 pub use crate::smoother::Segment;
-use crate::smoother::{Record, Smoother};
+use crate::smoother::{MAX_SEGMENT, Record, Smoother};
 use crate::zupt::{Calibration, Decision, Detector};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -338,6 +338,10 @@ struct Runner {
     last_statistic: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
+    /// Samples in the smoother's current segment, counted with or without a smoother: the
+    /// covariance is settled at each segment's first sample either way (see `Ekf::defer`), so
+    /// that smoothing never changes the forward filter's rounding.
+    segment_len: usize,
     zaru: Option<RateWatch>,
     clip: Option<ClipWatch>,
 }
@@ -623,7 +627,8 @@ impl Runner {
             run_start: None,
             run_admitted: false,
             last_statistic: f64::NAN,
-            smoother: cfg.smoothing.then(|| Smoother::new(q)),
+            smoother: cfg.smoothing.then(Smoother::default),
+            segment_len: 0,
             // A rotating IMU observes its vertical bias through the turn (paper §2.2), and its
             // stances turn about y: no zero-angular-rate update there.
             zaru: (!rotating && f.stance_rate_sigma > 0.0).then(|| RateWatch {
@@ -647,6 +652,7 @@ impl Runner {
     }
 
     fn estimate(&self, t: f64, stationary: bool, zupt_statistic: f64) -> Estimate {
+        let sigmas = self.ekf.bias_sigmas();
         Estimate {
             t,
             zupt_statistic,
@@ -656,9 +662,9 @@ impl Runner {
             stationary,
             steps: self.steps,
             accel_bias: self.accel_bias,
-            accel_bias_sigma: self.ekf.sigma(idx::BA),
+            accel_bias_sigma: sigmas.0,
             gyro_bias: self.gyro_bias,
-            gyro_bias_sigma: self.ekf.sigma(idx::BG),
+            gyro_bias_sigma: sigmas.1,
         }
     }
 
@@ -675,13 +681,21 @@ impl Runner {
                 dt,
             );
             let terms = self.mech.step(&mut self.nav, &f, &phi, dt);
-            self.ekf.predict(&terms, dt);
+            // In a swing `P` is read by nothing until the next stance (a ZUPT, the gate, a
+            // zero-angular-rate update, the smoother's first sample of a segment, a clipped
+            // gyro's noise: each propagates what is pending first), so its propagation is
+            // deferred there and made once over several steps (see `Ekf::defer`).
+            if d.stance {
+                self.ekf.predict(&terms, dt);
+            } else {
+                self.ekf.defer(&terms, dt);
+            }
             if let Some(clip) = &mut self.clip {
                 let w = (prev.gyro + s.gyro) * 0.5 - self.gyro_bias;
                 let q_b = clip.noise(&s.gyro, &w, dt);
                 if q_b != Vector3::zeros() {
                     let q_n = terms.c_nb * Matrix3::from_diagonal(&q_b) * terms.c_nb.transpose();
-                    let mut th = self.ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    let mut th = self.ekf.p_mut().fixed_view_mut::<3, 3>(idx::TH, idx::TH);
                     th += q_n;
                     extra_att = Some(q_n);
                 }
@@ -690,10 +704,13 @@ impl Runner {
         }
         // What the smoother needs of the prior, before the update changes it (`P`, 225
         // numbers, only where the smoother asks for it: a segment's first sample).
+        if self.segment_len == 0 {
+            self.ekf.settle();
+        }
         let prior = self.smoother.as_ref().map(|sm| {
             let p = sm
                 .needs_prior_cov(transition.is_some())
-                .then(|| Box::new(self.ekf.p));
+                .then(|| Box::new(*self.ekf.p()));
             (self.nav, self.accel_bias, self.gyro_bias, p)
         });
         let mut updates = [None, None];
@@ -726,7 +743,7 @@ impl Runner {
                 && let Some((y, r)) = z.take()
             {
                 // Gate: the innovation's Mahalanobis distance, S = P_bg + R.
-                let s_bg = self.ekf.p.fixed_view::<3, 3>(idx::BG, idx::BG) + r;
+                let s_bg = self.ekf.p().fixed_view::<3, 3>(idx::BG, idx::BG) + r;
                 let d2 = s_bg
                     .try_inverse()
                     .map_or(f64::INFINITY, |si| (y.transpose() * si * y)[0]);
@@ -754,7 +771,7 @@ impl Runner {
                 what: "the navigation state",
             });
         }
-        if !(self.ekf.p[(0, 0)].is_finite() && self.ekf.p[(idx::N - 1, idx::N - 1)].is_finite()) {
+        if self.ekf.has_non_finite() {
             return Err(Error::Diverged {
                 t: s.t,
                 what: "the covariance",
@@ -802,6 +819,8 @@ impl Runner {
         }
         self.last_statistic = d.statistic;
         let est = self.estimate(s.t, stance, d.statistic);
+        // Taken at every sample, for the smoother or not, so that it reports one sample's.
+        let noise = self.ekf.take_noise();
         match (&mut self.smoother, prior) {
             (Some(sm), Some((nav, accel_bias, gyro_bias, p_prior))) => {
                 sm.push(
@@ -814,15 +833,20 @@ impl Runner {
                         gyro_bias,
                         p_prior,
                         transition,
+                        noise,
                         extra_att,
                     },
                     &updates,
                 );
-                if segment_end || sm.is_full() {
-                    sm.flush(sink);
-                }
             }
             _ => sink.estimate(&est),
+        }
+        self.segment_len += 1;
+        if segment_end || self.segment_len >= MAX_SEGMENT {
+            self.segment_len = 0;
+            if let Some(sm) = &mut self.smoother {
+                sm.flush(sink);
+            }
         }
         Ok(())
     }

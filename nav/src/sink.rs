@@ -15,7 +15,7 @@ pub trait Sink {
     /// A smoothed walk's segment, whose estimates are due (smoothing only; see
     /// [`crate::smoother`]). By default it is smoothed here and now, into
     /// [`estimate`](Sink::estimate). A sink may instead take it away to smooth elsewhere
-    /// (another thread), leaving an empty segment of the same walk in its place, if it hands
+    /// (another thread), leaving an empty segment in its place, if it hands
     /// the estimates on in their place among its other calls.
     fn segment(&mut self, segment: &mut Segment) {
         segment.smooth(|e| self.estimate(e));

@@ -27,14 +27,17 @@
 //! (`K_k y_k` the correction the forward filter made at `k`, all its updates together; the
 //! same identity holds for each of the sequential scalar updates in turn). This is the same
 //! smoother, exactly in exact arithmetic; it costs `Φ x` and a diagonal `Q x` a sample instead
-//! of a 15×15 product, and a record a third the size.
+//! of a 15×15 product, and a record a third the size. `Q_k` is the noise the filter added to
+//! `P` at `k + 1`, as it reports it ([`Ekf::take_noise`]): a step's `Q dt`, none while the
+//! filter defers a swing's steps, and their carried noise where it propagates them together
+//! ([`Ekf::defer`]); the identity holds for the filter as run either way.
 //!
 //! Information from later segments is not used (each segment is smoothed on its own), which
 //! keeps memory bounded by one segment, capped at [`MAX_SEGMENT`] samples. Live tracking does
 //! not smooth: its track is the forward filter's.
 
 use crate::attitude::exp;
-use crate::ekf::{Cov, Ekf, ProcessNoise, State, Update, idx};
+use crate::ekf::{Added, Cov, Ekf, State, Update, idx};
 use crate::estimate::Estimate;
 use crate::mechanization::StepTerms;
 use crate::sink::Sink;
@@ -59,6 +62,9 @@ pub(crate) struct Record {
     pub p_prior: Option<Box<Cov>>,
     /// The step from the previous sample into this one.
     pub transition: Option<(StepTerms, f64)>,
+    /// The process noise the filter added to `P` at this sample: a step's, several deferred
+    /// steps', or none while a step is deferred (see [`Ekf::defer`]).
+    pub noise: Added,
     /// Attitude noise the step added besides the process noise (a clipped gyro's), NED.
     pub extra_att: Option<Matrix3<f64>>,
 }
@@ -73,6 +79,7 @@ struct Held {
     accel_bias: Vector3<f64>,
     gyro_bias: Vector3<f64>,
     transition: Option<(StepTerms, f64)>,
+    noise: Added,
     extra_att: Option<Matrix3<f64>>,
     /// How many of [`Smoother::updates`] are this sample's (the next ones after the previous
     /// sample's).
@@ -89,9 +96,8 @@ type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 /// stance, with what the smoother needs of each. The pipeline hands it to its sink's
 /// [`Sink::segment`](crate::sink::Sink::segment) when the segment ends; [`Segment::smooth`]
 /// turns it into the segment's estimates, on whichever thread the sink chooses.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Segment {
-    q: ProcessNoise,
     buf: Vec<Held>,
     updates: Vec<Applied>,
     /// `P⁻` at the records that restart the forward pass (the segment's first), by index.
@@ -101,21 +107,12 @@ pub struct Segment {
 }
 
 /// The forward side of the smoother: it fills a [`Segment`] and hands it on.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub(crate) struct Smoother {
-    q: ProcessNoise,
     seg: Segment,
 }
 
 impl Smoother {
-    /// A smoother for a filter with process noise `q` (what [`Ekf::predict`] adds).
-    pub fn new(q: ProcessNoise) -> Self {
-        Self {
-            q,
-            seg: Segment::empty(q),
-        }
-    }
-
     /// Whether the next record must carry `P⁻`: it starts a segment, or it has no step from
     /// a previous sample to carry the smoothed error forward over.
     pub fn needs_prior_cov(&self, has_transition: bool) -> bool {
@@ -145,14 +142,11 @@ impl Smoother {
             accel_bias: r.accel_bias,
             gyro_bias: r.gyro_bias,
             transition: r.transition,
+            noise: r.noise,
             extra_att: r.extra_att,
             updates: count,
             correction,
         });
-    }
-
-    pub fn is_full(&self) -> bool {
-        self.seg.buf.len() >= MAX_SEGMENT
     }
 
     /// End the segment held: hand it to `sink`, and start the next one.
@@ -162,29 +156,12 @@ impl Smoother {
         }
         sink.segment(&mut self.seg);
         // Whatever the sink left in its place (its own smoothed segment back, for the
-        // allocations), the next segment starts empty and with this filter's noise.
+        // allocations), the next segment starts empty.
         self.seg.clear();
-        self.seg.q = self.q;
     }
 }
 
 impl Segment {
-    fn empty(q: ProcessNoise) -> Self {
-        Self {
-            q,
-            buf: Vec::new(),
-            updates: Vec::new(),
-            covs: Vec::new(),
-            lambdas: Vec::new(),
-        }
-    }
-
-    /// An empty segment for the same filter: what a sink that takes a segment away leaves in
-    /// its place when it has none of its own to give back.
-    pub fn empty_like(&self) -> Self {
-        Self::empty(self.q)
-    }
-
     /// Samples held.
     pub fn len(&self) -> usize {
         self.buf.len()
@@ -241,8 +218,7 @@ impl Segment {
             let dx = match (covs.next_if(|(at, _)| *at == i), &r.transition) {
                 (Some((_, p)), _) => **p * lt,
                 (None, Some((terms, dt))) => {
-                    let mut dx =
-                        Ekf::transition(terms, *dt, &after) + Ekf::noise_times(&self.q, *dt, lt);
+                    let mut dx = Ekf::transition(terms, *dt, &after) + r.noise.times(lt);
                     if let Some(m) = &r.extra_att {
                         let add = m * lt.fixed_rows::<3>(TH);
                         dx.fixed_rows_mut::<3>(TH).add_assign(&add);
@@ -274,7 +250,11 @@ mod tests {
 
     /// The forward carry of `δx` from the segment's one `P⁻` gives what `P_k⁻ λ̃_k` with every
     /// sample's own `P⁻` gives (the form it replaces), over a segment of swing and stance
-    /// steps with ZUPTs, zero-angular-rate updates and clipped-gyro attitude noise.
+    /// steps with ZUPTs, zero-angular-rate updates and clipped-gyro attitude noise. The swings
+    /// are deferred as the pipeline defers them (`Ekf::defer`), so `P_k⁻` there is what the
+    /// filter's model makes it, `Φ P Φᵀ` a step and the noise where the filter added it,
+    /// carried densely here; where the filter propagates `P` itself (before each update), the
+    /// two must agree.
     #[test]
     fn the_forward_carry_equals_every_samples_own_covariance() {
         let q = ProcessNoise {
@@ -288,8 +268,12 @@ mod tests {
             p0[(i, i)] = [1e-6, 1e-4, 1e-4, 1e-3, 1e-7][i / 3];
         }
         let mut ekf = Ekf::new(p0, q, 0.01);
-        let mut sm = Smoother::new(q);
+        let mut sm = Smoother::default();
         let mut priors = Vec::new();
+        let mut virt = p0;
+        let dense = |f: &dyn Fn(&State) -> State| {
+            Cov::from_columns(&std::array::from_fn::<_, 15, _>(|j| f(&State::ith(j, 1.0))))
+        };
         let mut records = Vec::new();
         let dt = 0.005;
         let est = Estimate {
@@ -314,29 +298,54 @@ mod tests {
             };
             let transition = (k > 0).then_some((terms, dt));
             let mut extra_att = None;
+            // Stances of 30 samples every 100, a zero-angular-rate update in some.
+            let stance = k % 100 >= 70;
             if k > 0 {
-                ekf.predict(&terms, dt);
+                if stance {
+                    ekf.predict(&terms, dt);
+                } else {
+                    ekf.defer(&terms, dt);
+                }
                 if k % 37 == 5 {
                     let m = Matrix3::from_diagonal(&Vector3::new(2e-5, 7e-5, 1e-6));
                     let m = terms.c_nb * m * terms.c_nb.transpose();
-                    let mut th = ekf.p.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    let mut th = ekf.p_mut().fixed_view_mut::<3, 3>(idx::TH, idx::TH);
                     th += m;
                     extra_att = Some(m);
                 }
             }
-            priors.push(ekf.p);
             let p_prior = sm
                 .needs_prior_cov(transition.is_some())
-                .then(|| Box::new(ekf.p));
+                .then(|| Box::new(*ekf.p()));
+            let settled = (stance || p_prior.is_some()).then(|| *ekf.p());
             let mut updates = [None, None];
-            // Stances of 30 samples every 100, a zero-angular-rate update in some.
-            if k % 100 >= 70 {
+            if stance {
                 let v = Vector3::new(0.01 * x.sin(), -0.02, 0.005 * x.cos());
                 updates[0] = Some(*ekf.zupt_weighted(&v, 1.0 + (k % 3) as f64, 0.0).unwrap());
                 if k % 10 == 0 {
                     let y = Vector3::new(1e-4, -2e-4, 5e-5);
                     updates[1] = Some(*ekf.zaru(&y, &Vector3::repeat(1e-6), 0.0).unwrap());
                 }
+            }
+            let noise = ekf.take_noise();
+            if k > 0 {
+                let phi = dense(&|x| Ekf::transition(&terms, dt, x));
+                virt = phi * virt * phi.transpose() + dense(&|x| noise.times(x));
+                if let Some(m) = extra_att {
+                    let mut th = virt.fixed_view_mut::<3, 3>(idx::TH, idx::TH);
+                    th += m;
+                }
+            }
+            if let Some(p) = settled {
+                let scale = p.abs().max();
+                assert!(
+                    (p - virt).abs().max() < 1e-12 * scale,
+                    "sample {k}: the filter's P⁻ is the model's"
+                );
+            }
+            priors.push(virt);
+            if stance {
+                virt = *ekf.p();
             }
             // The forward estimate is the prior nominal state (zero here) plus the updates'
             // corrections: what the smoother hands out as it stands at a segment's end.
@@ -353,6 +362,7 @@ mod tests {
                 gyro_bias: Vector3::zeros(),
                 p_prior,
                 transition,
+                noise,
                 extra_att,
             };
             records.push((r.clone(), updates));

@@ -359,7 +359,8 @@ fn auto_tells_continuous_from_back_and_forth_and_measures_the_sweep() {
 }
 
 /// The smoother (batch only) brings the track closer to the truth within each stride and
-/// ends where the forward filter ends.
+/// ends where the forward filter ends, to the bit: smoothing does not change the forward
+/// filter, not even where its deferred covariance is settled (`Runner::segment_len`).
 #[test]
 fn smoothing_improves_the_track_and_keeps_the_end() {
     struct Track(Vec<Estimate>);
@@ -410,10 +411,7 @@ fn smoothing_improves_the_track_and_keeps_the_end() {
         smoothed < forward,
         "smoothed {smoothed} m vs forward {forward} m"
     );
-    assert!(
-        (end_f - end_s).norm() < 1e-9,
-        "ends differ: {end_f:?} vs {end_s:?}"
-    );
+    assert_eq!(end_f, end_s, "ends differ");
 }
 
 /// Field note 10: every standstill is a zero-angular-rate measurement. A fixed IMU standing
