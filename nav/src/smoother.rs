@@ -69,10 +69,24 @@ pub(crate) struct Record {
     pub extra_att: Option<Matrix3<f64>>,
 }
 
-/// A record as held: its updates are kept apart (most samples have none).
+/// A record as held, 368 bytes where it was 696: its updates and their summed
+/// correction are kept apart (most samples have none), and of the forward estimate only what
+/// the smoother does not rewrite (the last sample's, which it hands out as it stands, is kept
+/// whole in [`Segment::last`]). The filter's thread writes one a sample into memory the cache
+/// has mostly lost since the segment was last used, so its size is that thread's time
+/// (`memmove` was 15 % of it at 700 bytes).
 #[derive(Debug, Clone)]
 struct Held {
-    est: Estimate,
+    t: f64,
+    stationary: bool,
+    /// How many of [`Segment::updates`] are this sample's (the next ones after the previous
+    /// sample's); if any, the next of [`Segment::corrections`] is theirs too.
+    updates: u8,
+    zupt_statistic: f64,
+    steps: u64,
+    accel_bias_sigma: Vector3<f64>,
+    gyro_bias_sigma: Vector3<f64>,
+    /// The nominal state before this sample's update.
     p: Vector3<f64>,
     v: Vector3<f64>,
     q: UnitQuaternion<f64>,
@@ -80,13 +94,12 @@ struct Held {
     gyro_bias: Vector3<f64>,
     transition: Option<(StepTerms, f64)>,
     noise: Added,
-    extra_att: Option<Matrix3<f64>>,
-    /// How many of [`Smoother::updates`] are this sample's (the next ones after the previous
-    /// sample's).
-    updates: u8,
-    /// `K y`: every update's correction at this sample, summed.
-    correction: State,
+    /// Rare (a clipped gyro's), so boxed.
+    extra_att: Option<Box<Matrix3<f64>>>,
 }
+
+// Kept small on purpose (see `Held`): a field added here is paid for at every sample.
+const _: () = assert!(std::mem::size_of::<Held>() <= 368);
 
 /// One scalar-update triple as the backward pass needs it: the gains, the weighted
 /// innovations, and the first state measured (see [`Update`]).
@@ -100,6 +113,10 @@ type Applied = (SMatrix<f64, 15, 3>, Vector3<f64>, usize);
 pub struct Segment {
     buf: Vec<Held>,
     updates: Vec<Applied>,
+    /// `K y`: every update's correction at a sample, summed, for each sample with updates.
+    corrections: Vec<State>,
+    /// The forward estimate of the last sample held.
+    last: Option<Estimate>,
     /// `P⁻` at the records that restart the forward pass (the segment's first), by index.
     covs: Vec<(usize, Box<Cov>)>,
     /// `λ̃` of each record, from the backward pass (kept to save its allocation).
@@ -131,11 +148,21 @@ impl Smoother {
             seg.updates.push((u.k, u.s_inv_y, u.block));
             count += 1;
         }
+        if count > 0 {
+            seg.corrections.push(correction);
+        }
         if let Some(p) = r.p_prior {
             seg.covs.push((seg.buf.len(), p));
         }
+        let e = &r.est;
         seg.buf.push(Held {
-            est: r.est,
+            t: e.t,
+            stationary: e.stationary,
+            updates: count,
+            zupt_statistic: e.zupt_statistic,
+            steps: e.steps,
+            accel_bias_sigma: e.accel_bias_sigma,
+            gyro_bias_sigma: e.gyro_bias_sigma,
             p: r.p,
             v: r.v,
             q: r.q,
@@ -143,10 +170,9 @@ impl Smoother {
             gyro_bias: r.gyro_bias,
             transition: r.transition,
             noise: r.noise,
-            extra_att: r.extra_att,
-            updates: count,
-            correction,
+            extra_att: r.extra_att.map(Box::new),
         });
+        seg.last = Some(r.est);
     }
 
     /// End the segment held: hand it to `sink`, and start the next one.
@@ -175,7 +201,9 @@ impl Segment {
     pub fn clear(&mut self) {
         self.buf.clear();
         self.updates.clear();
+        self.corrections.clear();
         self.covs.clear();
+        self.last = None;
     }
 
     /// Smooth the segment, hand its estimates to `emit` in time order, and leave it empty
@@ -210,17 +238,14 @@ impl Segment {
         // it would come out a few units in the last place off, and the walk's final
         // estimates (what the metrics report) would not be the track's last row.
         let smoothed = self.buf.len().saturating_sub(1);
-        for (i, (r, lt)) in self.buf[..smoothed]
-            .iter_mut()
-            .zip(&self.lambdas)
-            .enumerate()
-        {
+        let mut corrections = self.corrections.iter();
+        for (i, (r, lt)) in self.buf[..smoothed].iter().zip(&self.lambdas).enumerate() {
             let dx = match (covs.next_if(|(at, _)| *at == i), &r.transition) {
                 (Some((_, p)), _) => **p * lt,
                 (None, Some((terms, dt))) => {
                     let mut dx = Ekf::transition(terms, *dt, &after) + r.noise.times(lt);
                     if let Some(m) = &r.extra_att {
-                        let add = m * lt.fixed_rows::<3>(TH);
+                        let add = **m * lt.fixed_rows::<3>(TH);
                         dx.fixed_rows_mut::<3>(TH).add_assign(&add);
                     }
                     dx
@@ -228,16 +253,29 @@ impl Segment {
                 // `needs_prior_cov` asks for `P⁻` here: not reached.
                 (None, None) => State::zeros(),
             };
-            after = dx - r.correction;
-            r.est.p = r.p + dx.fixed_rows::<3>(P);
-            r.est.v = r.v + dx.fixed_rows::<3>(V);
+            after = dx;
+            if r.updates > 0
+                && let Some(c) = corrections.next()
+            {
+                after -= c;
+            }
             let dth: Vector3<f64> = dx.fixed_rows::<3>(TH).into_owned();
-            r.est.q = UnitQuaternion::new_normalize((exp(&dth) * r.q).into_inner());
-            r.est.accel_bias = r.accel_bias + dx.fixed_rows::<3>(BA);
-            r.est.gyro_bias = r.gyro_bias + dx.fixed_rows::<3>(BG);
+            emit(&Estimate {
+                t: r.t,
+                p: r.p + dx.fixed_rows::<3>(P),
+                v: r.v + dx.fixed_rows::<3>(V),
+                q: UnitQuaternion::new_normalize((exp(&dth) * r.q).into_inner()),
+                stationary: r.stationary,
+                zupt_statistic: r.zupt_statistic,
+                steps: r.steps,
+                accel_bias: r.accel_bias + dx.fixed_rows::<3>(BA),
+                accel_bias_sigma: r.accel_bias_sigma,
+                gyro_bias: r.gyro_bias + dx.fixed_rows::<3>(BG),
+                gyro_bias_sigma: r.gyro_bias_sigma,
+            });
         }
-        for r in &self.buf {
-            emit(&r.est);
+        if let Some(last) = &self.last {
+            emit(last);
         }
         self.clear();
     }
