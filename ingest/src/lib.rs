@@ -688,6 +688,28 @@ mod tests {
         );
     }
 
+    /// A data row that is not UTF-8 ends the walk with an error naming its line, wherever the
+    /// bad byte is in it (the one-pass row parser reads bytes, and leaves such a row to the
+    /// checked path), and nothing after it is read.
+    #[test]
+    fn a_row_that_is_not_text_is_named_by_its_line() {
+        for bad in [
+            &b"0.010,0,0,9.8,0,0\xff,0"[..],
+            b"0.010,0,0,9.8,0,0,0\xc3",
+            b"\xa0",
+        ] {
+            let mut input = b"t,ax,ay,az,gx,gy,gz\n0,0,0,9.8,0,0,0\n0.005,0,0,9.8,0,0,0\n".to_vec();
+            input.extend_from_slice(bad);
+            input.extend_from_slice(b"\n0.015,0,0,9.8,0,0,0\n");
+            let reader = SampleReader::new(&input[..], &IngestOptions::default()).unwrap();
+            let got: Vec<_> = reader.collect();
+            let (last, before) = got.split_last().unwrap();
+            assert!(before.iter().all(Result::is_ok), "{bad:?}: {got:?}");
+            let e = last.as_ref().unwrap_err();
+            assert_eq!(e.to_string(), "line 4: not UTF-8 text", "{bad:?}");
+        }
+    }
+
     #[test]
     fn warnings_are_capped_but_counted() {
         let mut r = Report::default();

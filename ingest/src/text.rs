@@ -46,6 +46,26 @@ impl<R: BufRead> LineReader<R> {
 
     /// The next line, or `None` at the end of the input (or after an error).
     pub fn next_line(&mut self) -> Option<Result<(u64, &str), IngestError>> {
+        self.line(|bytes| std::str::from_utf8(bytes).ok())
+    }
+
+    /// [`LineReader::next_line`] without the check that the line is UTF-8: for a caller that
+    /// reads its bytes as ASCII and makes that check itself on any other line (a data row's
+    /// numbers, see [`TextDecoder::next_raw`]). The check was 4 % of the reading thread.
+    pub fn next_bytes(&mut self) -> Option<Result<(u64, &[u8]), IngestError>> {
+        self.line(Some)
+    }
+
+    /// Mark the input failed: a caller found a line not to be text (no more lines after it).
+    pub fn fail(&mut self) {
+        self.failed = true;
+    }
+
+    /// The next line, as `text` takes it; `None` from `text` is a line that is not text.
+    fn line<'a, T: 'a>(
+        &'a mut self,
+        text: impl FnOnce(&'a [u8]) -> Option<T>,
+    ) -> Option<Result<(u64, T), IngestError>> {
         if self.failed {
             return None;
         }
@@ -77,9 +97,9 @@ impl<R: BufRead> LineReader<R> {
             &self.buf[..]
         };
         let line = line.strip_suffix(b"\r").unwrap_or(line);
-        match std::str::from_utf8(line) {
-            Ok(line) => Some(Ok((line_no, line))),
-            Err(_) => {
+        match text(line) {
+            Some(line) => Some(Ok((line_no, line))),
+            None => {
                 self.failed = true;
                 let at = Location::Line(line_no);
                 Some(Err(IngestError::new(at, IngestErrorKind::NotText)))
@@ -392,7 +412,8 @@ fn parse_fields(layout: &TextLayout, line: &str) -> Result<[f64; 7], IngestError
 /// that search cost as much as the numbers (a third of the reading thread in callgrind).
 /// Any other row gives `None`, and [`parse_row`]'s general path reads it (and names what is
 /// wrong), so both give the same values for every row this takes (a property test holds
-/// them to that).
+/// them to that). A row it takes is UTF-8 (its numbers and delimiters ASCII, any field it
+/// does not read checked), so its caller need not check the line first.
 fn parse_plain_row(layout: &TextLayout, line: &[u8]) -> Option<[f64; 7]> {
     let delimiter = match layout.split {
         Split::Comma => b',',
@@ -416,7 +437,12 @@ fn parse_plain_row(layout: &TextLayout, line: &[u8]) -> Option<[f64; 7]> {
                 values[value] = v;
                 n
             }
-            None => memchr::memchr(delimiter, rest).unwrap_or(rest.len()),
+            // A field not read must still be text (the caller checks no more than this).
+            None => {
+                let end = memchr::memchr(delimiter, rest).unwrap_or(rest.len());
+                std::str::from_utf8(&rest[..end]).ok()?;
+                end
+            }
         };
         let after = &rest[end..];
         if i + 1 == layout.slots.len() {
@@ -539,15 +565,27 @@ impl<R: BufRead> TextDecoder<R> {
     /// The next data row, in the file's own units.
     pub fn next_raw(&mut self, report: &mut super::Report) -> Option<Result<Raw, IngestError>> {
         loop {
-            let (line_no, line) = match self.lines.next_line()? {
+            let (line_no, bytes) = match self.lines.next_bytes()? {
                 Ok(next) => next,
                 Err(e) => return Some(Err(e)),
             };
-            if line.trim().is_empty() {
-                continue; // blank lines (trailing ones, mostly) carry nothing
-            }
             let location = Location::Line(line_no);
-            let mut parsed = parse_row(&self.layout, line);
+            // A plain row is text (see `parse_plain_row`), so only any other line is checked,
+            // as `next_line` checks every line.
+            let (line, mut parsed) = match parse_plain_row(&self.layout, bytes) {
+                Some(values) => (None, Ok(values)),
+                None => {
+                    let Ok(line) = std::str::from_utf8(bytes) else {
+                        self.lines.fail();
+                        let kind = IngestErrorKind::NotText;
+                        return Some(Err(IngestError::new(location, kind)));
+                    };
+                    if line.trim().is_empty() {
+                        continue; // blank lines (trailing ones, mostly) carry nothing
+                    }
+                    (Some(line), parse_fields(&self.layout, line))
+                }
+            };
             // The first row decides the time source: an empty or NaN time there means the
             // export did not fill it, and the fallback (a counter at the stated rate) is read.
             if self.layout.fallback_time.is_some() {
@@ -558,7 +596,9 @@ impl<R: BufRead> TextDecoder<R> {
                     ) => *column == self.layout.names[0],
                     _ => false,
                 };
-                if time_missing {
+                if let Some(line) = line
+                    && time_missing
+                {
                     // A row with no other values either is a packet without data (skipped
                     // below), not a sign that the export has no time.
                     let mut other = self.layout.clone();
@@ -729,6 +769,9 @@ mod tests {
         );
         let row = "17;-4;0;1E-3;walk, fast;-9.8e0;-0.12;-0.017154541163535687;0.005";
         assert_eq!(parse_plain_row(&wider, row.as_bytes()), Some(want));
+        // A field it does not read is still checked for text (its caller does not check).
+        let row = b"17;-4;0;1E-3;walk\xff;-9.8e0;-0.12;-0.017154541163535687;0.005";
+        assert_eq!(parse_plain_row(&wider, row), None);
         // What it leaves to the general path, which names the fault.
         for row in [
             "0.005,1,2,3,4,5",
