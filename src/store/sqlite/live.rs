@@ -429,11 +429,15 @@ impl SqliteStore {
     /// only when a writer begins after a checkpoint has copied it whole, which a steady stream
     /// of batch commits never allows (issue 14: 483 MB in 30 s at 200 devices, never
     /// shrinking). So once the WAL holds more than [`WAL_FRAMES`], or it was copied whole and
-    /// holds more than [`WAL_FRAMES_IDLE`], it is started over and cut to nothing
-    /// (`TRUNCATE`) with the write lock held: the batch writer waits for that in line, for
-    /// the little the `PASSIVE` pass left to copy, rather than in SQLite's busy handler. A
-    /// reader that holds the old WAL makes it give up after `CHECKPOINT_BUSY`; it is tried
-    /// again at the next call.
+    /// holds more than [`WAL_FRAMES_IDLE`], it is started over with the write lock held: the
+    /// batch writer waits for that in line, for the little the `PASSIVE` pass left to copy,
+    /// rather than in SQLite's busy handler. Under load (more than `WAL_FRAMES`) it starts
+    /// over in place (`RESTART`: the next writer writes from the file's start, and cuts it
+    /// to `JOURNAL_SIZE_LIMIT`), and once quiet it is cut to nothing (`TRUNCATE`), also the
+    /// first quiet time after a start-over in place. `RESTART` rather than `TRUNCATE` under
+    /// the queue's uploads (`scripts/queue-load.sh`, two sittings each): 5.79 and 5.66 jobs/s
+    /// against 5.33 and 5.33, 5 % less of the server's CPU. A reader that holds the old WAL
+    /// makes it give up after `CHECKPOINT_BUSY`; it is tried again at the next call.
     pub async fn checkpoint(&self) -> Result<()> {
         // PASSIVE passes until little is left to copy (or `CHECKPOINT_PASSES`): what one pass
         // leaves is what the writer added while it copied (the WAL grew 20-40 MB a second at
@@ -450,7 +454,8 @@ impl SqliteStore {
                 break (log, copied);
             }
         };
-        if !(log > WAL_FRAMES || (log > WAL_FRAMES_IDLE && copied == log)) {
+        let kept = self.wal_kept.load(std::sync::atomic::Ordering::Relaxed);
+        if !(log > WAL_FRAMES || (copied == log && (log > WAL_FRAMES_IDLE || kept))) {
             return Ok(());
         }
         let _write = self.write.lock().await;
@@ -465,9 +470,15 @@ impl SqliteStore {
                     .await?,
             ),
         };
-        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-            .fetch_one(conn)
-            .await?;
+        let in_place = log > WAL_FRAMES;
+        let mode = if in_place {
+            "PRAGMA wal_checkpoint(RESTART)"
+        } else {
+            "PRAGMA wal_checkpoint(TRUNCATE)"
+        };
+        sqlx::query(mode).fetch_one(conn).await?;
+        self.wal_kept
+            .store(in_place, std::sync::atomic::Ordering::Relaxed);
         Ok(())
     }
 }

@@ -24,8 +24,14 @@ use std::time::Duration;
 /// workers write concurrently; their transactions are short, so a few seconds is plenty.
 const BUSY_TIMEOUT: Duration = Duration::from_secs(5);
 
-/// Bytes a WAL file keeps when it starts over (`PRAGMA journal_size_limit`).
-const JOURNAL_SIZE_LIMIT: u64 = 1 << 20;
+/// Bytes a WAL file keeps when it starts over (`PRAGMA journal_size_limit`). Under load the
+/// WAL is started over in place (see `SqliteStore::checkpoint`) and rewritten from its start:
+/// pages the file keeps are overwritten where the page cache holds them, where a file cut
+/// back has every page of its next second's writes allocated (and zeroed) by the kernel
+/// afresh: under the queue's uploads that zeroing (`post_alloc_hook`) was 12-29 % of the
+/// server's samples in `perf`, the WAL's writes 8 % of them. A second of uploads is about
+/// 100 MB of WAL.
+const JOURNAL_SIZE_LIMIT: u64 = 128 << 20;
 
 /// Connections of the pool that reads upload chunks (see `SqliteStore::chunk_reads`).
 const CHUNK_READERS: u32 = 4;
@@ -65,6 +71,9 @@ pub struct SqliteStore {
     gate: Arc<tokio::sync::Mutex<()>>,
     /// The connection `checkpoint` starts the WAL over on (made at its first need).
     checkpointer: Arc<tokio::sync::Mutex<Option<sqlx::SqliteConnection>>>,
+    /// Whether the last start-over kept the WAL file's length (`RESTART`, under load), so that
+    /// the next quiet `checkpoint` cuts it.
+    wal_kept: Arc<std::sync::atomic::AtomicBool>,
     /// What time it is, for every stamp and expiry this store writes.
     pub(super) clock: crate::clock::Clock,
 }
@@ -155,6 +164,7 @@ impl SqliteStore {
             write: Arc::new(tokio::sync::Mutex::new(())),
             gate: Arc::new(tokio::sync::Mutex::new(())),
             checkpointer: Arc::default(),
+            wal_kept: Arc::default(),
             clock,
         })
     }
