@@ -476,9 +476,10 @@ impl SqliteStore {
         } else {
             "PRAGMA wal_checkpoint(TRUNCATE)"
         };
-        sqlx::query(mode).fetch_one(conn).await?;
+        let (busy, _, _): (i64, i64, i64) = sqlx::query_as(mode).fetch_one(conn).await?;
+        // A cut that a reader held off (busy) is still owed.
         self.wal_kept
-            .store(in_place, std::sync::atomic::Ordering::Relaxed);
+            .store(in_place || busy != 0, std::sync::atomic::Ordering::Relaxed);
         Ok(())
     }
 }
