@@ -84,9 +84,10 @@ pub struct ProcessNoise {
 /// The process noise one propagation of `P` added, as the smoother must add it back: `Q dt`
 /// after one step; after steps taken together (see [`Ekf::defer`]), their noise as the steps
 /// after each carried it on. The velocity and attitude noise go through the transition's p, v
-/// and θ part exactly; the bias noise is added where the steps end (its coupling through `B`
-/// into the velocity and attitude over the steps is some 10⁻¹⁰ of their variance at the
-/// walks' figures). With `A = −[a×]` (`a = f_n dt`) the p, v, θ block is
+/// and θ part exactly; the bias noise is added where the steps end, its coupling through `B`
+/// into the velocity and attitude over the steps left out (a part in 10⁷ of `P` over
+/// [`MAX_DEFERRED`] steps of a vigorous swing with noise above the defaults; a test holds
+/// it). With `A = −[a×]` (`a = f_n dt`) the p, v, θ block is
 /// `[[pp, pv, [w×]], [pvᵀ, vv, [u×]], [−[w×], −[u×], th I]]`: a skew attitude cross term
 /// stays skew, so a vector holds it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -1107,8 +1108,6 @@ mod tests {
         assert!((got - phi * x).norm() < 1e-14);
     }
 
-    /// A random covariance: `L Lᵀ` plus a floor, with state scales as different as a walk's
-    /// (positions and velocities of order one, biases a thousandth of that).
     /// A swing's worth of steps: specific force and attitude changing each step.
     fn swing(n: usize) -> Vec<StepTerms> {
         (0..n)
@@ -1200,6 +1199,8 @@ mod tests {
         assert!(worst > 0.0, "the lumped noise does show");
     }
 
+    /// A random covariance: `L Lᵀ` plus a floor, with state scales as different as a walk's
+    /// (positions and velocities of order one, biases a thousandth of that).
     fn random_cov(l: &[f64], floor: f64) -> Cov {
         let scale = |i: usize| if i < 9 { 1.0 } else { 1e-3 };
         let l = Cov::from_fn(|i, j| l[i * 15 + j] * scale(i));
