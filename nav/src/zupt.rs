@@ -388,6 +388,16 @@ impl<T: Copy> Slide<T> {
     }
 }
 
+/// A sample in the detector's window, with its own terms of the statistic.
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    sample: ImuSample,
+    /// `|a|²` [m²/s⁴] (SHOE, MV), or `(|a| − g)²` (MAG).
+    accel: f64,
+    /// The angular-rate term `|ω − ω₀|²/σ_g²`.
+    rate: f64,
+}
+
 /// The streaming detector: push samples, get decisions half a window later.
 #[derive(Debug, Clone)]
 pub struct Detector {
@@ -400,9 +410,9 @@ pub struct Detector {
     /// `1/σ_a²` and `1/σ_g²`.
     inv_a: f64,
     inv_g: f64,
-    /// The window's samples, each with its angular-rate term `|ω − ω₀|²/σ_g²`, which does not
-    /// depend on the window and so is computed once, not once for each window it is in.
-    buf: Slide<(ImuSample, f64)>,
+    /// The window's samples, each with the terms of the statistic that do not depend on the
+    /// window (see [`Entry`]), computed once, not once for each window the sample is in.
+    buf: Slide<Entry>,
     /// Index in `buf` of the next sample to decide.
     next: usize,
 }
@@ -444,48 +454,44 @@ impl Detector {
         r
     }
 
-    /// The noise-scaled statistic over `buf[lo..hi]`.
+    /// The noise-scaled statistic over `buf[lo..hi]`, from one pass of sums over the window.
+    ///
+    /// SHOE's accelerometer term is `Σ_k |a_k − g u|²` with `u = S/|S|` the direction of the
+    /// window's sum `S = Σ_k a_k` (Skog et al. 2010, eq. 7, the mean's direction). Expanded,
+    /// with `|u| = 1` and `u·S = |S|`, it is `Σ_k |a_k|² − 2 g |S| + n g²`; MV's
+    /// `Σ_k |a_k − S/n|²` is `Σ_k |a_k|² − |S|²/n` likewise. So the window needs only the sums
+    /// of each sample's own terms and `S`, not a second pass against its mean (callgrind: the
+    /// detector's decision 276 → ~100 instructions a sample on the bench's walk). The
+    /// expansion cancels: `Σ|a_k|²` is `n g²` ≈ 480 for a 5-sample window and the term a few
+    /// units of σ_a², so round-off leaves ~10⁻¹³ of `Σ|a_k|²`, 10⁻⁹ σ_a², against a threshold
+    /// of 10⁵ σ_a² (a unit test holds it to the two-pass form at 10⁻⁸ of the threshold).
     fn statistic(&self, lo: usize, hi: usize) -> f64 {
         let n = (hi - lo) as f64;
         let (inv_a, g) = (self.inv_a, self.cal.g_ref);
-        let window = self.buf.as_slice()[lo..hi].iter();
+        let mut sum_a = Vector3::zeros();
+        let (mut own, mut rate) = (0.0, 0.0);
+        for e in &self.buf.as_slice()[lo..hi] {
+            sum_a += e.sample.accel;
+            own += e.accel;
+            rate += e.rate;
+        }
         let sum = match self.kind {
+            // A window of zero net force has no direction; its term is Σ|a_k|² + n g² then.
             DetectorKind::Shoe => {
-                let u = Self::mean_accel(window.clone(), n)
-                    .try_normalize(1e-12)
-                    .unwrap_or_else(Vector3::z);
-                window.fold(0.0, |sum, (s, rate)| {
-                    sum + ((s.accel - g * u).norm_squared() * inv_a + rate)
-                })
+                (own - 2.0 * g * sum_a.norm() + n * g * g).max(0.0) * inv_a + rate
             }
-            DetectorKind::Ared => window.fold(0.0, |sum, (_, rate)| sum + rate),
-            DetectorKind::Mv => {
-                let mean_a = Self::mean_accel(window.clone(), n);
-                window.fold(0.0, |sum, (s, _)| {
-                    sum + (s.accel - mean_a).norm_squared() * inv_a
-                })
-            }
-            DetectorKind::Mag => window.fold(0.0, |sum, (s, _)| {
-                let d = s.accel.norm() - g;
-                sum + d * d * inv_a
-            }),
+            DetectorKind::Ared => rate,
+            DetectorKind::Mv => (own - sum_a.norm_squared() / n).max(0.0) * inv_a,
+            DetectorKind::Mag => own * inv_a,
         };
         sum / n
-    }
-
-    fn mean_accel<'a>(window: impl Iterator<Item = &'a (ImuSample, f64)>, n: f64) -> Vector3<f64> {
-        let mut mean_a = Vector3::zeros();
-        for (s, _) in window {
-            mean_a += s.accel;
-        }
-        mean_a / n
     }
 
     fn decide(&mut self, i: usize, lo: usize, hi: usize) -> Decision {
         let statistic = self.statistic(lo, hi);
         let raise = self.gait.push(statistic);
         Decision {
-            sample: self.buf.as_slice()[i].0,
+            sample: self.buf.as_slice()[i].sample,
             stance: statistic < self.threshold * raise,
             statistic,
             full_weight_below: self.full_weight_below * raise,
@@ -499,7 +505,19 @@ impl Detector {
             self.next = self.next.saturating_sub(1);
         }
         let rate = self.rate_residual(&s.gyro).norm_squared() * self.inv_g;
-        self.buf.push_back((s, rate));
+        let accel = match self.kind {
+            DetectorKind::Shoe | DetectorKind::Mv => s.accel.norm_squared(),
+            DetectorKind::Mag => {
+                let d = s.accel.norm() - self.cal.g_ref;
+                d * d
+            }
+            DetectorKind::Ared => 0.0,
+        };
+        self.buf.push_back(Entry {
+            sample: s,
+            accel,
+            rate,
+        });
         let half = self.window / 2;
         // Until the window is full, the first samples are decided on the part they have.
         if self.buf.len() > self.next + half {
@@ -552,6 +570,65 @@ mod tests {
                     seen.fold(f64::INFINITY, f64::min)
                 };
                 proptest::prop_assert_eq!(got, want, "value {} of window {}", k, window);
+            }
+        }
+    }
+
+    /// The statistic as the papers write it: the window's mean first, then a second pass.
+    fn two_pass(d: &Detector, lo: usize, hi: usize) -> f64 {
+        let w = &d.buf.as_slice()[lo..hi];
+        let n = w.len() as f64;
+        let (inv_a, g) = (d.inv_a, d.cal.g_ref);
+        let mean = w.iter().map(|e| e.sample.accel).sum::<Vector3<f64>>() / n;
+        let sum: f64 = w
+            .iter()
+            .map(|e| match d.kind {
+                DetectorKind::Shoe => {
+                    let u = mean.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+                    (e.sample.accel - g * u).norm_squared() * inv_a + e.rate
+                }
+                DetectorKind::Ared => e.rate,
+                DetectorKind::Mv => (e.sample.accel - mean).norm_squared() * inv_a,
+                DetectorKind::Mag => (e.sample.accel.norm() - g).powi(2) * inv_a,
+            })
+            .sum();
+        sum / n
+    }
+
+    proptest::proptest! {
+        /// The one-pass sums give the two-pass statistic to within 10⁻⁸ of the threshold (or
+        /// of the statistic, in a swing far above it): at rest, where the expansion cancels
+        /// most, and through a running foot's ±16 g.
+        #[test]
+        fn the_one_pass_statistic_is_the_two_pass_one(
+            kind in proptest::sample::select(vec![
+                DetectorKind::Shoe, DetectorKind::Ared, DetectorKind::Mv, DetectorKind::Mag,
+            ]),
+            rest in proptest::prelude::any::<bool>(),
+            values in proptest::collection::vec(
+                (proptest::array::uniform3(-1.0..1.0f64), proptest::array::uniform3(-1.0..1.0f64)),
+                1..40,
+            ),
+        ) {
+            let cfg = DetectorConfig::for_kind(kind);
+            let mut d = Detector::new(&cfg, cal(), 0.005);
+            for (k, (a, w)) in values.iter().enumerate() {
+                let (accel, gyro) = if rest {
+                    // A still foot: gravity on z, noise of a few σ.
+                    ([0.03 * a[0], 0.03 * a[1], 9.8 + 0.03 * a[2]], w.map(|x| 0.005 * x))
+                } else {
+                    (a.map(|x| 160.0 * x), w.map(|x| 30.0 * x))
+                };
+                d.push(ImuSample::new(k as f64 * 0.005, accel, gyro));
+                let hi = d.buf.len();
+                for lo in 0..hi {
+                    let (got, want) = (d.statistic(lo, hi), two_pass(&d, lo, hi));
+                    let tol = 1e-8 * (cfg.threshold + want.abs());
+                    proptest::prop_assert!(
+                        (got - want).abs() <= tol,
+                        "{:?} {}..{}: {} against {}", kind, lo, hi, got, want
+                    );
+                }
             }
         }
     }
