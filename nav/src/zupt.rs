@@ -461,7 +461,7 @@ impl Detector {
     /// with `|u| = 1` and `u·S = |S|`, it is `Σ_k |a_k|² − 2 g |S| + n g²`; MV's
     /// `Σ_k |a_k − S/n|²` is `Σ_k |a_k|² − |S|²/n` likewise. So the window needs only the sums
     /// of each sample's own terms and `S`, not a second pass against its mean (callgrind: the
-    /// detector's decision 276 → ~100 instructions a sample on the bench's walk). The
+    /// detector's decision 276 → 180 instructions a sample, outside the gait level on the bench's walk). The
     /// expansion cancels: `Σ|a_k|²` is `n g²` ≈ 480 for a 5-sample window and the term a few
     /// units of σ_a², so round-off leaves ~10⁻¹³ of `Σ|a_k|²`, 10⁻⁹ σ_a², against a threshold
     /// of 10⁵ σ_a² (a unit test holds it to the two-pass form at 10⁻⁸ of the threshold).
