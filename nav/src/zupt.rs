@@ -456,15 +456,15 @@ impl Detector {
 
     /// The noise-scaled statistic over `buf[lo..hi]`, from one pass of sums over the window.
     ///
-    /// SHOE's accelerometer term is `Σ_k |a_k − g u|²` with `u = S/|S|` the direction of the
-    /// window's sum `S = Σ_k a_k` (Skog et al. 2010, eq. 7, the mean's direction). Expanded,
-    /// with `|u| = 1` and `u·S = |S|`, it is `Σ_k |a_k|² − 2 g |S| + n g²`; MV's
-    /// `Σ_k |a_k − S/n|²` is `Σ_k |a_k|² − |S|²/n` likewise. So the window needs only the sums
-    /// of each sample's own terms and `S`, not a second pass against its mean (callgrind: the
-    /// detector's decision 276 → 180 instructions a sample, outside the gait level on the bench's walk). The
-    /// expansion cancels: `Σ|a_k|²` is `n g²` ≈ 480 for a 5-sample window and the term a few
-    /// units of σ_a², so round-off leaves ~10⁻¹³ of `Σ|a_k|²`, 10⁻⁹ σ_a², against a threshold
-    /// of 10⁵ σ_a² (a unit test holds it to the two-pass form at 10⁻⁸ of the threshold).
+    /// SHOE's accelerometer term (Skog et al. 2010's GLRT) is `Σ_k |a_k − g u|²`, `u = S/|S|`
+    /// the direction of the window's sum `S = Σ_k a_k`. Expanded, with `|u| = 1` and
+    /// `u·S = |S|`, it is `Σ_k |a_k|² − 2 g |S| + n g²`; MV's `Σ_k |a_k − S/n|²` is
+    /// `Σ_k |a_k|² − |S|²/n` likewise. So the window needs only the sums of each sample's own
+    /// terms and `S`, not a second pass against its mean (callgrind, the bench's walk: the
+    /// decision less the gait level 276 → 180 instructions a sample). The expansion cancels:
+    /// `Σ|a_k|²` is `n g²` ≈ 480 m²/s⁴ for a 5-sample window, so round-off is ~10⁻¹³ m²/s⁴,
+    /// 10⁻⁹ σ_a² at σ_a = 0.01 m/s², against a threshold of 10⁵ (a unit test holds it to the
+    /// two-pass form at 10⁻⁸ of the threshold).
     fn statistic(&self, lo: usize, hi: usize) -> f64 {
         let n = (hi - lo) as f64;
         let (inv_a, g) = (self.inv_a, self.cal.g_ref);
