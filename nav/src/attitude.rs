@@ -8,6 +8,22 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
+/// `q` scaled back to unit length, for a product of unit quaternions that round-off has moved
+/// a few units in the last place off it: one Newton step for `1/|q|`,
+/// `q (3 − |q|²)/2`, which for `|q|² = 1 + δ` leaves `|q| = 1 − 3δ²/8`, unit to the last bit
+/// for any `|δ|` round-off gives, without the square root and division of a normalization
+/// (their latency was the most expensive part of the filter's correction in `perf`: each
+/// sample's attitude waits on it). Anything further off unit is normalized in full.
+#[inline]
+pub fn renormalize(q: Quaternion<f64>) -> UnitQuaternion<f64> {
+    let n2 = q.norm_squared();
+    if (n2 - 1.0).abs() < 1e-6 {
+        UnitQuaternion::new_unchecked(q * (1.5 - 0.5 * n2))
+    } else {
+        UnitQuaternion::new_normalize(q)
+    }
+}
+
 /// The rotation by the rotation vector `phi` (axis times angle), exact for any angle.
 ///
 /// `q = (cos h, sin h · φ/|φ|)` with the half angle `h = |φ|/2`. A sample's turn is a few
@@ -83,6 +99,30 @@ mod tests {
     use proptest::prelude::*;
 
     const TIGHT: f64 = 1e-12; // pure floating-point round-off
+
+    proptest! {
+        /// A product of unit quaternions, renormalized, is unit to within two units in the
+        /// last place, and the same rotation as the full normalization gives.
+        #[test]
+        fn renormalizing_a_product_keeps_it_unit(
+            a in proptest::array::uniform3(-3.0..3.0f64),
+            b in proptest::array::uniform3(-0.1..0.1f64),
+        ) {
+            let p = UnitQuaternion::from_scaled_axis(Vector3::from(a))
+                * UnitQuaternion::from_scaled_axis(Vector3::from(b));
+            let q = renormalize(p.into_inner());
+            prop_assert!((q.norm() - 1.0).abs() <= 2.0 * f64::EPSILON, "{}", q.norm() - 1.0);
+            let full = UnitQuaternion::new_normalize(p.into_inner());
+            prop_assert!((q.coords - full.coords).norm() <= 4.0 * f64::EPSILON);
+        }
+    }
+
+    /// A quaternion far off unit length is normalized in full.
+    #[test]
+    fn renormalizing_far_off_unit_normalizes() {
+        let q = renormalize(Quaternion::new(2.0, 0.0, 0.0, 0.0));
+        assert_eq!(q.into_inner(), Quaternion::new(1.0, 0.0, 0.0, 0.0));
+    }
 
     #[test]
     fn skew_is_the_cross_product() {

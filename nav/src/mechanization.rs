@@ -5,7 +5,7 @@
 //! of gravity with position are far below the sensor noise. Earth rate is optional (it is about
 //! 0.004 °/s, a fifth of the GX3-25's bias).
 
-use crate::attitude::{exp, skew};
+use crate::attitude::{exp, renormalize, skew};
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 /// The navigation solution: position and velocity in NED, attitude `q_nb`.
@@ -87,7 +87,7 @@ impl Mechanization {
         s.p += (s.v + v_new) * (0.5 * dt);
         s.v = v_new;
         // Renormalise against round-off creep over millions of steps.
-        s.q = UnitQuaternion::new_normalize(q_new.into_inner());
+        s.q = renormalize(q_new.into_inner());
         StepTerms { f_n, c_nb }
     }
 }

@@ -19,7 +19,7 @@ pub use crate::sink::Sink;
 pub use crate::smoother::Segment;
 use crate::smoother::{MAX_SEGMENT, Record, Smoother};
 use crate::zupt::{Calibration, Decision, Detector};
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Vector3};
 
 /// A stance that starts within this time of the previous one's end continues the same step:
 /// no foot swings through a stride that fast [s]. The detector flickers at the edges of a
@@ -886,7 +886,7 @@ impl Runner {
         // C_true = (I + [δθ×]) Ĉ: a small rotation in the navigation frame, on the left.
         let dth: Vector3<f64> = dx.fixed_rows::<3>(TH).into_owned();
         self.nav.q =
-            UnitQuaternion::new_normalize((crate::attitude::exp(&dth) * self.nav.q).into_inner());
+            crate::attitude::renormalize((crate::attitude::exp(&dth) * self.nav.q).into_inner());
         self.accel_bias += dx.fixed_rows::<3>(BA);
         self.gyro_bias += dx.fixed_rows::<3>(BG);
     }
