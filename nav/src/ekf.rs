@@ -802,17 +802,22 @@ impl Ekf {
         // column the m-th one reads is P's less what the earlier ones took off it,
         // `p^m = P e_c − Σ_l w_l w_l,c`, and the three are taken off P together, in one pass
         // over its columns. `w_i w_j` is `w_j w_i` to the bit, so P stays exactly symmetric.
-        let mut ws = [[0.0; N]; 3];
+        // The columns are found from `k_l p_l,c` (= `w_l w_l,c`), so that the next one waits
+        // for a division only: the square roots `w` needs are taken beside the chain, not on
+        // it (their latency held up each stance sample in `perf`).
+        let mut ps = [[0.0; N]; 3];
+        let mut ks = [[0.0; N]; 3];
+        let mut inv_ss = [0.0; 3];
         let mut weighted = [0.0; 3];
         for m in 0..3 {
             let c = block + m;
             let mut p: [f64; N] = a[c * N..c * N + N]
                 .try_into()
                 .expect("a column has 15 entries");
-            for w in &ws[..m] {
-                let wc = w[c];
-                for (x, wi) in p.iter_mut().zip(w) {
-                    *x -= wi * wc;
+            for (k, pl) in ks[..m].iter().zip(&ps[..m]) {
+                let pc = pl[c];
+                for (x, ki) in p.iter_mut().zip(k) {
+                    *x -= ki * pc;
                 }
             }
             let s = p[c] + r[m];
@@ -821,17 +826,22 @@ impl Ekf {
                 return Err(Error::Singular { t });
             }
             let inv_s = 1.0 / s;
-            let inv_sqrt = inv_s.sqrt();
             let k = p.map(|x| x * inv_s);
             // The innovation against the state the updates before this one left.
             let e = y[m] - dx[c];
             for (x, ki) in dx.iter_mut().zip(k) {
                 *x += ki * e;
             }
-            ws[m] = p.map(|x| x * inv_sqrt);
+            ps[m] = p;
+            ks[m] = k;
+            inv_ss[m] = inv_s;
             self.last.k.column_mut(m).copy_from_slice(&k);
             weighted[m] = e * inv_s;
         }
+        let ws: [[f64; N]; 3] = std::array::from_fn(|m| {
+            let inv_sqrt = inv_ss[m].sqrt();
+            ps[m].map(|x| x * inv_sqrt)
+        });
         // Column-major: entry (i, j) is at j·15 + i.
         let [w0, w1, w2] = &ws;
         for (j, col) in a.chunks_exact_mut(N).enumerate() {
