@@ -24,6 +24,30 @@ pub fn renormalize(q: Quaternion<f64>) -> UnitQuaternion<f64> {
     }
 }
 
+/// `1/(2n)!`, n = 0…7: the cosine's Taylor coefficients in `h²` (see [`exp`]).
+const COS_TERMS: [f64; 8] = [
+    1.0,
+    1.0 / 2.0,
+    1.0 / 24.0,
+    1.0 / 720.0,
+    1.0 / 40_320.0,
+    1.0 / 3_628_800.0,
+    1.0 / 479_001_600.0,
+    1.0 / 87_178_291_200.0,
+];
+
+/// `1/(2n+1)!`, n = 0…7: `sin h / h`'s.
+const SIN_TERMS: [f64; 8] = [
+    1.0,
+    1.0 / 6.0,
+    1.0 / 120.0,
+    1.0 / 5_040.0,
+    1.0 / 362_880.0,
+    1.0 / 39_916_800.0,
+    1.0 / 6_227_020_800.0,
+    1.0 / 1_307_674_368_000.0,
+];
+
 /// The rotation by the rotation vector `phi` (axis times angle), exact for any angle.
 ///
 /// `q = (cos h, sin h · φ/|φ|)` with the half angle `h = |φ|/2`. A sample's turn is a few
@@ -38,22 +62,22 @@ pub fn exp(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
     if t2 >= 1.0 || t2.is_nan() {
         return UnitQuaternion::from_scaled_axis(*phi);
     }
-    let h2 = 0.25 * t2;
-    // cos h = Σ (−h²)ⁿ/(2n)!, and sin h/|φ| = ½ Σ (−h²)ⁿ/(2n+1)!, nested (Horner).
-    let mut c = 1.0;
-    let mut s = 1.0;
-    for (rc, rs) in [
-        (1.0 / (14.0 * 13.0), 1.0 / (15.0 * 14.0)),
-        (1.0 / (12.0 * 11.0), 1.0 / (13.0 * 12.0)),
-        (1.0 / (10.0 * 9.0), 1.0 / (11.0 * 10.0)),
-        (1.0 / (8.0 * 7.0), 1.0 / (9.0 * 8.0)),
-        (1.0 / (6.0 * 5.0), 1.0 / (7.0 * 6.0)),
-        (1.0 / (4.0 * 3.0), 1.0 / (5.0 * 4.0)),
-        (1.0 / 2.0, 1.0 / 6.0),
-    ] {
-        c = 1.0 - h2 * rc * c;
-        s = 1.0 - h2 * rs * s;
-    }
+    // cos h = Σ xⁿ/(2n)! and sin h/h = Σ xⁿ/(2n+1)! with x = −h², n = 0…7, summed in
+    // Estrin's order (pairs, then pairs of pairs) rather than nested (Horner): the same terms
+    // in three levels of a multiply and an add, not seven, so the attitude of each sample,
+    // which waits on this (twice: the step and the correction), waits a third as long.
+    let x = -0.25 * t2;
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    let estrin = |a: [f64; 8]| {
+        let p01 = a[0] + a[1] * x;
+        let p23 = a[2] + a[3] * x;
+        let p45 = a[4] + a[5] * x;
+        let p67 = a[6] + a[7] * x;
+        (p01 + p23 * x2) + (p45 + p67 * x2) * x4
+    };
+    let c = estrin(COS_TERMS);
+    let s = estrin(SIN_TERMS);
     let s = 0.5 * s;
     UnitQuaternion::new_unchecked(Quaternion::new(c, s * phi.x, s * phi.y, s * phi.z))
 }
