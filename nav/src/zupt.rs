@@ -240,7 +240,7 @@ pub struct Decision {
 /// keeps the walks' own: OpenShoe's, x-io's and the walking trials' figures move by under
 /// 0.01 m; 30 adds false stances to OpenShoe's walks (return error 0.31 → 0.52 %), 300
 /// finds fewer of the running ones (figures with main 196a9b7's other defaults). The
-/// window's minimum and maximum are kept with monotonic queues ([`Extreme`]).
+/// window's minimum and maximum are kept in blocks ([`Extreme`]).
 #[derive(Debug, Clone)]
 struct GaitLevel {
     ratio: f64,
@@ -250,64 +250,73 @@ struct GaitLevel {
     /// The peak's divisor, 0 for none.
     peak_ratio: f64,
     peak: Extreme,
-    count: u64,
 }
 
-/// The least (or the greatest) of the last `window` values pushed: a monotonic queue of
-/// (counter, value), each value kept only while no later one beats it, so the front is the
-/// answer. Constant memory for a bounded window, O(1) per value on average. The queue is a
-/// ring of a power-of-two length, grown as it fills (at most `window + 1` entries): a
-/// `VecDeque`'s bookkeeping was a third of this function's instructions.
+/// The least (or the greatest) of the last `window` values pushed, by van Herk's and Gil and
+/// Werman's blocks (van Herk 1992; Gil & Werman 1993): the values are cut into blocks of
+/// `window`; the last `window` are the current block's first ones and the previous block's
+/// last ones, so the answer is the current block's running extreme against the previous
+/// block's extreme from the right place on, which is computed once for each block when it
+/// completes. About three comparisons a value and none that depends on the data: the
+/// monotonic queue this replaces popped a data-dependent number of entries each time, and its
+/// mispredicted branches made it 6 % of the filter's cycles in `perf` (the bench's walk).
+/// Memory: two blocks, `2 window` values (7.7 kB for both of a detector's at 200 Hz).
 #[derive(Debug, Clone)]
 struct Extreme {
-    window: u64,
+    window: usize,
     greatest: bool,
-    ring: Vec<(u64, f64)>,
-    /// The front's position, and how many entries follow it (positions modulo the length).
-    head: usize,
-    len: usize,
+    /// The current block's values (fewer than `window` once it is pushed to) …
+    block: Vec<f64>,
+    /// … and their extreme.
+    running: f64,
+    /// `suffix[i]`: the previous block's extreme over its values from `i` on (empty until a
+    /// block has completed).
+    suffix: Vec<f64>,
 }
 
 impl Extreme {
     fn new(window: u64, greatest: bool) -> Self {
         Self {
-            window,
+            window: usize::try_from(window).unwrap_or(usize::MAX).max(1),
             greatest,
-            ring: vec![(0, 0.0); 16],
-            head: 0,
-            len: 0,
+            block: Vec::new(),
+            running: Self::none(greatest),
+            suffix: Vec::new(),
         }
     }
 
-    /// Entry `i` from the front.
+    /// What any value beats.
+    fn none(greatest: bool) -> f64 {
+        if greatest {
+            f64::NEG_INFINITY
+        } else {
+            f64::INFINITY
+        }
+    }
+
     #[inline]
-    fn at(&self, i: usize) -> (u64, f64) {
-        self.ring[(self.head + i) & (self.ring.len() - 1)]
+    fn pick(&self, a: f64, b: f64) -> f64 {
+        if self.greatest { a.max(b) } else { a.min(b) }
     }
 
-    /// Take value `v`, the `k`-th (counters increasing); returns the extreme of the window.
-    fn push(&mut self, k: u64, v: f64) -> f64 {
-        let greatest = self.greatest;
-        let beaten = |w: f64| if greatest { w <= v } else { w >= v };
-        while self.len > 0 && beaten(self.at(self.len - 1).1) {
-            self.len -= 1;
+    /// Take the next value; returns the extreme of the last `window` (of all, while fewer).
+    fn push(&mut self, v: f64) -> f64 {
+        if self.block.len() == self.window {
+            // The block is complete: it becomes the previous one, as its suffix extremes.
+            std::mem::swap(&mut self.block, &mut self.suffix);
+            self.block.clear();
+            for i in (0..self.suffix.len() - 1).rev() {
+                self.suffix[i] = self.pick(self.suffix[i], self.suffix[i + 1]);
+            }
+            self.running = Self::none(self.greatest);
         }
-        if self.len == self.ring.len() {
-            // Full: double the ring, the entries in order from its start.
-            let mut grown = Vec::with_capacity(2 * self.ring.len());
-            grown.extend((0..self.len).map(|i| self.at(i)));
-            grown.resize(2 * self.ring.len(), (0, 0.0));
-            self.ring = grown;
-            self.head = 0;
+        let at = self.block.len();
+        self.block.push(v);
+        self.running = self.pick(self.running, v);
+        match self.suffix.get(at + 1) {
+            Some(&before) => self.pick(before, self.running),
+            None => self.running,
         }
-        let mask = self.ring.len() - 1;
-        self.ring[(self.head + self.len) & mask] = (k, v);
-        self.len += 1;
-        while self.len > 0 && self.at(0).0 + self.window <= k {
-            self.head = (self.head + 1) & mask;
-            self.len -= 1;
-        }
-        if self.len > 0 { self.at(0).1 } else { v }
     }
 }
 
@@ -326,17 +335,14 @@ impl GaitLevel {
             floor: Extreme::new(window, false),
             peak_ratio: cfg.gait_peak_ratio,
             peak: Extreme::new(window, true),
-            count: 0,
         }
     }
 
     /// Take the next statistic; returns the factor (≥ 1) the threshold is raised by.
     fn push(&mut self, statistic: f64) -> f64 {
-        let k = self.count;
-        self.count += 1;
-        let mut level = self.ratio * self.floor.push(k, statistic);
+        let mut level = self.ratio * self.floor.push(statistic);
         if self.peak_ratio > 0.0 {
-            level = level.max(self.peak.push(k, statistic) / self.peak_ratio);
+            level = level.max(self.peak.push(statistic) / self.peak_ratio);
         }
         level.clamp(self.base, self.max) / self.base
     }
@@ -551,8 +557,8 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        /// The ring gives what a scan of the last `window` values gives, through windows
-        /// longer than its first length (it grows), ties, and both orders.
+        /// The blocks give what a scan of the last `window` values gives: for windows of one
+        /// value up, over many blocks, before the first is complete, with ties, both ways.
         #[test]
         fn the_extreme_is_the_window_scanned(
             window in 1u64..60,
@@ -561,7 +567,7 @@ mod tests {
         ) {
             let mut e = Extreme::new(window, greatest);
             for (k, &v) in values.iter().enumerate() {
-                let got = e.push(k as u64, f64::from(v));
+                let got = e.push(f64::from(v));
                 let from = (k + 1).saturating_sub(window as usize);
                 let seen = values[from..=k].iter().map(|&v| f64::from(v));
                 let want = if greatest {
