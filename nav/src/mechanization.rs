@@ -29,30 +29,12 @@ pub struct StepTerms {
 #[derive(Debug, Clone, Copy)]
 pub struct Mechanization {
     /// Gravity in NED [m/s²].
-    g_n: Vector3<f64>,
+    pub g_n: Vector3<f64>,
     /// Earth rate in NED [rad/s], or zero when it is not modelled.
-    w_ie_n: Vector3<f64>,
-    /// The Earth's turn over the last step's `dt`, `exp(−ω_ie^n dt)`: a walk's steps share
-    /// one interval, so it is made once, not once a sample (a series of 7 terms and a
-    /// quaternion, ~2 % of the bench's instructions). The same input gives the same bits.
-    earth_turn: Option<(f64, UnitQuaternion<f64>)>,
+    pub w_ie_n: Vector3<f64>,
 }
 
 impl Mechanization {
-    /// Gravity `g_n` [m/s², NED] and Earth rate `w_ie_n` [rad/s, NED] (zero: not modelled).
-    pub fn new(g_n: Vector3<f64>, w_ie_n: Vector3<f64>) -> Self {
-        Self {
-            g_n,
-            w_ie_n,
-            earth_turn: None,
-        }
-    }
-
-    /// Earth rate in NED [rad/s], zero when it is not modelled.
-    pub fn w_ie_n(&self) -> Vector3<f64> {
-        self.w_ie_n
-    }
-
     /// Advance `s` over `dt` with the bias-corrected specific force averaged over the interval
     /// and the rotation vector `phi` of the sensor over it (see [`rotation_increment`]).
     ///
@@ -60,7 +42,7 @@ impl Mechanization {
     /// attitude, `v ← v + (C_b^n f_b + g − 2 ω_ie × v) dt`; position by the trapezoid rule.
     #[inline]
     pub fn step(
-        &mut self,
+        &self,
         s: &mut NavState,
         f_b: &Vector3<f64>,
         phi: &Vector3<f64>,
@@ -70,15 +52,7 @@ impl Mechanization {
         let q_mid = s.q * half;
         let mut q_new = q_mid * half;
         if self.w_ie_n != Vector3::zeros() {
-            let turn = match self.earth_turn {
-                Some((at, turn)) if at == dt => turn,
-                _ => {
-                    let turn = exp(&(-self.w_ie_n * dt));
-                    self.earth_turn = Some((dt, turn));
-                    turn
-                }
-            };
-            q_new = turn * q_new;
+            q_new = exp(&(-self.w_ie_n * dt)) * q_new;
         }
         let c_nb = *q_mid.to_rotation_matrix().matrix();
         let f_n = c_nb * f_b;
@@ -107,7 +81,10 @@ mod tests {
     use crate::attitude::level;
 
     fn mech() -> Mechanization {
-        Mechanization::new(Vector3::new(0.0, 0.0, 9.81), Vector3::zeros())
+        Mechanization {
+            g_n: Vector3::new(0.0, 0.0, 9.81),
+            w_ie_n: Vector3::zeros(),
+        }
     }
 
     #[test]
@@ -120,7 +97,7 @@ mod tests {
             v: Vector3::zeros(),
             q,
         };
-        let mut m = mech();
+        let m = mech();
         for _ in 0..200 * 600 {
             m.step(&mut s, &f_b, &Vector3::zeros(), 0.005);
         }
@@ -136,7 +113,7 @@ mod tests {
             v: Vector3::zeros(),
             q: UnitQuaternion::identity(),
         };
-        let mut m = mech();
+        let m = mech();
         let dt = 0.0025;
         let n = 4000;
         for _ in 0..n {
@@ -154,7 +131,7 @@ mod tests {
             v: Vector3::zeros(),
             q: UnitQuaternion::identity(),
         };
-        let mut m = mech();
+        let m = mech();
         for _ in 0..1000 {
             m.step(&mut s, &Vector3::zeros(), &Vector3::zeros(), 0.001);
         }

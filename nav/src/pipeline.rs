@@ -530,14 +530,14 @@ impl Pipeline {
 impl Runner {
     fn new(cfg: &Config, al: &Alignment) -> Self {
         let f = &cfg.filter;
-        let mech = Mechanization::new(
-            gravity_ned(cfg.latitude, cfg.height),
-            if cfg.earth_rate {
+        let mech = Mechanization {
+            g_n: gravity_ned(cfg.latitude, cfg.height),
+            w_ie_n: if cfg.earth_rate {
                 earth_rate_ned(cfg.latitude)
             } else {
                 Vector3::zeros()
             },
-        );
+        };
         let rotating = al.rotation.is_rotating();
         let mut p0 = Cov::zeros();
         let set = |p: &mut Cov, block: usize, sig: Vector3<f64>| {
@@ -734,7 +734,7 @@ impl Runner {
         if let Some(z) = &mut self.zaru {
             if stance && d.statistic < d.full_weight_below {
                 // A still foot turns with the Earth: that is not bias.
-                let w_ie_b = self.nav.q.inverse() * self.mech.w_ie_n();
+                let w_ie_b = self.nav.q.inverse() * self.mech.w_ie_n;
                 z.sum += s.gyro - self.gyro_bias - w_ie_b;
                 z.n += 1;
             }
