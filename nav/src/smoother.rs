@@ -36,7 +36,7 @@
 //! keeps memory bounded by one segment, capped at [`MAX_SEGMENT`] samples. Live tracking does
 //! not smooth: its track is the forward filter's.
 
-use crate::attitude::exp;
+use crate::attitude::{exp, renormalize};
 use crate::ekf::{Added, Cov, Ekf, State, Update, idx};
 use crate::estimate::Estimate;
 use crate::mechanization::StepTerms;
@@ -264,7 +264,7 @@ impl Segment {
                 t: r.t,
                 p: r.p + dx.fixed_rows::<3>(P),
                 v: r.v + dx.fixed_rows::<3>(V),
-                q: UnitQuaternion::new_normalize((exp(&dth) * r.q).into_inner()),
+                q: renormalize((exp(&dth) * r.q).into_inner()),
                 stationary: r.stationary,
                 zupt_statistic: r.zupt_statistic,
                 steps: r.steps,
