@@ -265,7 +265,8 @@ struct GaitLevel {
 struct Extreme {
     window: usize,
     greatest: bool,
-    /// The current block's values (fewer than `window` once it is pushed to) …
+    /// The current block's values (at most `window`: a full block becomes the previous one
+    /// at the next push) …
     block: Vec<f64>,
     /// … and their extreme.
     running: f64,
