@@ -10,10 +10,11 @@ pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 
 /// `q` scaled back to unit length, for a product of unit quaternions that round-off has moved
 /// a few units in the last place off it: one Newton step for `1/|q|`,
-/// `q (3 − |q|²)/2`, which for `|q|² = 1 + δ` leaves `|q| = 1 − 3δ²/8`, unit to the last bit
-/// for any `|δ|` round-off gives, without the square root and division of a normalization
-/// (their latency was the most expensive part of the filter's correction in `perf`: each
-/// sample's attitude waits on it). Anything further off unit is normalized in full.
+/// `q (3 − |q|²)/2`, which for `|q|² = 1 + δ` leaves `|q| = 1 − 3δ²/8`: unit to within the
+/// product's own round-off for any `|δ|` round-off gives (a test holds it to 2 ulp), without
+/// the square root and division of a normalization (their latency was a quarter of the
+/// filter's correction in `perf`, and each sample's attitude waits on it). Anything further
+/// off unit is normalized in full.
 #[inline]
 pub fn renormalize(q: Quaternion<f64>) -> UnitQuaternion<f64> {
     let n2 = q.norm_squared();
@@ -64,8 +65,9 @@ pub fn exp(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
     }
     // cos h = Σ xⁿ/(2n)! and sin h/h = Σ xⁿ/(2n+1)! with x = −h², n = 0…7, summed in
     // Estrin's order (pairs, then pairs of pairs) rather than nested (Horner): the same terms
-    // in three levels of a multiply and an add, not seven, so the attitude of each sample,
-    // which waits on this (twice: the step and the correction), waits a third as long.
+    // in three dependent levels of a multiply and an add, not seven. Each sample's attitude
+    // waits on this (the step's turn, and in a stance the correction's): the bench's walk
+    // took 0.95 of the time before (`examples/tput`, 24 paired runs).
     let x = -0.25 * t2;
     let x2 = x * x;
     let x4 = x2 * x2;

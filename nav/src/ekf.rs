@@ -342,7 +342,8 @@ impl Ekf {
         &mut self.p
     }
 
-    /// Whether `P` holds entries that are not finite (as of its last propagation).
+    /// Whether `P`'s first or last diagonal entry is not finite (as of its last propagation):
+    /// the pipeline's check for a diverged covariance, two entries a sample rather than 225.
     pub fn has_non_finite(&self) -> bool {
         !(self.p[(0, 0)].is_finite() && self.p[(idx::N - 1, idx::N - 1)].is_finite())
     }
@@ -804,7 +805,7 @@ impl Ekf {
         // over its columns. `w_i w_j` is `w_j w_i` to the bit, so P stays exactly symmetric.
         // The columns are found from `k_l p_l,c` (= `w_l w_l,c`), so that the next one waits
         // for a division only: the square roots `w` needs are taken beside the chain, not on
-        // it (their latency held up each stance sample in `perf`).
+        // it (the bench's walk, `examples/tput`: 0.93-1.01 of the time before, three sittings).
         let mut ps = [[0.0; N]; 3];
         let mut ks = [[0.0; N]; 3];
         let mut inv_ss = [0.0; 3];

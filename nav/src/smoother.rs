@@ -27,10 +27,11 @@
 //! (`K_k y_k` the correction the forward filter made at `k`, all its updates together; the
 //! same identity holds for each of the sequential scalar updates in turn). This is the same
 //! smoother, exactly in exact arithmetic; it costs `Φ x` and `Q x` a sample (`Q` diagonal
-//! but where deferred steps end) instead of a 15×15 product, and a record a third the size. `Q_k` is the noise the filter added to
-//! `P` at `k + 1`, as it reports it ([`Ekf::take_noise`]): a step's `Q dt`, none while the
-//! filter defers a swing's steps, and their carried noise where it propagates them together
-//! ([`Ekf::defer`]); the identity holds for the filter as run either way.
+//! but where deferred steps end) instead of a 15×15 product, and a record a third the size.
+//! `Q_k` is the noise the filter added to `P` at `k + 1`, as it reports it
+//! ([`Ekf::take_noise`]): a step's `Q dt`, none while the filter defers a swing's steps, and
+//! their carried noise where it propagates them together ([`Ekf::defer`]); the identity holds
+//! for the filter as run either way.
 //!
 //! Information from later segments is not used (each segment is smoothed on its own), which
 //! keeps memory bounded by one segment, capped at [`MAX_SEGMENT`] samples. Live tracking does

@@ -434,10 +434,11 @@ impl SqliteStore {
     /// rather than in SQLite's busy handler. Under load (more than `WAL_FRAMES`) it starts
     /// over in place (`RESTART`: the next writer writes from the file's start, and cuts it
     /// to `JOURNAL_SIZE_LIMIT`), and once quiet it is cut to nothing (`TRUNCATE`), also the
-    /// first quiet time after a start-over in place. `RESTART` rather than `TRUNCATE` under
-    /// the queue's uploads (`scripts/queue-load.sh`, two sittings each): 5.79 and 5.66 jobs/s
-    /// against 5.33 and 5.33, 5 % less of the server's CPU. A reader that holds the old WAL
-    /// makes it give up after `CHECKPOINT_BUSY`; it is tried again at the next call.
+    /// first quiet time after a start-over in place. In place rather than cut under the
+    /// queue's uploads (`N=200 CLIENTS=4 scripts/queue-load.sh`, two sittings each): 6.37 and
+    /// 5.98 jobs/s against 5.40 and 5.37, the server's CPU 51-56 s against 59-60 s (see the
+    /// README's Live walks). A reader that holds the old WAL makes it give up after
+    /// `CHECKPOINT_BUSY`; it is tried again at the next call.
     pub async fn checkpoint(&self) -> Result<()> {
         // PASSIVE passes until little is left to copy (or `CHECKPOINT_PASSES`): what one pass
         // leaves is what the writer added while it copied (the WAL grew 20-40 MB a second at
