@@ -34,7 +34,8 @@ paths:
       description: |
         200 when the database takes a write (one small transaction that commits, and its
         file's header read anew) and has room for one more 1 MiB upload chunk (free pages,
-        pages left under `--max-db-mib`, the disk's free space); 503 with the reason when it
+        what `--max-db-mib` leaves of the database and its upload files, the disk's free
+        space); 503 with the reason when it
         cannot: read-only, corrupt, full (how much is left, on the disk or under the cap), no
         turn at the write lock within 0.5 s, or no probe back for 3 s. The database is probed
         once a second in the background; the answer is the last probe's.
@@ -361,7 +362,7 @@ paths:
       summary: The upload, byte for byte; a live walk's samples as CSV.
       description: |
         Streamed a chunk (1 MiB) at a time with its `Content-Length`, each chunk read from
-        the database on its own, so many large reads at once neither hold the file in memory
+        storage on its own, so many large reads at once neither hold the file in memory
         nor keep small requests waiting. (A gzip upload is given back decoded, as stored.)
 
         A live walk has no file: its stored samples are rendered, on this request, as the

@@ -83,8 +83,9 @@ pub struct ServeArgs {
     /// Largest upload accepted [MiB]; a larger body is answered 413.
     #[arg(long, default_value_t = 256, value_parser = clap::value_parser!(u32).range(1..=4096))]
     pub max_upload_mib: u32,
-    /// Largest the database may grow to [MiB], a quota below the disk's size: past it, an
-    /// upload is answered 507 and a live walk is closed with 4507, as on a full disk.
+    /// Largest the database and its upload files (`<db>-uploads`) may grow to together
+    /// [MiB], a quota below the disk's size: past it, an upload is answered 507 and a live
+    /// walk is closed with 4507, as on a full disk.
     /// Unset: as large as the disk allows.
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=16_777_216))]
     pub max_db_mib: Option<u64>,

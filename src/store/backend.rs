@@ -192,9 +192,10 @@ pub trait Backend: Send + Sync + std::fmt::Debug {
 
     /// A new, empty blob: its id.
     fn new_blob(&self) -> Fut<'_, i64>;
-    /// Chunk `n` of blob `blob`, committed before this returns.
+    /// Chunk `n` of blob `blob`, stored before this returns (committed on Postgres; on
+    /// SQLite written to the blob's file, synced by `finish_blob`).
     fn put_chunk(&self, blob: i64, n: i64, data: Vec<u8>) -> Fut<'_, ()>;
-    /// Blob `blob` is complete: `size` bytes.
+    /// Blob `blob` is complete, `size` bytes, and all of it durable.
     fn finish_blob(&self, blob: i64, size: u64) -> Fut<'_, ()>;
     /// Delete blob `blob` and its chunks (an upload cut off or refused).
     fn delete_blob(&self, blob: i64) -> Fut<'_, ()>;

@@ -1,12 +1,12 @@
-//! Uploads in chunks (SQLite's migration 0005). An upload is written [`CHUNK`] bytes at a
-//! time as it arrives, each chunk in a short write transaction of its own, so that neither a
+//! Uploads in chunks (SQLite's migrations 0005 and 0009). An upload is written [`CHUNK`]
+//! bytes at a time as it arrives (on SQLite to a file of its own beside the database, on
+//! Postgres each chunk a row in a short write transaction of its own), so that neither a
 //! 200 MB upload nor a slow one holds the writer or its whole body; its session, upload row
 //! and job are then committed in one transaction as before (`Store::create_session`), so the
-//! 202 means what it did: commits are durable in order, and that commit comes after every
-//! chunk's. `/raw` reads a blob back a chunk at a time, each read on a connection of a pool
-//! of its own taken for that one statement, so large reads never hold a connection that a
-//! small request waits for. This part is the same on both backends; the statements are
-//! theirs (`Backend::put_chunk` and the rest).
+//! 202 means what it did: every chunk is durable before that commit. `/raw` reads a blob
+//! back a chunk at a time, each read on its own, so large reads never hold a connection that
+//! a small request waits for. This part is the same on both backends; the storing is theirs
+//! (`Backend::put_chunk` and the rest).
 
 use super::{Backend, Result, Store, StoreError};
 use sha2::{Digest, Sha256};

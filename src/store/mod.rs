@@ -164,8 +164,9 @@ impl Store {
         Self::open_capped(location, None).await
     }
 
-    /// [`Store::open`], with a SQLite database kept to `max_bytes` at most (`serve
-    /// --max-db-mib`): a write that would grow it past that fails as a full disk does
+    /// [`Store::open`], with a SQLite database and its upload files kept to `max_bytes` at
+    /// most together (`serve --max-db-mib`): a write that would grow them past that fails as
+    /// a full disk does
     /// (`StoreError::Full`). Postgres has no such cap of its own (a quota is the database
     /// server's business): asking for one there is refused.
     pub async fn open_capped(

@@ -3,6 +3,7 @@
 //! the files of this module (one per table group).
 
 mod blobs;
+mod files;
 mod jobs;
 mod keys;
 mod live;
@@ -49,13 +50,13 @@ pub struct SqliteStore {
     /// Connections for reading upload chunks (`/raw`, the worker) alone: many large reads at
     /// once queue here, never for a connection of `pool` that a small request waits for.
     chunk_reads: SqlitePool,
-    /// The connection upload chunks are written on (`new_blob`, `put_chunk`, `finish_blob`),
-    /// with `synchronous = NORMAL`: those commits are not synced one by one (fifteen for a
-    /// 15 MB upload, each with the write lock held). None of them is answered: the upload's
-    /// 202 comes after its session's commit (`insert_session`, on `pool`, `FULL`), and that
-    /// commit's sync of the WAL, which is one file appended in order, makes every chunk
-    /// committed before it durable too. A power cut before it loses chunks of an upload that
-    /// was never answered, which the sweep at the next start deletes anyway.
+    /// The connection an upload's blob row is written on (`new_blob`, `finish_blob`; its
+    /// bytes go to its file, `files`), with `synchronous = NORMAL`: those commits are not
+    /// synced one by one. None of them is answered: the upload's 202 comes after its
+    /// session's commit (`insert_session`, on `pool`, `FULL`), and that commit's sync of the
+    /// WAL, which is one file appended in order, makes every commit before it durable too. A
+    /// power cut before it loses the row of an upload that was never answered, whose file
+    /// the sweep at the next start removes.
     chunk_writes: SqlitePool,
     /// How the pool's connections are opened, for a connection of one's own.
     options: SqliteConnectOptions,
@@ -76,6 +77,10 @@ pub struct SqliteStore {
     wal_kept: Arc<std::sync::atomic::AtomicBool>,
     /// What time it is, for every stamp and expiry this store writes.
     pub(super) clock: crate::clock::Clock,
+    /// The upload bodies' files beside the database (`files`).
+    files: Arc<files::Files>,
+    /// The size cap of the database and its upload files together (`serve --max-db-mib`).
+    max_bytes: Option<u64>,
 }
 
 /// The write lock of an ordinary writer (see `SqliteStore::gate`).
@@ -85,11 +90,12 @@ struct Writing<'a> {
 }
 
 impl SqliteStore {
-    /// Open (creating if missing) the database at `path` and apply the migrations, with the
-    /// database kept to `max_bytes` at most if asked (`serve --max-db-mib`): a write that
-    /// would grow it past that fails as a full disk does (`StoreError::Full`). SQLite's
-    /// `max_page_count` is a setting of each connection, so every connection the store opens
-    /// sets it.
+    /// Open (creating if missing) the database at `path`, and its upload directory beside it
+    /// (`files`), and apply the migrations, with the database and its upload files kept to
+    /// `max_bytes` at most together if asked (`serve --max-db-mib`): a write that would grow
+    /// them past that fails as a full disk does (`StoreError::Full`). SQLite's
+    /// `max_page_count` is a setting of each connection, so every connection that writes
+    /// sets it, anew from the files' bytes each time it is taken (`capped`).
     ///
     /// WAL mode lets the API read while a worker writes; `synchronous = FULL` syncs each
     /// commit, so an upload answered 202 survives a power cut, not only a crash (NORMAL would
@@ -143,19 +149,26 @@ impl SqliteStore {
         if let Some(max) = max_bytes {
             options = options.pragma("max_page_count", (max / PAGE_SIZE).max(1).to_string());
         }
-        let pool = SqlitePoolOptions::new()
-            .max_connections(MAX_CONNECTIONS)
-            .connect_with(options.clone())
-            .await?;
+        let files = Arc::new(files::Files::open(path).await?);
+        let pool = capped(
+            SqlitePoolOptions::new().max_connections(MAX_CONNECTIONS),
+            max_bytes,
+            &files,
+        )
+        .connect_with(options.clone())
+        .await?;
         sqlx::migrate!("./migrations/sqlite").run(&pool).await?;
         let chunk_reads = SqlitePoolOptions::new()
             .max_connections(CHUNK_READERS)
             .connect_with(options.clone().read_only(true))
             .await?;
-        let chunk_writes = SqlitePoolOptions::new()
-            .max_connections(1)
-            .connect_with(options.clone().synchronous(SqliteSynchronous::Normal))
-            .await?;
+        let chunk_writes = capped(
+            SqlitePoolOptions::new().max_connections(1),
+            max_bytes,
+            &files,
+        )
+        .connect_with(options.clone().synchronous(SqliteSynchronous::Normal))
+        .await?;
         Ok(Self {
             pool,
             chunk_reads,
@@ -166,6 +179,8 @@ impl SqliteStore {
             checkpointer: Arc::default(),
             wal_kept: Arc::default(),
             clock,
+            files,
+            max_bytes,
         })
     }
 
@@ -232,6 +247,33 @@ impl SqliteStore {
         self.chunk_writes.close().await;
         self.pool.close().await;
     }
+}
+
+/// A pool whose connections, when the database is capped, leave the upload files their
+/// bytes of the cap: each connection's `max_page_count` is set anew from the files' bytes
+/// whenever it is taken from the pool, so that the database and the files together stay
+/// under `--max-db-mib` (SQLite keeps a count set below the file's pages at those pages:
+/// the database then reuses its free pages but does not grow).
+fn capped(
+    pool: SqlitePoolOptions,
+    max_bytes: Option<u64>,
+    files: &Arc<files::Files>,
+) -> SqlitePoolOptions {
+    let Some(max) = max_bytes else {
+        return pool;
+    };
+    let files = files.clone();
+    pool.before_acquire(move |conn, _| {
+        let pages = (max.saturating_sub(files.bytes()) / PAGE_SIZE).max(1);
+        Box::pin(async move {
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "PRAGMA max_page_count = {pages}"
+            )))
+            .execute(&mut *conn)
+            .await?;
+            Ok(true)
+        })
+    })
 }
 
 /// The file whose lock is held while a process opens the database (see `SqliteStore::open`).

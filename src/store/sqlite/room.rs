@@ -31,8 +31,18 @@ impl SqliteStore {
             .map_err(|e| Unwritable::from(&e))?;
         drop(conn);
         let free_pages = (freelist.max(0) as u64).saturating_mul(page_size.max(0) as u64);
+        let cap = match self.max_bytes {
+            // The cap is shared with the upload files (`files`), whose bytes SQLite's page
+            // counts do not see.
+            Some(max) => max.saturating_sub(
+                (page_count.saturating_sub(freelist).max(0) as u64)
+                    .saturating_mul(page_size.max(0) as u64)
+                    .saturating_add(self.files.bytes()),
+            ),
+            None => cap_room(page_size, page_count, freelist, max_page_count),
+        };
         Ok(Room {
-            cap: cap_room(page_size, page_count, freelist, max_page_count),
+            cap,
             disk: self.disk_free().await.map(|d| d.saturating_add(free_pages)),
         })
     }

@@ -304,17 +304,23 @@ impl SqliteStore {
     /// with `Conflict`: its worker would otherwise write results for a session that no longer
     /// exists. A live walk is deleted (its caller closes its sockets first). One statement, so
     /// a worker cannot claim the job between the check and the delete.
+    ///
+    /// The upload's file goes after the commit (`drain_files`); one not removed then (an
+    /// error is logged) is removed by the next drain or start.
     pub async fn delete_session(&self, owner: i64, id: &str) -> Result<()> {
-        let _write = self.writing().await;
-        let done = sqlx::query(sqlx::AssertSqlSafe(format!(
-            "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? \
-             AND {STATUS} <> 'running'"
-        )))
-        .bind(id.to_string())
-        .bind(owner)
-        .execute(&self.pool)
-        .await?;
+        let done = {
+            let _write = self.writing().await;
+            sqlx::query(sqlx::AssertSqlSafe(format!(
+                "DELETE FROM sessions WHERE id = ? AND owner_key_id = ? \
+                 AND {STATUS} <> 'running'"
+            )))
+            .bind(id.to_string())
+            .bind(owner)
+            .execute(&self.pool)
+            .await?
+        };
         if done.rows_affected() == 1 {
+            self.drain_files_or_warn().await;
             return Ok(());
         }
         // Nothing deleted: missing (or another owner's), or running.

@@ -69,23 +69,43 @@ async fn raw(server: &Server, key: &str, id: &str) -> (Option<String>, Vec<u8>) 
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_upload_is_stored_in_chunks_and_raw_gives_it_back_byte_for_byte() {
+async fn an_upload_is_stored_in_a_file_and_raw_gives_it_back_byte_for_byte() {
     let server = Server::start().await;
     let key = server.key("alice");
-    // Not a whole number of chunks, so the last one is short.
+    // Not a whole number of chunks, so the last one /raw reads is short.
     let body = big_body(3 * CHUNK + 12_345);
     let (id, _) = crate::common::accepted(post(&server, &key, body.clone(), None).await).await;
     let (length, got) = raw(&server, &key, &id).await;
     assert_eq!(length, Some(body.len().to_string()));
     assert!(got == body, "/raw differs from the upload");
-    // Stored in chunks of at most CHUNK bytes, none left in the row itself.
-    let chunks = file::blob_chunks(&server.db).await;
-    assert_eq!(chunks as usize, body.len().div_ceil(CHUNK));
-    let widest = file::widest_chunk(&server.db).await;
-    assert_eq!(widest as usize, CHUNK);
+    // Stored in one file beside the database, none of it in rows.
+    assert_eq!(file::upload_files(&server.db), vec![body.len() as u64]);
+    assert_eq!(file::blob_chunks(&server.db).await, 0);
     assert_eq!(file::bodies_in_rows(&server.db).await, 0);
-    // Deleting the session takes its chunks with it (once its job has finished with it).
+    // Deleting the session takes its file with it (once its job has finished with it).
     server.wait(&key, &id).await;
+    let resp = server
+        .delete(&format!("/v1/sessions/{id}"), &key)
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::NO_CONTENT);
+    assert_eq!(file::upload_files(&server.db), Vec::<u64>::new());
+    assert_eq!(file::blobs(&server.db).await, 0);
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_upload_stored_in_chunk_rows_before_files_still_reads_and_deletes() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let (id, _) = crate::common::accepted(server.upload(&key, "", short_walk()).await).await;
+    server.wait(&key, &id).await;
+    // As migrations 0005 to 0008 stored it: chunk rows (a short last one), no file.
+    let old = big_body(2 * CHUNK + 777);
+    file::store_upload_in_chunk_rows(&server.db, &id, &old, CHUNK).await;
+    let (length, got) = raw(&server, &key, &id).await;
+    assert_eq!(length, Some(old.len().to_string()));
+    assert!(got == old, "/raw of a body in chunk rows differs");
     let resp = server
         .delete(&format!("/v1/sessions/{id}"), &key)
         .await
@@ -93,6 +113,39 @@ async fn an_upload_is_stored_in_chunks_and_raw_gives_it_back_byte_for_byte() {
     assert_eq!(resp.status(), StatusCode::NO_CONTENT);
     assert_eq!(file::blob_chunks(&server.db).await, 0);
     assert_eq!(file::blobs(&server.db).await, 0);
+    // And the file of the blob the test replaced went at the delete's drain.
+    assert_eq!(file::upload_files(&server.db), Vec::<u64>::new());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn upload_files_a_crash_left_are_removed_at_the_next_start_and_uploads_kept() {
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let walk = short_walk();
+    let (id, _) = crate::common::accepted(server.upload(&key, "", walk.clone()).await).await;
+    server.wait(&key, &id).await;
+    let db = server.db.clone();
+    let dir = server.stop().await;
+    let mut uploads = db.as_os_str().to_os_string();
+    uploads.push("-uploads");
+    let uploads = std::path::PathBuf::from(uploads);
+    // A file whose blob's row a power cut lost, and one of a blob deleted just before a
+    // crash (its name left in `blob_files_gone`).
+    std::fs::write(uploads.join("0123456789abcdef0123456789abcdef"), b"no row").unwrap();
+    std::fs::write(uploads.join("fedcba9876543210fedcba9876543210"), b"deleted").unwrap();
+    file::name_gone_file(&db, "fedcba9876543210fedcba9876543210").await;
+    // Not a name pednav makes: left alone.
+    std::fs::write(uploads.join("README"), b"an operator's note").unwrap();
+    let server = Server::start_in(dir, |_| {}).await;
+    // The README (18 bytes) and the upload are left.
+    assert_eq!(
+        file::upload_files(&server.db),
+        vec![18, walk.len() as u64],
+        "the stray files stayed, or the upload went"
+    );
+    let (_, got) = raw(&server, &key, &id).await;
+    assert!(got == walk, "the kept upload differs");
     server.stop().await;
 }
 
@@ -110,8 +163,21 @@ async fn an_upload_stored_whole_before_chunks_still_reads() {
     server.stop().await;
 }
 
+/// Wait until a partial upload's blob and its file are gone (its delete runs on the runtime
+/// after the answer: the row, then the file), or fail after [`WAIT`].
+async fn partial_upload_gone(server: &Server) {
+    let deadline = std::time::Instant::now() + WAIT;
+    while file::blobs(&server.db).await != 0 || !file::upload_files(&server.db).is_empty() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the partial upload stayed"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_body_cut_off_leaves_no_chunks() {
+async fn a_body_cut_off_leaves_nothing() {
     let server = Server::start_with(|c| {
         c.limits.body_timeout = std::time::Duration::from_secs(1);
     })
@@ -140,15 +206,7 @@ async fn a_body_cut_off_leaves_no_chunks() {
     let answer = String::from_utf8_lossy(&answer[..n]).to_string();
     assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
     // The partial upload is deleted on the runtime just after the answer.
-    let deadline = std::time::Instant::now() + WAIT;
-    while file::blobs(&server.db).await != 0 {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the partial upload stayed"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-    }
-    assert_eq!(file::blob_chunks(&server.db).await, 0);
+    partial_upload_gone(&server).await;
     assert_eq!(file::sessions(&server.db).await, 0);
     server.stop().await;
 }
@@ -230,14 +288,7 @@ async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
     assert_eq!(file::sessions(&server.db).await, 0);
     // The chunks written before the disk filled are deleted, and that room takes a small
     // upload again.
-    let deadline = std::time::Instant::now() + WAIT;
-    while file::blobs(&server.db).await != 0 {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "the partial upload stayed"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
-    }
+    partial_upload_gone(&server).await;
     let small = short_walk()[..100_000].to_vec();
     let resp = post(&server, &key, small, None).await;
     assert_eq!(resp.status(), StatusCode::ACCEPTED);

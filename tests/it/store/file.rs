@@ -32,14 +32,21 @@ pub async fn blobs(db: &Path) -> i64 {
     scalar(db, "SELECT COUNT(*) FROM blobs").await
 }
 
-/// Chunks of every blob.
+/// Chunk rows of every blob (blobs stored before migration 0009 keep their bytes there).
 pub async fn blob_chunks(db: &Path) -> i64 {
     scalar(db, "SELECT COUNT(*) FROM blob_chunks").await
 }
 
-/// The largest chunk's bytes (0 with none).
-pub async fn widest_chunk(db: &Path) -> i64 {
-    scalar(db, "SELECT MAX(length(data)) FROM blob_chunks").await
+/// The sizes of the upload files beside the database (`<db>-uploads`), smallest first.
+pub fn upload_files(db: &Path) -> Vec<u64> {
+    let mut dir = db.as_os_str().to_os_string();
+    dir.push("-uploads");
+    let mut sizes: Vec<u64> = std::fs::read_dir(&dir)
+        .expect("the upload directory")
+        .map(|e| e.expect("an entry").metadata().expect("its metadata").len())
+        .collect();
+    sizes.sort_unstable();
+    sizes
 }
 
 /// Bytes of upload bodies held in their rows, as before chunked blobs (0 with none).
@@ -78,5 +85,57 @@ pub async fn store_upload_whole(db: &Path, id: &str, body: &[u8]) {
         .execute(&mut c)
         .await
         .expect("an upload stored whole");
+    c.close().await.expect("close the test database");
+}
+
+/// Session `id`'s upload as a database from migrations 0005 to 0008 holds it: a blob of chunk
+/// rows of `chunk` bytes, no file.
+pub async fn store_upload_in_chunk_rows(db: &Path, id: &str, body: &[u8], chunk: usize) {
+    let mut c = open(db).await;
+    let in_file: i64 = sqlx::query_scalar("SELECT body_blob FROM uploads WHERE session_id = ?")
+        .bind(id)
+        .fetch_one(&mut c)
+        .await
+        .expect("the upload's blob");
+    let blob: i64 = sqlx::query_scalar(
+        "INSERT INTO blobs (created_ms, size, file) VALUES (0, ?, NULL) RETURNING id",
+    )
+    .bind(body.len() as i64)
+    .fetch_one(&mut c)
+    .await
+    .expect("a blob in rows");
+    for (n, part) in body.chunks(chunk).enumerate() {
+        sqlx::query("INSERT INTO blob_chunks (blob_id, n, data) VALUES (?, ?, ?)")
+            .bind(blob)
+            .bind(n as i64)
+            .bind(part)
+            .execute(&mut c)
+            .await
+            .expect("a chunk row");
+    }
+    sqlx::query("UPDATE uploads SET body = X'', body_blob = ? WHERE session_id = ?")
+        .bind(blob)
+        .bind(id)
+        .execute(&mut c)
+        .await
+        .expect("the upload names the blob");
+    // Its blob in a file goes (the server removes the file at its next drain).
+    sqlx::query("DELETE FROM blobs WHERE id = ?")
+        .bind(in_file)
+        .execute(&mut c)
+        .await
+        .expect("the upload's blob in a file deleted");
+    c.close().await.expect("close the test database");
+}
+
+/// Name `file` as a deleted blob's file still to be removed, as a crash between a blob's
+/// delete and its file's removal leaves it.
+pub async fn name_gone_file(db: &Path, file: &str) {
+    let mut c = open(db).await;
+    sqlx::query("INSERT INTO blob_files_gone (file) VALUES (?)")
+        .bind(file)
+        .execute(&mut c)
+        .await
+        .expect("a gone file named");
     c.close().await.expect("close the test database");
 }
