@@ -67,7 +67,7 @@ impl SqliteStore {
     }
 
     pub async fn delete_blob(&self, id: i64) -> Result<()> {
-        self.files.forget(id);
+        self.files.forget(id).await?;
         {
             let _write = self.writing().await;
             sqlx::query("DELETE FROM blobs WHERE id = ?")

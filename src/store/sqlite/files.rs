@@ -28,7 +28,7 @@ pub(super) struct Files {
     dir: PathBuf,
     /// Bytes in the directory's files, counted at open and kept by this process's writes and
     /// removals (another process writes none: uploads are taken by `serve` alone).
-    bytes: AtomicU64,
+    bytes: Count,
     /// Blobs this process is writing: their files, open, and the bytes in each.
     writing: Mutex<HashMap<i64, Arc<Writing>>>,
 }
@@ -36,7 +36,41 @@ pub(super) struct Files {
 #[derive(Debug)]
 struct Writing {
     file: File,
-    len: AtomicU64,
+    /// Held across each write and its count, and by `forget`: once a blob is forgotten no
+    /// write lands in its file (a write the caller stopped waiting for still runs on its
+    /// blocking thread), so its file's length is what the count holds when it is removed.
+    state: Mutex<State>,
+}
+
+#[derive(Debug, Default)]
+struct State {
+    /// Bytes in the file, as counted in `Files::bytes`.
+    len: u64,
+    /// Deleted: no more writes.
+    gone: bool,
+}
+
+/// A count of bytes shared with the blocking threads that write.
+type Count = Arc<AtomicU64>;
+
+fn add(count: &AtomicU64, from: u64, to: u64) {
+    if to >= from {
+        count.fetch_add(to - from, Ordering::Relaxed);
+    } else {
+        sub(count, from - to);
+    }
+}
+
+fn sub(count: &AtomicU64, n: u64) {
+    let _ = count.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |b| {
+        Some(b.saturating_sub(n))
+    });
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // Every holder leaves the value whole (plain stores), so one that panicked left nothing
+    // half done.
+    m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
 /// The directory beside `db` that holds its upload files.
@@ -125,7 +159,7 @@ impl Files {
         .await?;
         Ok(Files {
             dir,
-            bytes: AtomicU64::new(bytes),
+            bytes: Arc::new(AtomicU64::new(bytes)),
             writing: Mutex::default(),
         })
     }
@@ -145,9 +179,7 @@ impl Files {
     }
 
     fn writing(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<Writing>>> {
-        // The map is left whole by every holder (inserts and removes only), so a holder that
-        // panicked left nothing half done.
-        self.writing.lock().unwrap_or_else(|p| p.into_inner())
+        lock(&self.writing)
     }
 
     /// A fresh name for a new blob's file.
@@ -170,7 +202,7 @@ impl Files {
             id,
             Arc::new(Writing {
                 file,
-                len: AtomicU64::new(0),
+                state: Mutex::default(),
             }),
         );
         Ok(())
@@ -186,36 +218,26 @@ impl Files {
         let w = self.writing().get(&id).cloned().ok_or_else(|| {
             StoreError::Other(format!("upload blob {id} is not being written").into())
         })?;
-        let wrote = blocking({
-            let w = w.clone();
-            move || {
-                let result = write_all_at(&w.file, &data, offset);
-                // What the file holds now, written whole or not (a full disk cuts a write
-                // short), so that the count of bytes stays true.
-                let len = match result {
-                    Ok(()) => offset + data.len() as u64,
-                    Err(_) => w.file.metadata().map(|m| m.len()).unwrap_or(offset),
-                };
-                Ok((result, len))
+        let count = self.bytes.clone();
+        blocking(move || {
+            let mut state = lock(&w.state);
+            if state.gone {
+                return Err(StoreError::Other(
+                    format!("upload blob {id} was deleted").into(),
+                ));
             }
+            let result = write_all_at(&w.file, &data, offset);
+            // What the file holds now, written whole or not (a full disk cuts a write
+            // short), so that the count of bytes stays true.
+            let len = match result {
+                Ok(()) => (offset + data.len() as u64).max(state.len),
+                Err(_) => w.file.metadata().map_or(state.len, |m| m.len()),
+            };
+            add(&count, state.len, len);
+            state.len = len;
+            result.map_err(|e| io_error(format!("writing upload blob {id}'s file"), e))
         })
-        .await?;
-        let (result, len) = wrote;
-        let before = w.len.swap(len, Ordering::Relaxed);
-        if len >= before {
-            self.bytes.fetch_add(len - before, Ordering::Relaxed);
-        } else {
-            self.sub(before - len);
-        }
-        result.map_err(|e| io_error(format!("writing upload blob {id}'s file"), e))
-    }
-
-    fn sub(&self, n: u64) {
-        let _ = self
-            .bytes
-            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |b| {
-                Some(b.saturating_sub(n))
-            });
+        .await
     }
 
     /// Blob `id` is complete: sync its file and the directory that names it, and close it.
@@ -233,9 +255,18 @@ impl Files {
         .await
     }
 
-    /// Stop writing blob `id` (it is being deleted), if this process was.
-    pub(super) fn forget(&self, id: i64) {
-        self.writing().remove(&id);
+    /// Stop writing blob `id` (it is being deleted), if this process was: once this returns
+    /// no write of it is under way or to come.
+    pub(super) async fn forget(&self, id: i64) -> Result<()> {
+        let Some(w) = self.writing().remove(&id) else {
+            return Ok(());
+        };
+        // On a blocking thread: it waits for a write under way.
+        blocking(move || {
+            lock(&w.state).gone = true;
+            Ok(())
+        })
+        .await
     }
 
     /// Remove file `name`; one already gone is no error.
@@ -255,7 +286,7 @@ impl Files {
             }
         })
         .await?;
-        self.sub(freed);
+        sub(&self.bytes, freed);
         Ok(())
     }
 
@@ -374,5 +405,32 @@ mod tests {
         assert!(!valid("../../etc/passwd"));
         assert!(!valid(&format!("{}/", &name[..31])));
         assert!(!valid(""));
+    }
+
+    #[tokio::test]
+    async fn the_count_of_bytes_follows_writes_and_removals() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("t.db");
+        let files = Files::open(&db).await.unwrap();
+        assert_eq!(files.bytes(), 0);
+        let name = Files::new_name().unwrap();
+        files.create(7, &name).await.unwrap();
+        files.write(7, 0, vec![1; 10]).await.unwrap();
+        files.write(7, 10, vec![2; 5]).await.unwrap();
+        assert_eq!(files.bytes(), 15);
+        let back = files.chunk(&name, 0).await.unwrap().unwrap();
+        assert_eq!(back, [[1u8; 10].as_slice(), &[2; 5]].concat());
+        assert_eq!(files.chunk(&name, 1).await.unwrap(), None);
+        files.forget(7).await.unwrap();
+        assert!(files.write(7, 15, vec![3; 5]).await.is_err());
+        assert_eq!(files.bytes(), 15);
+        // A second database opened on the same directory counts what is there.
+        assert_eq!(Files::open(&db).await.unwrap().bytes(), 15);
+        files.remove(&name).await.unwrap();
+        assert_eq!(files.bytes(), 0);
+        // Removing again is no error and takes nothing more.
+        files.remove(&name).await.unwrap();
+        assert_eq!(files.bytes(), 0);
+        assert!(files.chunk(&name, 0).await.is_err());
     }
 }
