@@ -94,13 +94,15 @@ pub async fn create(
         }
     };
     // The walk streams into chunks in the store as it arrives.
+    let hashed = idempotency_key.is_some();
     let upload = match settings {
         None => {
-            upload::read_multipart(parts, reader, &state.store, state.body_limit, query).await?
+            upload::read_multipart(parts, reader, &state.store, state.body_limit, query, hashed)
+                .await?
         }
         Some(parsed) => Upload {
             parsed,
-            body: upload::stage(&state.store, reader).await?,
+            body: upload::stage(&state.store, reader, hashed).await?,
             reference: None,
         },
     };

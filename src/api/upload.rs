@@ -124,7 +124,11 @@ impl Upload {
         h.update((params.len() as u64).to_le_bytes());
         h.update(&params);
         h.update(self.body.size.to_le_bytes());
-        h.update(self.body.digest);
+        // Taken whenever an `Idempotency-Key` is given (`stage`'s `hashed`), the only time
+        // this hash is asked for; as it always entered, so that stored hashes still match.
+        if let Some(d) = &self.body.digest {
+            h.update(d);
+        }
         match &self.reference {
             None => h.update([0]),
             Some(r) => {
@@ -410,9 +414,10 @@ fn read_error(e: &(dyn std::error::Error + 'static), limit: usize) -> ApiError {
     ApiError::bad_request(format!("the body could not be read: {e}"))
 }
 
-/// Stream the walk file from `reader` into chunks in `store`.
-pub async fn stage(store: &Store, mut reader: BodyReader) -> ApiResult<Staged> {
-    let mut w = store.blob_writer().await?;
+/// Stream the walk file from `reader` into chunks in `store`, its SHA-256 taken if `hashed`
+/// (for an `Idempotency-Key`).
+pub async fn stage(store: &Store, mut reader: BodyReader, hashed: bool) -> ApiResult<Staged> {
+    let mut w = store.blob_writer(hashed).await?;
     while let Some(data) = reader.next().await? {
         w.write(&data).await?;
     }
@@ -476,6 +481,7 @@ pub async fn read_multipart(
     store: &Store,
     limit: usize,
     query: BTreeMap<String, String>,
+    hashed: bool,
 ) -> ApiResult<Upload> {
     use axum::extract::FromRequest;
     let fault = Arc::new(Mutex::new(None));
@@ -499,7 +505,7 @@ pub async fn read_multipart(
                 if imu.is_some() {
                     return Err(ApiError::bad_request("multipart part \"imu\": given twice"));
                 }
-                let mut w = store.blob_writer().await?;
+                let mut w = store.blob_writer(hashed).await?;
                 while let Some(chunk) = field
                     .chunk()
                     .await

@@ -55,7 +55,9 @@ pub struct BlobWriter {
     buf: Vec<u8>,
     head: Vec<u8>,
     size: u64,
-    hash: Sha256,
+    /// `None` when no digest was asked for (an upload without an `Idempotency-Key`: SHA-256
+    /// of a 15 MB walk was 8 % of the server's CPU under a queue of uploads).
+    hash: Option<Sha256>,
 }
 
 /// A complete upload in chunks, not yet any session's.
@@ -64,8 +66,8 @@ pub struct Staged {
     owned: Owned,
     /// Bytes in it.
     pub size: u64,
-    /// SHA-256 of its bytes.
-    pub digest: [u8; 32],
+    /// SHA-256 of its bytes, when its writer was asked for it.
+    pub digest: Option<[u8; 32]>,
     /// Its first [`HEAD`] bytes (all of it if shorter).
     pub head: Vec<u8>,
 }
@@ -81,8 +83,8 @@ impl Staged {
 }
 
 impl BlobWriter {
-    /// The writer of blob `id`, just made in `store`.
-    pub(super) fn new(store: Store, id: i64) -> Self {
+    /// The writer of blob `id`, just made in `store`, taking the bytes' SHA-256 if `hashed`.
+    pub(super) fn new(store: Store, id: i64, hashed: bool) -> Self {
         BlobWriter {
             owned: Owned {
                 store,
@@ -93,7 +95,7 @@ impl BlobWriter {
             buf: Vec::with_capacity(CHUNK),
             head: Vec::new(),
             size: 0,
-            hash: Sha256::new(),
+            hash: hashed.then(Sha256::new),
         }
     }
 
@@ -103,7 +105,9 @@ impl BlobWriter {
             let take = data.len().min(HEAD - self.head.len());
             self.head.extend_from_slice(&data[..take]);
         }
-        self.hash.update(data);
+        if let Some(h) = &mut self.hash {
+            h.update(data);
+        }
         self.size += data.len() as u64;
         while !data.is_empty() {
             let take = data.len().min(CHUNK - self.buf.len());
@@ -143,7 +147,7 @@ impl BlobWriter {
         Ok(Staged {
             owned: self.owned,
             size: self.size,
-            digest: self.hash.finalize().into(),
+            digest: self.hash.map(|h| h.finalize().into()),
             head: self.head,
         })
     }

@@ -220,15 +220,16 @@ impl Store {
         Ok(created)
     }
 
-    /// Begin an upload in chunks.
-    pub async fn blob_writer(&self) -> Result<BlobWriter> {
+    /// Begin an upload in chunks, its SHA-256 taken as it is written if `hashed` (what an
+    /// `Idempotency-Key` compares).
+    pub async fn blob_writer(&self, hashed: bool) -> Result<BlobWriter> {
         let id = self.0.new_blob().await?;
-        Ok(BlobWriter::new(self.clone(), id))
+        Ok(BlobWriter::new(self.clone(), id, hashed))
     }
 
-    /// Store `bytes` as a blob (an upload already in memory).
+    /// Store `bytes` as a blob (an upload already in memory), hashed.
     pub async fn stage(&self, bytes: &[u8]) -> Result<Staged> {
-        let mut w = self.blob_writer().await?;
+        let mut w = self.blob_writer(true).await?;
         w.write(bytes).await?;
         w.finish().await
     }

@@ -1034,7 +1034,7 @@ pub async fn blobs_in_chunks(store: Store) {
     let body: Vec<u8> = (0..pednav::store::CHUNK + 5)
         .map(|i| (i % 7) as u8)
         .collect();
-    let mut w = store.blob_writer().await.expect("writer");
+    let mut w = store.blob_writer(true).await.expect("writer");
     for part in body.chunks(100_000) {
         w.write(part).await.expect("write");
     }
@@ -1044,7 +1044,7 @@ pub async fn blobs_in_chunks(store: Store) {
     assert_eq!(staged.head.len(), pednav::store::HEAD.min(body.len()));
     use sha2::Digest;
     let digest: [u8; 32] = sha2::Sha256::digest(&body).into();
-    assert_eq!(staged.digest, digest);
+    assert_eq!(staged.digest, Some(digest));
     // Kept by a session, it is that session's upload.
     let me = owner(&store).await;
     let row = match store
@@ -1056,6 +1056,30 @@ pub async fn blobs_in_chunks(store: Store) {
         other => panic!("{other:?}"),
     };
     store.sweep_blobs().await.expect("sweep");
+    assert_eq!(
+        store
+            .upload(&row.id)
+            .await
+            .expect("upload")
+            .file()
+            .expect("a file")
+            .0,
+        body
+    );
+    // A writer not asked for the digest (an upload without an `Idempotency-Key`) takes none,
+    // and stores the same bytes.
+    let mut w = store.blob_writer(false).await.expect("writer");
+    w.write(&body).await.expect("write");
+    let staged = w.finish().await.expect("finish");
+    assert_eq!((staged.size, staged.digest), (body.len() as u64, None));
+    let row = match store
+        .create_session(new_session(me), UploadBody::Staged(Box::new(staged)))
+        .await
+        .expect("create")
+    {
+        Created::New(r) => r,
+        other => panic!("{other:?}"),
+    };
     assert_eq!(
         store
             .upload(&row.id)
