@@ -111,7 +111,9 @@ paths:
           description: |
             `gzip` (decoded as it arrives; a body that is not gzip, or is cut short, is 422,
             as any body that is not a readable walk)
-            or `identity`. Any other coding is refused, 415, before the body is read.
+            or `identity`. Any other coding is refused, 415: at once when the request
+            has `Expect: 100-continue` (the body is never sent), else after the body is
+            read and dropped (within the upload limit), so the client hears why.
           schema: { enum: [gzip, identity] }
         - name: Idempotency-Key
           in: header

@@ -65,11 +65,22 @@ pub async fn create(
     // The headers and the query are checked before the body is stored; when they are
     // refused, the body is still read (and dropped) first, whatever else is wrong: an answer
     // sent while the client is still sending breaks its connection, and it would never see
-    // why. Only a declared length over the limit and an encoding not taken are refused
-    // before (a client sending `Expect: 100-continue` hears it without sending the file).
+    // why. Only a declared length over the limit is refused before, and an encoding not
+    // taken when the client waits for `100 Continue` (it hears why without sending the file).
     let (parts, body) = req.into_parts();
     upload::check_declared_length(&parts.headers, state.body_limit)?;
-    let encoding = upload::content_encoding(&parts.headers)?;
+    let encoding = match upload::content_encoding(&parts.headers) {
+        Ok(e) => e,
+        Err(e) => {
+            if !upload::expects_continue(&parts.headers) {
+                // Undecodable, but its bytes can be read and dropped within the limit.
+                let raw =
+                    upload::BodyReader::new(body, upload::Encoding::Identity, state.body_limit);
+                let _ = raw.drain().await;
+            }
+            return Err(e);
+        }
+    };
     let reader = upload::BodyReader::new(body, encoding, state.body_limit);
     let checked = (|| -> ApiResult<_> {
         let Query(pairs) = query.map_err(query_error)?;

@@ -196,6 +196,15 @@ pub fn is_multipart(headers: &HeaderMap) -> ApiResult<bool> {
     ))
 }
 
+/// Whether the client sent `Expect: 100-continue` (RFC 9110 §10.1.1): it holds the body back
+/// until the server reads it, so an answer before that reaches it without a body in flight.
+pub fn expects_continue(headers: &HeaderMap) -> bool {
+    headers.get_all(header::EXPECT).iter().any(|v| {
+        v.to_str()
+            .is_ok_and(|v| v.trim().eq_ignore_ascii_case("100-continue"))
+    })
+}
+
 /// The `Content-Encoding` of an upload's body.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Encoding {
@@ -204,7 +213,8 @@ pub enum Encoding {
 }
 
 /// The body's `Content-Encoding`: none or `identity`, or `gzip` (decoded as it arrives);
-/// anything else is refused, 415 (RFC 9110 §8.4.1), before a byte is read.
+/// anything else is refused, 415 (RFC 9110 §8.4.1): the upload's handler reads and drops the
+/// body first unless the client waits for `100 Continue` ([`expects_continue`]).
 pub fn content_encoding(headers: &HeaderMap) -> ApiResult<Encoding> {
     let mut coding = Encoding::Identity;
     for v in headers.get_all(header::CONTENT_ENCODING) {
@@ -242,6 +252,8 @@ pub struct BodyReader {
     pending: Bytes,
     fed: usize,
     total: usize,
+    /// Bytes as they came, before decoding.
+    raw: usize,
     limit: usize,
     gzip: bool,
     done: bool,
@@ -255,6 +267,7 @@ impl BodyReader {
             pending: Bytes::new(),
             fed: 0,
             total: 0,
+            raw: 0,
             limit,
             gzip: encoding == Encoding::Gzip,
             done: false,
@@ -276,13 +289,18 @@ impl BodyReader {
                 self.fed = end;
                 if let Err(e) = gz.write_all(slice) {
                     self.done = true;
+                    self.discard_rest().await;
                     return Err(not_gzip(&e));
                 }
                 let out = std::mem::take(gz.get_mut());
                 if out.is_empty() {
                     continue;
                 }
-                return self.count(out.into()).map(Some);
+                let counted = self.count(out.into());
+                if counted.is_err() {
+                    self.discard_rest().await;
+                }
+                return counted.map(Some);
             }
             match self.body.frame().await {
                 None => {
@@ -312,6 +330,7 @@ impl BodyReader {
                     let Ok(data) = frame.into_data() else {
                         continue;
                     };
+                    self.raw += data.len();
                     if self.gz.is_some() {
                         self.pending = data;
                         self.fed = 0;
@@ -334,6 +353,25 @@ impl BodyReader {
             });
         }
         Ok(data)
+    }
+
+    /// After a gzip body is refused (not gzip, or too large decoded): read the compressed
+    /// bytes still coming and drop them, while they stay within the limit, so the client
+    /// hears why rather than a reset while it sends (a bomb is refused from its decoded size
+    /// long before its compressed end). Past the limit, or on an error, it stops: the answer
+    /// closes the connection then.
+    async fn discard_rest(&mut self) {
+        use http_body_util::BodyExt;
+        while self.raw <= self.limit {
+            match self.body.frame().await {
+                Some(Ok(frame)) => {
+                    if let Ok(data) = frame.into_data() {
+                        self.raw += data.len();
+                    }
+                }
+                None | Some(Err(_)) => return,
+            }
+        }
     }
 
     /// Read to the end and drop it all: a request refused before its body was read still

@@ -268,6 +268,86 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
     server.stop().await;
 }
 
+/// Refused uploads whose bodies are larger than the sockets' buffers: the server reads and
+/// drops what the client is still sending before it answers, so the client reads the answer
+/// rather than a broken pipe. Before it did, the gzip test above lost that race once in a
+/// run of the suite with the 1.2 MB walk, and this one lost it at its first request; each
+/// case runs three times.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_refused_upload_is_read_to_its_end_so_the_client_hears_why() {
+    const LIMIT: usize = 8 << 20;
+    let server = Server::start_with(|c| c.body_limit = LIMIT).await;
+    let key = server.key("alice");
+    let big = big_body(5 << 20);
+    // A bomb whose decoded size passes the limit in its first kilobytes and whose compressed
+    // bytes go on for 5 MB after that.
+    let mut bomb = vec![b'0'; 32 << 20];
+    bomb.extend(big_body(5 << 20));
+    let bomb = gzip(&bomb);
+    assert!(bomb.len() < LIMIT && bomb.len() > 5 << 20, "{}", bomb.len());
+    for _ in 0..3 {
+        let p = problem(
+            post(&server, &key, big.clone(), Some("br")).await,
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        )
+        .await;
+        assert!(p["detail"].as_str().unwrap().contains("\"br\""), "{p}");
+        let p = problem(
+            post(&server, &key, big.clone(), Some("gzip")).await,
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+        assert!(
+            p["detail"].as_str().unwrap().contains("not a gzip stream"),
+            "{p}"
+        );
+        let p = problem(
+            post(&server, &key, bomb.clone(), Some("gzip")).await,
+            StatusCode::PAYLOAD_TOO_LARGE,
+        )
+        .await;
+        assert!(p["detail"].as_str().unwrap().contains("decoded"), "{p}");
+    }
+    assert_eq!(file::sessions(&server.db).await, 0);
+    server.stop().await;
+}
+
+/// A client that waits for `100 Continue` hears a coding not taken before it sends a byte.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_coding_not_taken_is_answered_before_the_body_when_the_client_waits_to_send_it() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let server = Server::start().await;
+    let key = server.key("alice");
+    let addr = server.url("").trim_start_matches("http://").to_string();
+    let mut sock = tokio::net::TcpStream::connect(&addr)
+        .await
+        .expect("connect");
+    let head = format!(
+        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {key}\r\n\
+         Content-Type: text/csv\r\nContent-Encoding: br\r\nContent-Length: 1000000\r\n\
+         Expect: 100-continue\r\n\r\n"
+    );
+    sock.write_all(head.as_bytes())
+        .await
+        .expect("send the head");
+    // Not a byte of the body is sent: the answer must come without it.
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 4096];
+    tokio::time::timeout(WAIT, async {
+        while !String::from_utf8_lossy(&answer).contains("\r\n\r\n") {
+            let n = sock.read(&mut buf).await.expect("read the answer");
+            assert!(n > 0, "closed without an answer");
+            answer.extend_from_slice(&buf[..n]);
+        }
+    })
+    .await
+    .expect("an answer before the body");
+    let text = String::from_utf8_lossy(&answer);
+    assert!(text.starts_with("HTTP/1.1 415"), "{text}");
+    assert!(!text.contains("100 Continue"), "{text}");
+    server.stop().await;
+}
+
 /// The database's cap in the full-disk tests: room for the schema and a few small rows. A
 /// capped database fails its writes with SQLITE_FULL exactly as a full disk does.
 const CAP: u64 = 4 << 20;
