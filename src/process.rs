@@ -180,6 +180,9 @@ impl<S: Sink> Sink for Fan<'_, S> {
 /// Samples handed from the reading thread to the filter at a time: large enough that the
 /// channel costs nothing per sample, small enough that the filter starts at once.
 const CHUNK: usize = 4096;
+/// The first chunk's samples: the filter waits for it alone, so it is a fraction of a
+/// millisecond's parsing (4096 samples were 1.2–1.5 ms of the 10-minute walk's 45 ms).
+const FIRST_CHUNK: usize = 512;
 /// Chunks in flight: the reader runs at most this far ahead (about 1 MB of samples).
 const CHUNKS_AHEAD: usize = 4;
 
@@ -413,7 +416,9 @@ pub fn run<R: BufRead + Send>(
                     Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return false,
                 }
             };
-            let mut chunk = Vec::with_capacity(CHUNK);
+            // The first chunk is short, so that the filter starts while the rest is parsed.
+            let mut size = FIRST_CHUNK;
+            let mut chunk = Vec::with_capacity(size);
             let mut error = None;
             // Not a `for` loop: each sample takes the location the reader gives it.
             while let Some(sample) = reader.next() {
@@ -429,7 +434,8 @@ pub fn run<R: BufRead + Send>(
                 {
                     out.drain();
                 }
-                if chunk.len() == CHUNK {
+                if chunk.len() == size {
+                    size = CHUNK;
                     let full = std::mem::replace(&mut chunk, Vec::with_capacity(CHUNK));
                     let samples = Chunk {
                         samples: full,
