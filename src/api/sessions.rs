@@ -53,15 +53,35 @@ fn accepted(row: SessionRecord, replayed: bool) -> ApiResult<Response> {
     Ok(resp)
 }
 
+/// The most of an upload's body read and dropped before a 401: the sockets' buffers and a
+/// walk of several minutes, so that a client with a bad key hears why.
+const UNKNOWN_DRAIN: usize = 16 << 20;
+
 /// `POST /v1/sessions`: the body is the walk file and the query its settings, or a
 /// `multipart/form-data` body carries both (and perhaps a reference track). The upload is
 /// committed before the answer.
 pub async fn create(
     State(state): State<AppState>,
-    Owner(owner): Owner,
+    owner: Result<Owner, ApiError>,
     query: Result<Query<Params>, QueryRejection>,
     req: Request,
 ) -> ApiResult<Response> {
+    let owner = match owner {
+        Ok(Owner(id)) => id,
+        Err(e) => {
+            // A device whose key was revoked hears 401, not a reset while it sends: up to
+            // `UNKNOWN_DRAIN` of the body is read and dropped first (less than the limit,
+            // as the sender is nobody the server knows).
+            let (parts, body) = req.into_parts();
+            if !upload::expects_continue(&parts.headers) {
+                let limit = state.body_limit.min(UNKNOWN_DRAIN);
+                let _ = upload::BodyReader::new(body, upload::Encoding::Identity, limit)
+                    .drain()
+                    .await;
+            }
+            return Err(e);
+        }
+    };
     // The headers and the query are checked before the body is stored; when they are
     // refused, the body is still read (and dropped) first, whatever else is wrong: an answer
     // sent while the client is still sending breaks its connection, and it would never see

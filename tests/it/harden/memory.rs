@@ -268,8 +268,9 @@ async fn a_gzip_body_is_decoded_and_counted_decoded_against_the_limit() {
     server.stop().await;
 }
 
-/// Refused uploads whose bodies are larger than the sockets' buffers: the server reads and
-/// drops what the client is still sending before it answers, so the client reads the answer
+/// Refused uploads whose bodies are larger than the sockets' buffers (a coding not taken, a
+/// body that is not gzip, a bomb, a key not known): the server reads and drops what the
+/// client is still sending before it answers, so the client reads the answer
 /// rather than a broken pipe. Before it did, the gzip test above lost that race once in a
 /// run of the suite with the 1.2 MB walk, and this one lost it at its first request; each
 /// case runs three times.
@@ -307,6 +308,12 @@ async fn a_refused_upload_is_read_to_its_end_so_the_client_hears_why() {
         )
         .await;
         assert!(p["detail"].as_str().unwrap().contains("decoded"), "{p}");
+        // A key the server does not know (a revoked one, say).
+        problem(
+            post(&server, "pednav_not_a_key", big.clone(), None).await,
+            StatusCode::UNAUTHORIZED,
+        )
+        .await;
     }
     assert_eq!(file::sessions(&server.db).await, 0);
     server.stop().await;
