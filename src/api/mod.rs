@@ -185,8 +185,10 @@ async fn query_text(State(state): State<AppState>, req: Request, next: Next) -> 
         Some(e) => {
             // Read the body first (within the upload limit), as `sessions::create` does: an
             // answer sent while the client is still sending breaks its connection, and it
-            // would never see why.
-            let _ = axum::body::to_bytes(req.into_body(), state.body_limit).await;
+            // would never see why. No key has been checked yet, so for no longer than a
+            // 401's body is read.
+            let body = axum::body::to_bytes(req.into_body(), state.body_limit);
+            let _ = tokio::time::timeout(sessions::UNKNOWN_LINGER, body).await;
             e.closing().into_response()
         }
         None => next.run(req).await,

@@ -56,6 +56,8 @@ fn accepted(row: SessionRecord, replayed: bool) -> ApiResult<Response> {
 /// The most of an upload's body read and dropped before a 401: the sockets' buffers and a
 /// walk of several minutes, so that a client with a bad key hears why.
 const UNKNOWN_DRAIN: usize = 16 << 20;
+/// The longest a 401's body is read for (nginx's `lingering_time` is 30 s).
+pub const UNKNOWN_LINGER: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// `POST /v1/sessions`: the body is the walk file and the query its settings, or a
 /// `multipart/form-data` body carries both (and perhaps a reference track). The upload is
@@ -70,14 +72,14 @@ pub async fn create(
         Ok(Owner(id)) => id,
         Err(e) => {
             // A device whose key was revoked hears 401, not a reset while it sends: up to
-            // `UNKNOWN_DRAIN` of the body is read and dropped first (less than the limit,
-            // as the sender is nobody the server knows).
+            // `UNKNOWN_DRAIN` of the body, for up to `UNKNOWN_LINGER`, is read and dropped
+            // first (less than a known key's body may take, as the sender is nobody the
+            // server knows: a trickle must not hold the connection for hours).
             let (parts, body) = req.into_parts();
             if !upload::expects_continue(&parts.headers) {
                 let limit = state.body_limit.min(UNKNOWN_DRAIN);
-                let _ = upload::BodyReader::new(body, upload::Encoding::Identity, limit)
-                    .drain()
-                    .await;
+                let reader = upload::BodyReader::new(body, upload::Encoding::Identity, limit);
+                let _ = tokio::time::timeout(UNKNOWN_LINGER, reader.drain()).await;
             }
             return Err(e);
         }

@@ -355,6 +355,54 @@ async fn a_coding_not_taken_is_answered_before_the_body_when_the_client_waits_to
     server.stop().await;
 }
 
+/// A sender with no known key that trickles its body (fast enough for the body timeout) is
+/// answered 401 once the server has read it for 10 s, not after the 16 MiB it may drop.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_trickled_body_without_a_key_is_answered_401_after_seconds_not_hours() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let server = Server::start().await;
+    let addr = server.url("").trim_start_matches("http://").to_string();
+    let sock = tokio::net::TcpStream::connect(&addr)
+        .await
+        .expect("connect");
+    let (mut rx, mut tx) = sock.into_split();
+    let head = format!(
+        "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer pednav_nobody\r\n\
+         Content-Type: text/csv\r\nContent-Length: {}\r\n\r\n",
+        16 << 20
+    );
+    tx.write_all(head.as_bytes()).await.expect("send the head");
+    let started = std::time::Instant::now();
+    // 32 KiB a second: 16 KiB every half second, over the body timeout's 16 KiB in 30 s.
+    let trickle = tokio::spawn(async move {
+        let piece = vec![b'0'; 16 << 10];
+        while tx.write_all(&piece).await.is_ok() {
+            tokio::time::sleep(std::time::Duration::from_millis(500)).await;
+        }
+    });
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 4096];
+    tokio::time::timeout(std::time::Duration::from_secs(25), async {
+        while !String::from_utf8_lossy(&answer).contains("\r\n\r\n") {
+            let n = rx.read(&mut buf).await.expect("read the answer");
+            assert!(n > 0, "closed without an answer");
+            answer.extend_from_slice(&buf[..n]);
+        }
+    })
+    .await
+    .expect("a 401 within 25 s, while the body would take 512 s");
+    trickle.abort();
+    let text = String::from_utf8_lossy(&answer);
+    assert!(text.starts_with("HTTP/1.1 401"), "{text}");
+    // It read for the linger's 10 s first (the answer does not come at once).
+    assert!(
+        started.elapsed() >= std::time::Duration::from_secs(9),
+        "{:?}",
+        started.elapsed()
+    );
+    server.stop().await;
+}
+
 /// The database's cap in the full-disk tests: room for the schema and a few small rows. A
 /// capped database fails its writes with SQLITE_FULL exactly as a full disk does.
 const CAP: u64 = 4 << 20;
