@@ -273,7 +273,9 @@ paths:
         "507":
           description: |
             The server's storage is full (its disk, or the cap `serve --max-db-mib` sets):
-            nothing of the upload is stored; the detail says storage is full. Try again later.
+            nothing of the upload is stored; the detail says storage is full. The rest of the
+            body is read and dropped (within the upload limit) before this answer, so a client
+            still sending hears it. Try again later.
           content:
             application/problem+json:
               schema: { $ref: "#/components/schemas/Problem" }

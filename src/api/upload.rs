@@ -457,7 +457,15 @@ fn read_error(e: &(dyn std::error::Error + 'static), limit: usize) -> ApiError {
 pub async fn stage(store: &Store, mut reader: BodyReader, hashed: bool) -> ApiResult<Staged> {
     let mut w = store.blob_writer(hashed).await?;
     while let Some(data) = reader.next().await? {
-        w.write(&data).await?;
+        if let Err(e) = w.write(&data).await {
+            // A full disk (507) or a failing one: what was written goes (the writer's drop
+            // deletes it), and the rest of the body is read and dropped within the limit
+            // before the answer, as for every refusal, so the client hears why rather than a
+            // broken pipe (the full-disk test lost that race about one run in six).
+            drop(w);
+            let _ = reader.drain().await;
+            return Err(e.into());
+        }
     }
     Ok(w.finish().await?)
 }
@@ -530,11 +538,58 @@ pub async fn read_multipart(
     let mut form = Multipart::from_request(req, &())
         .await
         .map_err(|e| ApiError::bad_request(format!("multipart body: {}", e.body_text())))?;
+    let parts = match read_parts(&mut form, store, limit, hashed, &fault).await {
+        Ok(parts) => parts,
+        Err(e) => {
+            // A part refused (or the disk full under it), the body itself sound: the rest is
+            // read and dropped within the limit first, as for every refusal, so the client
+            // hears why. An error of the body (too large, stalled) cannot be read past.
+            if fault.lock().is_ok_and(|f| f.is_none()) {
+                while let Ok(Some(mut field)) = form.next_field().await {
+                    while let Ok(Some(_)) = field.chunk().await {}
+                }
+            }
+            return Err(e);
+        }
+    };
+    let (metadata, imu, reference) = parts;
+    let Some(body) = imu else {
+        return Err(ApiError::bad_request(
+            "the multipart body has no imu part: it carries the walk file",
+        ));
+    };
+    let mut given = settings::from_query(&query).map_err(refused)?;
+    if let Some(m) = metadata {
+        // The metadata's value wins over the query's; its `null` is "not given here".
+        for (k, v) in settings_object(Source::Metadata, &m)? {
+            if !v.is_null() {
+                given.insert(k, v);
+            }
+        }
+    }
+    Ok(Upload {
+        parsed: parse_settings(Source::Metadata, given)?,
+        body,
+        reference,
+    })
+}
+
+/// The parts of a multipart upload, as [`read_multipart`] reads them: the metadata, the walk
+/// (streamed into the store) and the reference track.
+type Parts = (Option<Vec<u8>>, Option<Staged>, Option<Vec<u8>>);
+
+async fn read_parts(
+    form: &mut Multipart,
+    store: &Store,
+    limit: usize,
+    hashed: bool,
+    fault: &Mutex<Option<ApiError>>,
+) -> ApiResult<Parts> {
     let (mut metadata, mut imu, mut reference) = (None, None::<Staged>, None);
     while let Some(mut field) = form
         .next_field()
         .await
-        .map_err(|e| multipart_error(e, limit, &fault))?
+        .map_err(|e| multipart_error(e, limit, fault))?
     {
         let name = field.name().unwrap_or("").to_string();
         let slot = match name.as_str() {
@@ -547,7 +602,7 @@ pub async fn read_multipart(
                 while let Some(chunk) = field
                     .chunk()
                     .await
-                    .map_err(|e| multipart_error(e, limit, &fault))?
+                    .map_err(|e| multipart_error(e, limit, fault))?
                 {
                     w.write(&chunk).await?;
                 }
@@ -575,28 +630,10 @@ pub async fn read_multipart(
         let bytes = field
             .bytes()
             .await
-            .map_err(|e| multipart_error(e, limit, &fault))?;
+            .map_err(|e| multipart_error(e, limit, fault))?;
         *slot = Some(bytes.to_vec());
     }
-    let Some(body) = imu else {
-        return Err(ApiError::bad_request(
-            "the multipart body has no imu part: it carries the walk file",
-        ));
-    };
-    let mut given = settings::from_query(&query).map_err(refused)?;
-    if let Some(m) = metadata {
-        // The metadata's value wins over the query's; its `null` is "not given here".
-        for (k, v) in settings_object(Source::Metadata, &m)? {
-            if !v.is_null() {
-                given.insert(k, v);
-            }
-        }
-    }
-    Ok(Upload {
-        parsed: parse_settings(Source::Metadata, given)?,
-        body,
-        reference,
-    })
+    Ok((metadata, imu, reference))
 }
 
 /// Query parameters as settings, each name at most once.

@@ -411,15 +411,33 @@ const CAP: u64 = 4 << 20;
 async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
     let server = Server::start_with(|c| c.max_db_bytes = Some(CAP)).await;
     let key = server.key("alice");
-    let p = problem(
-        post(&server, &key, big_body(2 * CAP as usize), None).await,
-        StatusCode::INSUFFICIENT_STORAGE,
-    )
-    .await;
-    assert!(
-        p["detail"].as_str().unwrap().contains("storage is full"),
-        "{p}"
-    );
+    // Each hears its 507, not a broken pipe: the server reads the rest of the body before it
+    // answers (without that, one run of the harden suite in six lost the race here). Three
+    // raw bodies and one multipart walk, so that the race would show.
+    for multipart in [false, false, false, true] {
+        let body = big_body(2 * CAP as usize);
+        let resp = if multipart {
+            let form = reqwest::multipart::Form::new().part(
+                "imu",
+                reqwest::multipart::Part::bytes(body).file_name("walk.csv"),
+            );
+            server
+                .client
+                .post(server.url("/v1/sessions"))
+                .bearer_auth(&key)
+                .multipart(form)
+                .send()
+                .await
+                .expect("multipart upload request")
+        } else {
+            post(&server, &key, body, None).await
+        };
+        let p = problem(resp, StatusCode::INSUFFICIENT_STORAGE).await;
+        assert!(
+            p["detail"].as_str().unwrap().contains("storage is full"),
+            "multipart {multipart}: {p}"
+        );
+    }
     assert_eq!(file::sessions(&server.db).await, 0);
     // The chunks written before the disk filled are deleted, and that room takes a small
     // upload again.
