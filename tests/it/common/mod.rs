@@ -112,6 +112,18 @@ impl Server {
         format!("{}{path}", self.base)
     }
 
+    /// `host:port` of the server, as a raw request's `Host` header names it.
+    pub fn addr(&self) -> &str {
+        self.base.trim_start_matches("http://")
+    }
+
+    /// A plain TCP connection to the server, for requests no HTTP client would send.
+    pub async fn tcp(&self) -> tokio::net::TcpStream {
+        tokio::net::TcpStream::connect(self.addr())
+            .await
+            .expect("connect")
+    }
+
     pub async fn get(&self, path: &str, key: Option<&str>) -> reqwest::Result<Response> {
         let mut req = self.client.get(self.url(path));
         if let Some(k) = key {

@@ -14,12 +14,6 @@ const TIMEOUT: Duration = Duration::from_secs(1);
 /// Allowance over a timeout for a loaded machine; on main the sockets were held for ever.
 const SLACK: Duration = Duration::from_secs(4);
 
-async fn connect(server: &Server) -> TcpStream {
-    TcpStream::connect(server.base.trim_start_matches("http://"))
-        .await
-        .expect("connect")
-}
-
 /// Read until the server closes the connection (or `within` passes: `None`); what it sent.
 async fn until_closed(tcp: &mut TcpStream, within: Duration) -> Option<String> {
     let mut got = Vec::new();
@@ -37,12 +31,12 @@ async fn until_closed(tcp: &mut TcpStream, within: Duration) -> Option<String> {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_headers_silence_and_idle_keep_alive_are_cut_off() {
     let server = Server::start_with(|c| c.limits.header_timeout = TIMEOUT).await;
-    let mut half = connect(&server).await;
+    let mut half = server.tcp().await;
     half.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n")
         .await
         .unwrap();
-    let mut silent = connect(&server).await;
-    let mut idle = connect(&server).await;
+    let mut silent = server.tcp().await;
+    let mut idle = server.tcp().await;
     idle.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
         .await
         .unwrap();
@@ -70,7 +64,7 @@ async fn a_trickled_upload_is_cut_off_and_nothing_is_stored() {
     let server = Server::start_with(|c| c.limits.body_timeout = TIMEOUT).await;
     let key = server.key("alice");
     let walk = short_walk();
-    let mut tcp = connect(&server).await;
+    let mut tcp = server.tcp().await;
     let head = format!(
         "POST /v1/sessions HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {key}\r\n\
          Content-Type: text/csv\r\nContent-Length: {}\r\n\r\n",
@@ -126,7 +120,7 @@ async fn connections_over_the_cap_are_answered_503_and_slots_come_back() {
     let mut held = Vec::new();
     let mut refused = None;
     for _ in 0..=CAP {
-        let mut tcp = connect(&server).await;
+        let mut tcp = server.tcp().await;
         match until_closed(&mut tcp, Duration::from_millis(100)).await {
             Some(sent) => {
                 refused = Some(sent);

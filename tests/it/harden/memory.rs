@@ -187,10 +187,8 @@ async fn a_body_cut_off_leaves_nothing() {
     // and nothing stays.
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let head = big_body(2 * CHUNK);
-    let addr = server.base.trim_start_matches("http://").to_string();
-    let mut sock = tokio::net::TcpStream::connect(&addr)
-        .await
-        .expect("connect");
+    let addr = server.addr();
+    let mut sock = server.tcp().await;
     let request = format!(
         "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {key}\r\n\
          Content-Type: text/csv\r\nContent-Length: {}\r\n\r\n",
@@ -325,10 +323,8 @@ async fn a_coding_not_taken_is_answered_before_the_body_when_the_client_waits_to
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let server = Server::start().await;
     let key = server.key("alice");
-    let addr = server.url("").trim_start_matches("http://").to_string();
-    let mut sock = tokio::net::TcpStream::connect(&addr)
-        .await
-        .expect("connect");
+    let addr = server.addr();
+    let mut sock = server.tcp().await;
     let head = format!(
         "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer {key}\r\n\
          Content-Type: text/csv\r\nContent-Encoding: br\r\nContent-Length: 1000000\r\n\
@@ -361,10 +357,8 @@ async fn a_coding_not_taken_is_answered_before_the_body_when_the_client_waits_to
 async fn a_trickled_body_without_a_key_is_answered_401_after_seconds_not_hours() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let server = Server::start().await;
-    let addr = server.url("").trim_start_matches("http://").to_string();
-    let sock = tokio::net::TcpStream::connect(&addr)
-        .await
-        .expect("connect");
+    let addr = server.addr();
+    let sock = server.tcp().await;
     let (mut rx, mut tx) = sock.into_split();
     let head = format!(
         "POST /v1/sessions HTTP/1.1\r\nHost: {addr}\r\nAuthorization: Bearer pednav_nobody\r\n\
