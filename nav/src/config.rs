@@ -125,6 +125,19 @@ pub struct FilterConfig {
     /// figures below, 20 lets one dip of 43 through again (61 of 60 strides); OpenShoe and
     /// x-io do not change from 4 to 20, VICON's mean ARMSE is 0.097–0.099 m from 6 to 20.
     pub zupt_gate: f64,
+    /// Least time between two ZUPTs of a stance [s] (0: one at every stance sample). A ZUPT
+    /// then stands for the stance samples since the one before, and its noise variance is
+    /// `zupt_sigma²` divided by their count, so a stance gives the filter the information it
+    /// gave with one at every sample (the foot's velocity hardly changes from one sample to
+    /// the next: n updates of variance R and one of R/n say the same of it), for a third of
+    /// its update's work at 200 Hz. A stance's first ZUPT (see `zupt_gate`) is made at once,
+    /// for itself alone. On the development set and the simulated walks (200–250 Hz, so
+    /// every second stance sample at 10 ms): OpenShoe's and VICON's figures and those of six
+    /// simulated walks are the same as with a ZUPT at every sample, SensorConnect's footfall
+    /// error 0.319 → 0.317 m and end error 0.473 → 0.475 m, x-io's return error 0.24 →
+    /// 0.23 %; every fourth sample (20 ms) moves VICON's largest ARMSE to 0.192 m and
+    /// SensorConnect's end error to 0.491 m, every tenth (50 ms) VICON's mean to 0.103 m.
+    pub zupt_interval_s: f64,
     /// Initial attitude 1σ, roll/pitch [rad].
     pub tilt_prior: f64,
     /// Initial heading 1σ [rad]. Heading is a convention at the start, so small.
@@ -151,6 +164,7 @@ impl Default for FilterConfig {
             clipped_rate_error: 0.3,
             zupt_sigma: 0.01,
             zupt_gate: 8.0,
+            zupt_interval_s: 0.01,
             tilt_prior: f64::to_radians(1.0),
             heading_prior: f64::to_radians(0.1),
         }
@@ -307,6 +321,11 @@ impl Config {
             "zupt_sigma",
             f.zupt_sigma.is_finite() && f.zupt_sigma > 0.0,
             "must be > 0",
+        )?;
+        check(
+            "zupt_interval_s",
+            f.zupt_interval_s.is_finite() && (0.0..=0.1).contains(&f.zupt_interval_s),
+            "must be between 0 and 0.1 s",
         )?;
         check(
             "min_standstill_s",

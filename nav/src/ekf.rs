@@ -707,7 +707,7 @@ impl Ekf {
         self.zupt_weighted(v, 1.0, t).map(|u| u.dx)
     }
 
-    /// A zero-velocity update whose noise variance is `scale` (≥ 1) times the configured one.
+    /// A zero-velocity update whose noise variance is `scale` (> 0) times the configured one.
     pub fn zupt_weighted(
         &mut self,
         v: &Vector3<f64>,

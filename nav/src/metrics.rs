@@ -23,6 +23,8 @@ pub struct WalkMetrics {
     pub rpe_m: f64,
     pub rpe_percent: Option<f64>,
     pub steps: u64,
+    /// The share of samples in an admitted stance, the ones the ZUPTs stand for (see
+    /// `FilterConfig::zupt_interval_s`).
     pub zupt_fraction: f64,
     /// Final position [m], NED.
     pub end_position: [f64; 3],

@@ -314,6 +314,18 @@ impl ClipWatch {
     }
 }
 
+/// The stance samples one ZUPT may stand for at sample interval `dt`: as many as fit in
+/// `interval` (a thousandth of a sample's slack for the rounding of `interval / dt`), at least
+/// one.
+fn zupt_every(interval: f64, dt: f64) -> u32 {
+    let n = (interval / dt + 1e-3).floor();
+    if n.is_finite() && n >= 1.0 {
+        n.min(1000.0) as u32
+    } else {
+        1
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Runner {
     mech: Mechanization,
@@ -335,6 +347,10 @@ struct Runner {
     /// admitted (see [`Runner::admit`]).
     run_start: Option<f64>,
     run_admitted: bool,
+    /// A ZUPT at least every this many stance samples (`FilterConfig::zupt_interval_s`) …
+    zupt_every: u32,
+    /// … and the admitted stance samples since the last one (this one included).
+    zupt_owed: u32,
     last_statistic: f64,
     platform: Option<PlatformWatch>,
     smoother: Option<Smoother>,
@@ -626,6 +642,8 @@ impl Runner {
             zupt_gate: f.zupt_gate,
             run_start: None,
             run_admitted: false,
+            zupt_every: zupt_every(f.zupt_interval_s, al.dt),
+            zupt_owed: 0,
             last_statistic: f64::NAN,
             smoother: cfg.smoothing.then(Smoother::default),
             segment_len: 0,
@@ -716,20 +734,27 @@ impl Runner {
         let mut updates = [None, None];
         // Trust a ZUPT less the more motion the detector saw (see `DetectorConfig`).
         let scale = (d.statistic / d.full_weight_below).max(1.0);
+        let admitted_before = self.run_admitted;
         let stance = self.admit(d.stance, scale, s.t);
-        if stance {
-            let u = self.ekf.zupt_weighted(&self.nav.v, scale, s.t)?;
+        self.zupt_owed = if stance { self.zupt_owed + 1 } else { 0 };
+        // A stance's first ZUPT at once; then one for every `zupt_every` samples, its variance
+        // divided by the samples it stands for (see `FilterConfig::zupt_interval_s`).
+        if stance && (!admitted_before || self.zupt_owed >= self.zupt_every) {
+            let n = f64::from(self.zupt_owed);
+            self.zupt_owed = 0;
+            let u = self.ekf.zupt_weighted(&self.nav.v, scale / n, s.t)?;
             let dx = u.dx;
             // Only the smoother reads an update again (its 500 bytes are not copied for nothing).
             if prior.is_some() {
                 updates[0] = Some(*u);
             }
             self.correct(&dx);
-            if let Some(w) = &mut self.platform
-                && d.statistic < d.full_weight_below
-            {
-                w.core_sample(s.t, s.gyro.y);
-            }
+        }
+        if stance
+            && let Some(w) = &mut self.platform
+            && d.statistic < d.full_weight_below
+        {
+            w.core_sample(s.t, s.gyro.y);
         }
         if let Some(z) = &mut self.zaru {
             if stance && d.statistic < d.full_weight_below {
@@ -1015,6 +1040,24 @@ mod tests {
             peak * (std::f64::consts::PI * t / 0.4).sin().max(0.0)
         });
         assert_eq!(flagged, 0);
+    }
+
+    #[test]
+    fn a_zupt_stands_for_the_samples_that_fit_its_interval() {
+        // 200, 250, 256 and 400 Hz, 100 Hz and slower, an interval of 0, and a sample interval
+        // a hair over a quarter of it (3.9999999999999987 fit), which still counts four.
+        for (interval, dt, n) in [
+            (0.01, 0.005, 2),
+            (0.01, 0.004, 2),
+            (0.01, 1.0 / 256.0, 2),
+            (0.01, 0.0025, 4),
+            (0.01, 0.01, 1),
+            (0.01, 0.02, 1),
+            (0.0, 0.005, 1),
+            (0.01, 0.01 / 4.0 + 1e-18, 4),
+        ] {
+            assert_eq!(zupt_every(interval, dt), n, "{interval} s at {dt} s");
+        }
     }
 
     #[test]

@@ -437,3 +437,38 @@ fn a_fixed_imu_at_rest_is_pinned_by_its_standstill() {
     let dz = r.z_bias_est_deg_s - r.z_bias_true_deg_s;
     assert!(dz.abs() < 0.01, "off by {dz} °/s");
 }
+
+/// A ZUPT every 10 ms of a stance, its variance divided by the samples it stands for
+/// (`FilterConfig::zupt_interval_s`), tells the filter what one at every sample told it: the
+/// loop's end and the rotating IMU's z bias, which the stances' information sets (paper
+/// §2.2), and its uncertainty stay where they were (seen: rpe 0.0269 and 0.0268 m, z bias
+/// 0.1490 ± 0.0075 °/s both, true 0.1487).
+#[test]
+fn a_zupt_every_10_ms_tells_what_one_at_every_sample_did() {
+    let sim = office(5, scheme(2, 6.0));
+    let with = |interval: f64| {
+        let mut cfg = Config {
+            rotation: Rotation::Auto,
+            ..Config::default()
+        };
+        cfg.filter.zupt_interval_s = interval;
+        run(sim.clone(), cfg)
+    };
+    let every = with(0.0);
+    let spaced = with(0.01);
+    assert!(
+        (spaced.metrics.rpe_m - every.metrics.rpe_m).abs() < 0.003,
+        "rpe {} m against {} m",
+        spaced.metrics.rpe_m,
+        every.metrics.rpe_m
+    );
+    assert!(
+        (spaced.z_bias_est_deg_s - every.z_bias_est_deg_s).abs() < 0.002,
+        "z bias {} °/s against {} °/s",
+        spaced.z_bias_est_deg_s,
+        every.z_bias_est_deg_s
+    );
+    let ratio = spaced.z_bias_sigma_deg_s / every.z_bias_sigma_deg_s;
+    assert!((0.95..1.05).contains(&ratio), "z bias σ ratio {ratio}");
+    assert_eq!(spaced.metrics.steps, every.metrics.steps);
+}
