@@ -352,3 +352,25 @@ impl Config {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_zupt_interval_outside_0_to_100_ms_is_refused_by_name() {
+        for bad in [-0.001, 0.1001, f64::NAN, f64::INFINITY] {
+            let mut cfg = Config::default();
+            cfg.filter.zupt_interval_s = bad;
+            match cfg.validate() {
+                Err(Error::Config { name, .. }) => assert_eq!(name, "zupt_interval_s", "{bad}"),
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
+        for good in [0.0, 0.01, 0.1] {
+            let mut cfg = Config::default();
+            cfg.filter.zupt_interval_s = good;
+            assert!(cfg.validate().is_ok(), "{good}");
+        }
+    }
+}
