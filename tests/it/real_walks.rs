@@ -36,9 +36,9 @@ const PYSHOE_VICON: &str = "pyshoe-vicon/2017-11-22-11-22-03_vicon.csv";
 const XIO: &str = "xio/short_walk.csv";
 
 /// x-io's short walk, a closed loop of about 24 m. Issue target 0.08 m; x-io's own algorithm
-/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.054 m (0.071 m before the
-/// swing-peak threshold, the measured angle random walk and the lower full ZUPT weight level,
-/// 0.046 m before issue 12's stance updates).
+/// ends 0.082 m from the start, PyShoe 0.55 m. Seen here: 0.053 m (0.054 m with a ZUPT at every
+/// stance sample, 0.071 m before the swing-peak threshold, the measured angle random walk and
+/// the lower full ZUPT weight level, 0.046 m before issue 12's stance updates).
 #[test]
 fn xio_short_walk_closes_within_8_cm() {
     const TARGET_M: f64 = 0.08;
@@ -243,7 +243,7 @@ fn edited(file: &str, name: &str, edit: impl Fn(&mut Vec<String>)) -> (tempfile:
 /// 0.18 s, and the walk was refused. The same knock (three samples at 2.5 times the specific
 /// force) is put into the short walk's standstill: motion must now last 30 ms to end a
 /// standstill, so the walk aligns on its standstill and closes as without the knock
-/// (0.047 m; 0.054 m unknocked; x-io's own 0.082 m).
+/// (0.046 m; 0.053 m unknocked; x-io's own 0.082 m).
 #[test]
 fn a_knock_in_the_standstill_does_not_end_it() {
     let (_dir, path) = edited(XIO, "knocked.csv", |lines| {
