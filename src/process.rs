@@ -214,9 +214,16 @@ const BATCHES_AHEAD: usize = 8;
 const DRAIN_EVERY: usize = 256;
 
 /// The filter's sink: every call is handed back to the reading thread in its order, and each
-/// segment is smoothed there, so that the filter's thread does only the forward pass.
+/// segment is smoothed there, so that the filter's thread does only the forward pass, unless
+/// the filter has caught up with the reading: a segment that ends while no parsed chunk waits
+/// for the filter is smoothed on the filter's thread, which would otherwise wait, and its
+/// estimates are handed over in its place. The reading thread parses and smooths, so it is the
+/// slower of the two once the filter does little more than the forward pass (callgrind, the
+/// 10-minute walk: 429 against 394 million instructions).
 struct Relay {
     batch: Vec<Event>,
+    /// Chunks parsed and not yet taken by the filter (see [`run`]).
+    waiting: std::sync::Arc<std::sync::atomic::AtomicUsize>,
     tx: std::sync::mpsc::SyncSender<Vec<Event>>,
     /// What the reading thread is done with, back for the allocations.
     spent_batches: std::sync::mpsc::Receiver<Vec<Event>>,
@@ -258,6 +265,11 @@ impl Sink for Relay {
         self.push(Event::Stance(*s));
     }
     fn segment(&mut self, segment: &mut Segment) {
+        if self.waiting.load(std::sync::atomic::Ordering::Relaxed) == 0 {
+            // Smoothing empties the segment for the filter's next one.
+            segment.smooth(|e| self.push(Event::Estimate(*e)));
+            return;
+        }
         let spare = self.spent_segments.try_recv().unwrap_or_default();
         self.push(Event::Segment(std::mem::replace(segment, spare)));
         self.send();
@@ -360,7 +372,9 @@ impl<F: Sink> Output<F> {
 /// other, a bounded channel ahead of the filter. With smoothing, that thread also smooths each
 /// segment the filter hands back (a bounded channel the other way) and does `sink`'s work and
 /// the metrics', between chunks of parsing and while the filter has all the chunks it may
-/// hold: the backward pass is a tenth of the work, and the filter's thread was the slower.
+/// hold; a segment that ends while the filter has caught up with the parsing is smoothed on
+/// the filter's thread instead (see [`Relay`]), so each thread takes what the other cannot
+/// (the 10-minute walk: paired wall-time ratio 0.96 over 30 runs, the hour 0.96 over 7).
 /// On two cores the wall time is about the slower thread's. An error stops both at the sample
 /// it names.
 pub fn run<R: BufRead + Send>(
@@ -377,6 +391,9 @@ pub fn run<R: BufRead + Send>(
     };
     let (mut reader, fan) = std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Chunk>(CHUNKS_AHEAD);
+        // Counted up before each chunk is handed over and down as the filter takes it.
+        let waiting = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let handed = waiting.clone();
         let (mut here, mut out) = if settings.no_smoothing {
             (Here::Direct(fan), None)
         } else {
@@ -385,6 +402,7 @@ pub fn run<R: BufRead + Send>(
             let (segment_back, spent_segments) = std::sync::mpsc::sync_channel(BATCHES_AHEAD);
             let relay = Relay {
                 batch: Vec::with_capacity(EVENTS),
+                waiting: waiting.clone(),
                 tx: events,
                 spent_batches,
                 spent_segments,
@@ -400,20 +418,23 @@ pub fn run<R: BufRead + Send>(
         let producer = scope.spawn(move || {
             // Hand a chunk to the filter; while its channel is full, do the filter's output.
             // `false` once the filter has stopped.
-            let hand = move |out: &mut Option<Output<_>>, mut chunk: Chunk| loop {
-                let Some(out) = out else {
-                    return tx.send(chunk).is_ok();
-                };
-                match tx.try_send(chunk) {
-                    Ok(()) => return true,
-                    Err(std::sync::mpsc::TrySendError::Full(c)) => {
-                        chunk = c;
-                        // The filter sends a batch for every chunk it takes, so this wakes.
-                        if !out.wait() {
-                            return false;
+            let hand = move |out: &mut Option<Output<_>>, mut chunk: Chunk| {
+                handed.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                loop {
+                    let Some(out) = out else {
+                        return tx.send(chunk).is_ok();
+                    };
+                    match tx.try_send(chunk) {
+                        Ok(()) => return true,
+                        Err(std::sync::mpsc::TrySendError::Full(c)) => {
+                            chunk = c;
+                            // The filter sends a batch for every chunk it takes, so this wakes.
+                            if !out.wait() {
+                                return false;
+                            }
                         }
+                        Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return false,
                     }
-                    Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return false,
                 }
             };
             // The first chunk is short, so that the filter starts while the rest is parsed.
@@ -464,6 +485,7 @@ pub fn run<R: BufRead + Send>(
         });
         let mut failed = None;
         'chunks: for chunk in &rx {
+            waiting.fetch_sub(1, std::sync::atomic::Ordering::Relaxed);
             if let Here::Relay(relay) = &mut here {
                 // Word that there is room for another chunk (see `hand`).
                 relay.send();
@@ -674,21 +696,60 @@ mod tests {
         }
     }
 
+    /// Input that arrives slowly (a pause before every 2 kB), so that the filter catches up
+    /// with the parsing at every chunk and smooths its segments on its own thread.
+    struct Slow<'a> {
+        rest: &'a [u8],
+        since_pause: usize,
+    }
+
+    impl std::io::Read for Slow<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = std::io::BufRead::fill_buf(self)?.len().min(buf.len());
+            buf[..n].copy_from_slice(&self.rest[..n]);
+            std::io::BufRead::consume(self, n);
+            Ok(n)
+        }
+    }
+
+    impl std::io::BufRead for Slow<'_> {
+        fn fill_buf(&mut self) -> std::io::Result<&[u8]> {
+            Ok(&self.rest[..self.rest.len().min(2048 - self.since_pause)])
+        }
+        fn consume(&mut self, n: usize) {
+            self.rest = &self.rest[n..];
+            self.since_pause += n;
+            if self.since_pause >= 2048 {
+                std::thread::sleep(std::time::Duration::from_micros(100));
+                self.since_pause = 0;
+            }
+        }
+    }
+
     /// The two threads hand a real walk's calls on in the order the pipeline makes them, and
-    /// the segments smoothed on the reading thread come out as the pipeline smooths them
-    /// itself: with smoothing and without, to the last bit.
+    /// the segments smoothed on either thread come out as the pipeline smooths them itself:
+    /// with smoothing and without, input at full speed and slow, to the last bit.
     #[test]
     fn the_threads_give_the_pipelines_own_calls_in_its_order() {
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/xio/short_walk.csv");
         let text = std::fs::read(path).unwrap();
-        for no_smoothing in [false, true] {
+        for (no_smoothing, slow) in [(false, false), (false, true), (true, false)] {
             let settings = Settings {
                 no_smoothing,
                 ..Settings::default()
             };
             let reader = || SampleReader::new(&text[..], &IngestOptions::default()).unwrap();
             let mut threaded = Calls::default();
-            let summary = run(reader(), &settings, None, &mut threaded).unwrap();
+            let summary = if slow {
+                let input = Slow {
+                    rest: &text,
+                    since_pause: 0,
+                };
+                let slow = SampleReader::new(input, &IngestOptions::default()).unwrap();
+                run(slow, &settings, None, &mut threaded).unwrap()
+            } else {
+                run(reader(), &settings, None, &mut threaded).unwrap()
+            };
             assert!(summary.samples as usize > 2 * CHUNK, "several chunks");
 
             let mut direct = Calls::default();
@@ -700,11 +761,11 @@ mod tests {
             assert_eq!(
                 threaded.0.len(),
                 direct.0.len(),
-                "no_smoothing {no_smoothing}"
+                "no_smoothing {no_smoothing}, slow {slow}"
             );
             assert!(direct.0.iter().any(|c| c.starts_with("footfall")));
             for (i, (a, b)) in threaded.0.iter().zip(&direct.0).enumerate() {
-                assert_eq!(a, b, "call {i}, no_smoothing {no_smoothing}");
+                assert_eq!(a, b, "call {i}, no_smoothing {no_smoothing}, slow {slow}");
             }
         }
     }
