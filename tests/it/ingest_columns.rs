@@ -170,14 +170,7 @@ async fn a_declared_layout_is_kept_with_the_session() {
             "imu",
             reqwest::multipart::Part::bytes(declared_walk()).file_name("walk.txt"),
         );
-    let resp = server
-        .client
-        .post(server.url("/v1/sessions"))
-        .bearer_auth(&key)
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
+    let resp = server.upload_form(&key, form).await;
     let (id, _) = accepted(resp).await;
     let done = server.wait(&key, &id).await;
     assert_same_walk(&done["metrics"], &want);

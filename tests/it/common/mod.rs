@@ -159,6 +159,17 @@ impl Server {
             .expect("upload request")
     }
 
+    /// Upload a multipart `form` (the walk and its parts).
+    pub async fn upload_form(&self, key: &str, form: reqwest::multipart::Form) -> Response {
+        self.client
+            .post(self.url("/v1/sessions"))
+            .bearer_auth(key)
+            .multipart(form)
+            .send()
+            .await
+            .expect("multipart upload request")
+    }
+
     /// Poll the session until it is done or failed.
     pub async fn wait(&self, key: &str, id: &str) -> Value {
         let deadline = Instant::now() + JOB_DEADLINE;

@@ -415,14 +415,7 @@ async fn an_upload_on_a_full_disk_is_507_and_stores_nothing() {
                 "imu",
                 reqwest::multipart::Part::bytes(body).file_name("walk.csv"),
             );
-            server
-                .client
-                .post(server.url("/v1/sessions"))
-                .bearer_auth(&key)
-                .multipart(form)
-                .send()
-                .await
-                .expect("multipart upload request")
+            server.upload_form(&key, form).await
         } else {
             post(&server, &key, body, None).await
         };
