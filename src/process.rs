@@ -696,7 +696,7 @@ mod tests {
         }
     }
 
-    /// Input that arrives slowly (a pause before every 2 kB), so that the filter catches up
+    /// Input that arrives slowly (a pause after every 2 kB read), so that the filter catches up
     /// with the parsing at every chunk and smooths its segments on its own thread.
     struct Slow<'a> {
         rest: &'a [u8],

@@ -129,8 +129,8 @@ pub struct FilterConfig {
     /// then stands for the stance samples since the one before, and its noise variance is
     /// `zupt_sigma²` divided by their count, so a stance gives the filter the information it
     /// gave with one at every sample (the foot's velocity hardly changes from one sample to
-    /// the next: n updates of variance R and one of R/n say the same of it), for a third of
-    /// its update's work at 200 Hz. A stance's first ZUPT (see `zupt_gate`) is made at once,
+    /// the next: n updates of variance R and one of R/n say the same of it), for half the
+    /// updates at 200 Hz. A stance's first ZUPT (see `zupt_gate`) is made at once,
     /// for itself alone. On the development set and the simulated walks (200–250 Hz, so
     /// every second stance sample at 10 ms): OpenShoe's and VICON's figures and those of six
     /// simulated walks are the same as with a ZUPT at every sample, SensorConnect's footfall

@@ -1060,6 +1060,47 @@ mod tests {
         }
     }
 
+    /// The velocity variance a stance leaves: a ZUPT every 10 ms, its variance divided by
+    /// the two samples it stands for at 200 Hz, pins the velocity as one at every sample does;
+    /// the same ZUPTs undivided (emulated by a zupt_sigma √2 larger) leave it looser.
+    #[test]
+    fn spaced_zupts_pin_the_velocity_as_zupts_at_every_sample_do() {
+        // One round of the office walk, ending in a 5 s standstill where P is read.
+        let sim = crate::sim::SimConfig {
+            rounds: 1,
+            final_standstill_s: 5.0,
+            rate_hz: 200.0,
+            ..crate::sim::SimConfig::default()
+        };
+        let p_vv = |interval: f64, sigma_scale: f64| {
+            let mut cfg = Config::default();
+            cfg.filter.zupt_interval_s = interval;
+            cfg.filter.zupt_sigma *= sigma_scale;
+            let mut p = Pipeline::new(cfg).unwrap();
+            for s in crate::sim::Simulator::new(sim.clone()).unwrap() {
+                p.push(s.imu, &mut ()).unwrap();
+            }
+            let Phase::Running(r) = &mut p.phase else {
+                panic!("the walk is run")
+            };
+            let cov = r.ekf.p();
+            (0..3).map(|i| cov[(idx::V + i, idx::V + i)]).sum::<f64>()
+        };
+        let every = p_vv(0.0, 1.0);
+        let spaced = p_vv(0.01, 1.0);
+        let undivided = p_vv(0.01, std::f64::consts::SQRT_2);
+        // Seen: 5.74e-5, 6.53e-5 (the last sample's prediction since its ZUPT in it) and
+        // 9.14e-5 m²/s².
+        assert!(
+            (0.9..1.25).contains(&(spaced / every)),
+            "spaced {spaced:e} against every sample's {every:e}"
+        );
+        assert!(
+            undivided / spaced > 1.3,
+            "undivided {undivided:e} against divided {spaced:e}"
+        );
+    }
+
     #[test]
     fn a_gap_and_time_going_back_are_refused() {
         let mut p = Pipeline::new(Config::default()).unwrap();
